@@ -1,0 +1,5 @@
+//! One file per subcommand group.
+
+pub mod introspect;
+pub mod launch;
+pub mod node;

@@ -1,0 +1,55 @@
+//! The `ugrasp` command: launch graphs, run nodes, and look into a running graph.
+
+pub mod commands;
+pub mod display;
+pub mod launch;
+pub mod node_kinds;
+
+use clap::{Parser, Subcommand};
+
+use commands::introspect::{EchoArgs, HzArgs, NodesArgs, TopicsArgs};
+use commands::launch::LaunchArgs;
+use commands::node::{NodeCommand, RouterCommand};
+
+/// ugrasp: RGB-D grasping for the Kinova Jaco, distributed over Zenoh.
+#[derive(Debug, Parser)]
+#[command(name = "ugrasp", version, about, propagate_version = true)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Start a graph from a launch file (e.g. launch/sim.toml).
+    Launch(LaunchArgs),
+    /// Run one node in this process.
+    Node(NodeCommand),
+    /// Run a Zenoh router for graphs that span processes or machines.
+    Router(RouterCommand),
+    /// List live nodes and their status.
+    Nodes(NodesArgs),
+    /// List keys carrying data, with type, rate and bandwidth.
+    Topics(TopicsArgs),
+    /// Print the messages on a key, decoded.
+    Echo(EchoArgs),
+    /// Print the publication rate of a key.
+    Hz(HzArgs),
+}
+
+impl Command {
+    /// Runs the subcommand.
+    pub async fn execute(self) -> anyhow::Result<()> {
+        match self {
+            Command::Launch(c) => c.execute().await,
+            Command::Node(c) => c.execute().await,
+            Command::Router(c) => c.execute().await,
+            Command::Nodes(c) => c.execute().await,
+            Command::Topics(c) => c.execute().await,
+            Command::Echo(c) => c.execute().await,
+            Command::Hz(c) => c.execute().await,
+        }
+    }
+}

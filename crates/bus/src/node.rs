@@ -1,0 +1,163 @@
+//! The node runtime: session, liveliness token, status publication and clean shutdown.
+
+use std::future::Future;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::Args;
+use tracing::{info, warn};
+use ugrasp_msgs::{Empty, Header, NodeStatus, Time};
+use zenoh::liveliness::LivelinessToken;
+
+use crate::args::{BusArgs, Role};
+use crate::params::{parse_params, NodeParams};
+use crate::pubsub::Bus;
+use crate::shutdown::Shutdown;
+use crate::topic::STATUS_DELIVERY;
+
+/// How often a node publishes its status.
+pub const STATUS_PERIOD: Duration = Duration::from_secs(1);
+
+/// Flags every node takes: its name, its parameters and how to reach the network.
+#[derive(Debug, Clone, Args)]
+pub struct NodeArgs {
+    /// Node name, unique in the namespace (default: the node kind).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// A parameter as KEY=VALUE, VALUE in TOML syntax (repeatable), e.g. `--param rate_hz=30`.
+    #[arg(short = 'p', long = "param", value_name = "KEY=VALUE")]
+    pub params: Vec<String>,
+    /// Network flags.
+    #[command(flatten)]
+    pub bus: BusArgs,
+}
+
+/// A running node's handle on the system: its bus, its shutdown signal, its identity.
+#[derive(Debug)]
+pub struct NodeContext {
+    /// Publishers, subscribers, queries; the counters in the status.
+    pub bus: Bus,
+    /// Fires when the node must stop.
+    pub shutdown: Shutdown,
+    /// Node name.
+    pub name: String,
+    /// Node kind.
+    pub kind: &'static str,
+    started: Instant,
+    _token: LivelinessToken,
+    status_task: tokio::task::JoinHandle<()>,
+}
+
+impl NodeContext {
+    /// Declares the node on an open session: liveliness token, status publisher (every
+    /// [`STATUS_PERIOD`]) and a status queryable answering on the same key.
+    pub async fn start(bus: Bus, name: String, kind: &'static str, shutdown: Shutdown) -> anyhow::Result<Self> {
+        let ns = bus.namespace().clone();
+        let token_key = ns.node_key(&name);
+        let token = bus
+            .session()
+            .liveliness()
+            .declare_token(token_key.clone())
+            .await
+            .map_err(|e| anyhow::anyhow!("declaring liveliness token '{token_key}': {e}"))?;
+        let started = Instant::now();
+        let status_key = ns.status_key(&name);
+        let publisher = bus.publisher_at::<NodeStatus>(status_key.clone(), STATUS_DELIVERY).await?;
+        let queryable = bus.queryable_at::<Empty, NodeStatus>(status_key).await?;
+        let status_bus = bus.clone();
+        let (status_name, status_shutdown) = (name.clone(), shutdown.clone());
+        let status_task = tokio::spawn(async move {
+            let status = |state| build_status(&status_bus, &status_name, kind, started, state);
+            let mut tick = tokio::time::interval(STATUS_PERIOD);
+            loop {
+                tokio::select! {
+                    _ = tick.tick() => {
+                        if let Err(e) = publisher.put(&status(NodeStatus::RUNNING)).await {
+                            warn!("status: {e}");
+                        }
+                    }
+                    Some(request) = queryable.recv() => {
+                        if let Err(e) = request.reply(&status(NodeStatus::RUNNING)).await {
+                            warn!("status query: {e}");
+                        }
+                    }
+                    _ = status_shutdown.wait() => {
+                        let _ = publisher.put(&status(NodeStatus::STOPPING)).await;
+                        break;
+                    }
+                }
+            }
+        });
+        info!(node = %name, kind, namespace = %ns, "node up");
+        Ok(Self { bus, shutdown, name, kind, started, _token: token, status_task })
+    }
+
+    /// Time since the node started.
+    pub fn uptime(&self) -> Duration {
+        self.started.elapsed()
+    }
+
+    /// Undeclares everything and closes the session.
+    pub async fn stop(self) {
+        self.status_task.abort();
+        let _ = self.status_task.await;
+        drop(self._token);
+        if let Err(e) = self.bus.session().close().await {
+            warn!("closing the Zenoh session: {e}");
+        }
+        info!(node = %self.name, "node down");
+    }
+}
+
+fn build_status(bus: &Bus, name: &str, kind: &'static str, started: Instant, state: u8) -> NodeStatus {
+    let s = bus.stats().snapshot();
+    let state = if state == NodeStatus::RUNNING && !s.last_error.is_empty() { NodeStatus::DEGRADED } else { state };
+    NodeStatus {
+        header: Header::new(Time::now(), ""),
+        node: name.to_owned(),
+        kind: kind.to_owned(),
+        host: hostname(),
+        pid: std::process::id(),
+        state,
+        uptime: ugrasp_msgs::Duration::from_std(started.elapsed()),
+        received: s.received,
+        published: s.published,
+        decode_errors: s.decode_errors,
+        rejected: s.rejected,
+        last_error: s.last_error,
+        counters: s.counters,
+    }
+}
+
+/// This machine's host name, or `UGRASP_HOST` when set (the launcher sets it to the host label).
+pub fn hostname() -> String {
+    if let Ok(host) = std::env::var("UGRASP_HOST") {
+        return host;
+    }
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_owned())
+        .unwrap_or_else(|_| "unknown".into())
+}
+
+/// Runs a node process: parses its parameters, opens the session, declares the node, runs
+/// `body` until it returns (it should return when `ctx.shutdown` fires), then closes cleanly.
+pub async fn run_node<P, F, Fut>(kind: &'static str, args: NodeArgs, body: F) -> anyhow::Result<()>
+where
+    P: NodeParams,
+    F: FnOnce(NodeContext, P) -> Fut,
+    Fut: Future<Output = anyhow::Result<NodeContext>>,
+{
+    let params: P = parse_params(&args.params).with_context(|| format!("node '{kind}'"))?;
+    params.validate().with_context(|| format!("node '{kind}': parameters"))?;
+    let name = args.name.clone().unwrap_or_else(|| kind.to_owned());
+    let shutdown = Shutdown::on_signals().context("installing signal handlers")?;
+    let ns = args.bus.namespace()?;
+    let config = args.bus.zenoh_config(Role::Node)?;
+    let session = zenoh::open(config).await.map_err(|e| {
+        anyhow::anyhow!("node '{name}': opening Zenoh session to {}: {e}", args.bus.describe_endpoints())
+    })?;
+    let ctx = NodeContext::start(Bus::new(session, ns), name, kind, shutdown).await?;
+    let ctx = body(ctx, params).await?;
+    ctx.stop().await;
+    Ok(())
+}

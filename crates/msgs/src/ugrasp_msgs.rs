@@ -1,0 +1,213 @@
+//! `ugrasp_msgs`: the project's own types, where ROS 2 has no standard one.
+
+use serde::{Deserialize, Serialize};
+
+use crate::builtin_interfaces::{Duration, DURATION};
+use crate::definition::message;
+use crate::std_msgs::{Header, HEADER};
+
+/// One grasp found in an image: centre, angle, opening and quality (the paper's g̃ = (s, φ̃, w̃, q)).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct GraspCandidate {
+    /// Column of the grasp centre in the original image (px).
+    pub u: f32,
+    /// Row of the grasp centre in the original image (px).
+    pub v: f32,
+    /// Rotation of the closing line in the image plane (rad, in (−π/2, π/2]).
+    pub angle: f32,
+    /// Gripper opening in original-image pixels.
+    pub width_px: f32,
+    /// Gripper opening (m).
+    pub width_m: f32,
+    /// Grasp quality in [0, 1].
+    pub quality: f32,
+    /// Depth of the grasp centre along the optical axis (m).
+    pub depth_m: f32,
+    /// True if `depth_m` comes from the network's depth estimate because the sensor had none.
+    pub depth_estimated: bool,
+}
+
+/// Grasp candidates of one frame, best first.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct GraspCandidates {
+    /// The frame's stamp and optical frame.
+    pub header: Header,
+    /// Candidates in rank order.
+    pub candidates: Vec<GraspCandidate>,
+    /// Time from frame arrival to publication.
+    pub planning_time: Duration,
+    /// Model variant and weights that produced the candidates.
+    pub model: String,
+}
+
+/// A command to the gripper.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct GripperCommand {
+    /// Time of the command.
+    pub header: Header,
+    /// Target opening between the fingers (m); 0 closes.
+    pub position: f64,
+    /// Largest grip force (N); 0 for the gripper's default.
+    pub max_effort: f64,
+}
+
+/// Progress of a trajectory execution, in the manner of ros2_control.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ExecutionStatus {
+    /// Time of the report.
+    pub header: Header,
+    /// Identifies the trajectory: its header stamp in nanoseconds.
+    pub goal_id: u64,
+    /// One of the state constants.
+    pub state: u8,
+    /// ros2_control result code: 0 success, negative on failure.
+    pub error_code: i32,
+    /// What happened, for people.
+    pub message: String,
+}
+
+impl ExecutionStatus {
+    /// The trajectory was accepted and will start.
+    pub const ACCEPTED: u8 = 0;
+    /// The trajectory is running.
+    pub const EXECUTING: u8 = 1;
+    /// The trajectory finished within tolerance.
+    pub const SUCCEEDED: u8 = 2;
+    /// The trajectory was stopped before its end.
+    pub const ABORTED: u8 = 3;
+    /// The trajectory was refused and never ran.
+    pub const REJECTED: u8 = 4;
+    /// ros2_control: success.
+    pub const SUCCESSFUL: i32 = 0;
+    /// ros2_control: the goal breaks limits or does not start at the current state.
+    pub const INVALID_GOAL: i32 = -1;
+    /// ros2_control: the goal names joints the arm does not have.
+    pub const INVALID_JOINTS: i32 = -2;
+    /// ros2_control: the goal's header stamp is in the past.
+    pub const OLD_HEADER_TIMESTAMP: i32 = -3;
+    /// ros2_control: the arm left the path tolerance.
+    pub const PATH_TOLERANCE_VIOLATED: i32 = -4;
+    /// ros2_control: the arm missed the goal tolerance.
+    pub const GOAL_TOLERANCE_VIOLATED: i32 = -5;
+}
+
+/// The result of one grasp attempt, as the simulated world judged it.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct GraspOutcome {
+    /// Time of the judgement.
+    pub header: Header,
+    /// Attempt number, from 1.
+    pub attempt: u32,
+    /// True if the object is held after the lift.
+    pub success: bool,
+    /// The object the gripper closed on, or empty.
+    pub object: String,
+    /// Why it held or did not.
+    pub reason: String,
+}
+
+/// A named counter in a node's status.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Counter {
+    /// What is counted.
+    pub name: String,
+    /// The count.
+    pub value: u64,
+}
+
+/// Health of a node, published about once a second.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct NodeStatus {
+    /// Time of the report.
+    pub header: Header,
+    /// Node name, unique in the namespace.
+    pub node: String,
+    /// Node kind (`perception`, `planner`, …).
+    pub kind: String,
+    /// Host the node runs on.
+    pub host: String,
+    /// Process id.
+    pub pid: u32,
+    /// One of the state constants.
+    pub state: u8,
+    /// Time since the node started.
+    pub uptime: Duration,
+    /// Messages received and decoded.
+    pub received: u64,
+    /// Messages published.
+    pub published: u64,
+    /// Payloads that did not decode.
+    pub decode_errors: u64,
+    /// Inputs that decoded but were refused (wrong size, limits, …).
+    pub rejected: u64,
+    /// The most recent error, or empty.
+    pub last_error: String,
+    /// Node-specific counters.
+    pub counters: Vec<Counter>,
+}
+
+impl NodeStatus {
+    /// Starting up.
+    pub const STARTING: u8 = 0;
+    /// Working.
+    pub const RUNNING: u8 = 1;
+    /// Working, but something is wrong (see `last_error`).
+    pub const DEGRADED: u8 = 2;
+    /// Shutting down.
+    pub const STOPPING: u8 = 3;
+
+    /// The state's name.
+    pub fn state_name(&self) -> &'static str {
+        match self.state {
+            Self::STARTING => "starting",
+            Self::RUNNING => "running",
+            Self::DEGRADED => "degraded",
+            Self::STOPPING => "stopping",
+            _ => "unknown",
+        }
+    }
+}
+
+message!(
+    GraspCandidate,
+    GRASP_CANDIDATE,
+    "ugrasp_msgs/msg/GraspCandidate",
+    [],
+    "# Column and row of the grasp centre in the original image (px)\nfloat32 u\nfloat32 v\n# Rotation of the closing line in the image plane (rad)\nfloat32 angle\nfloat32 width_px\nfloat32 width_m\nfloat32 quality\nfloat32 depth_m\nbool depth_estimated\n"
+);
+message!(
+    GraspCandidates,
+    GRASP_CANDIDATES,
+    "ugrasp_msgs/msg/GraspCandidates",
+    [HEADER, GRASP_CANDIDATE, DURATION],
+    "std_msgs/Header header\nugrasp_msgs/GraspCandidate[] candidates\nbuiltin_interfaces/Duration planning_time\nstring model\n"
+);
+message!(
+    GripperCommand,
+    GRIPPER_COMMAND,
+    "ugrasp_msgs/msg/GripperCommand",
+    [HEADER],
+    "std_msgs/Header header\n# Opening between the fingers (m); 0 closes\nfloat64 position\nfloat64 max_effort\n"
+);
+message!(
+    ExecutionStatus,
+    EXECUTION_STATUS,
+    "ugrasp_msgs/msg/ExecutionStatus",
+    [HEADER],
+    "uint8 ACCEPTED=0\nuint8 EXECUTING=1\nuint8 SUCCEEDED=2\nuint8 ABORTED=3\nuint8 REJECTED=4\nint32 SUCCESSFUL=0\nint32 INVALID_GOAL=-1\nint32 INVALID_JOINTS=-2\nint32 OLD_HEADER_TIMESTAMP=-3\nint32 PATH_TOLERANCE_VIOLATED=-4\nint32 GOAL_TOLERANCE_VIOLATED=-5\nstd_msgs/Header header\nuint64 goal_id\nuint8 state\nint32 error_code\nstring message\n"
+);
+message!(
+    GraspOutcome,
+    GRASP_OUTCOME,
+    "ugrasp_msgs/msg/GraspOutcome",
+    [HEADER],
+    "std_msgs/Header header\nuint32 attempt\nbool success\nstring object\nstring reason\n"
+);
+message!(Counter, COUNTER, "ugrasp_msgs/msg/Counter", [], "string name\nuint64 value\n");
+message!(
+    NodeStatus,
+    NODE_STATUS,
+    "ugrasp_msgs/msg/NodeStatus",
+    [HEADER, DURATION, COUNTER],
+    "uint8 STARTING=0\nuint8 RUNNING=1\nuint8 DEGRADED=2\nuint8 STOPPING=3\nstd_msgs/Header header\nstring node\nstring kind\nstring host\nuint32 pid\nuint8 state\nbuiltin_interfaces/Duration uptime\nuint64 received\nuint64 published\nuint64 decode_errors\nuint64 rejected\nstring last_error\nugrasp_msgs/Counter[] counters\n"
+);

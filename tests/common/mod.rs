@@ -1,0 +1,151 @@
+//! Helpers of the cross-node tests: node processes on loopback, each test on its own router
+//! port and namespace, and a test session that waits on liveliness rather than on sleeps.
+
+#![allow(dead_code)]
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use ugrasp_bus::{Bus, Namespace};
+
+/// The `ugrasp` binary under test.
+pub fn ugrasp() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ugrasp"))
+}
+
+/// A TCP port free on loopback now.
+pub fn free_port() -> u16 {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind an ephemeral port");
+    listener.local_addr().expect("local address").port()
+}
+
+/// A namespace no other test uses.
+pub fn unique_namespace(test: &str) -> Namespace {
+    Namespace::new(&format!("test/{test}/{}", std::process::id())).expect("valid namespace")
+}
+
+/// A child process that is killed when the test ends, whatever happens.
+pub struct Proc {
+    /// The process.
+    pub child: Child,
+    /// For messages.
+    pub label: String,
+}
+
+impl Proc {
+    /// The process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Sends a signal.
+    pub fn signal(&self, sig: nix::sys::signal::Signal) {
+        nix::sys::signal::kill(nix::unistd::Pid::from_raw(self.pid() as i32), sig).expect("signal the process");
+    }
+
+    /// Waits for the process to end, up to `timeout`; its exit status.
+    pub fn wait_timeout(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if let Some(status) = self.child.try_wait().expect("try_wait") {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts a process with piped output that the test can read after it ends.
+pub fn spawn(mut cmd: Command, label: &str) -> Proc {
+    cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+    let child = cmd.spawn().unwrap_or_else(|e| panic!("spawning {label}: {e}"));
+    Proc { child, label: label.to_owned() }
+}
+
+/// Starts a router listening on loopback at `port`.
+pub fn spawn_router(port: u16, ns: &Namespace) -> Proc {
+    let mut cmd = ugrasp();
+    cmd.args(["router", "--name", "router", "--namespace", ns.as_str(), "--listen", &format!("tcp/127.0.0.1:{port}")]);
+    spawn(cmd, "router")
+}
+
+/// Starts a node of `kind` named `name`, a client of the router at `port`.
+pub fn spawn_node(kind: &str, name: &str, port: u16, ns: &Namespace, params: &[&str]) -> Proc {
+    let mut cmd = ugrasp();
+    cmd.args(["node", kind, "--name", name, "--namespace", ns.as_str(), "--connect", &format!("tcp/127.0.0.1:{port}")]);
+    for p in params {
+        cmd.args(["--param", p]);
+    }
+    spawn(cmd, name)
+}
+
+/// A client session of the router at `port`: explicit endpoint, multicast off.
+pub async fn test_bus(port: u16, ns: &Namespace) -> Bus {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", "\"client\"").unwrap();
+    config.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]")).unwrap();
+    config.insert_json5("connect/timeout_ms", "10000").unwrap();
+    config.insert_json5("scouting/multicast/enabled", "false").unwrap();
+    let session = tokio::time::timeout(Duration::from_secs(20), zenoh::open(config))
+        .await
+        .expect("opening the test session timed out")
+        .expect("open the test session");
+    Bus::new(session, ns.clone())
+}
+
+/// Waits until every named node's liveliness token is up.
+pub async fn wait_for_nodes(bus: &Bus, names: &[&str], timeout: Duration) {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let up = ugrasp::commands::introspect::live_nodes(bus.session(), bus.namespace(), Duration::from_millis(500))
+            .await
+            .unwrap();
+        if names.iter().all(|n| up.iter().any(|u| u == n)) {
+            return;
+        }
+        assert!(Instant::now() < deadline, "nodes {names:?} not all up within {timeout:?}; up: {up:?}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+/// The status of a node, by query.
+pub async fn status(bus: &Bus, node: &str) -> ugrasp_msgs::NodeStatus {
+    bus.query_at::<ugrasp_msgs::Empty, ugrasp_msgs::NodeStatus>(
+        bus.namespace().status_key(node),
+        &Default::default(),
+        Duration::from_secs(5),
+    )
+    .await
+    .unwrap_or_else(|e| panic!("status of {node}: {e}"))
+}
+
+/// Polls a node's status until `pred` holds.
+pub async fn wait_status(
+    bus: &Bus,
+    node: &str,
+    timeout: Duration,
+    pred: impl Fn(&ugrasp_msgs::NodeStatus) -> bool,
+) -> ugrasp_msgs::NodeStatus {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let s = status(bus, node).await;
+        if pred(&s) {
+            return s;
+        }
+        assert!(Instant::now() < deadline, "status of {node} never matched within {timeout:?}: {s:?}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+/// A counter of a status, 0 when absent.
+pub fn counter(s: &ugrasp_msgs::NodeStatus, name: &str) -> u64 {
+    s.counters.iter().find(|c| c.name == name).map_or(0, |c| c.value)
+}

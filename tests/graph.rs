@@ -1,0 +1,116 @@
+//! Node processes over real Zenoh on loopback: typed messages, liveliness, bad input.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use ugrasp_bus::{Buffering, JOINT_STATES};
+
+const T: Duration = Duration::from_secs(20);
+
+#[tokio::test(flavor = "multi_thread")]
+async fn two_node_processes_exchange_typed_messages() {
+    let (port, ns) = (free_port(), unique_namespace("exchange"));
+    let _router = spawn_router(port, &ns);
+    let _arm = spawn_node("arm-driver", "arm", port, &ns, &["rate_hz=50"]);
+    let _planner = spawn_node("planner", "planner", port, &ns, &[]);
+    let bus = test_bus(port, &ns).await;
+    wait_for_nodes(&bus, &["router", "arm", "planner"], T).await;
+
+    // The test decodes what the arm process publishes …
+    let joints = bus.subscriber(JOINT_STATES, Buffering::Queue(16)).await.unwrap();
+    let js = tokio::time::timeout(T, joints.recv()).await.expect("no joint state").unwrap();
+    assert_eq!(js.key, ns.key("joint_states"));
+    assert_eq!(js.msg.name.len(), 7);
+    assert_eq!(js.msg.position, ugrasp_arm_driver::HOME.to_vec());
+
+    // … and the planner process decodes it too.
+    let s = wait_status(&bus, "planner", T, |s| counter(s, "joint_states") >= 10).await;
+    assert_eq!(s.decode_errors, 0);
+    assert_eq!(s.kind, "planner");
+    bus.session().close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn liveliness_appears_and_vanishes_when_the_process_is_killed() {
+    let (port, ns) = (free_port(), unique_namespace("liveliness"));
+    let _router = spawn_router(port, &ns);
+    let bus = test_bus(port, &ns).await;
+    let tokens = bus.session().liveliness().declare_subscriber(ns.node_key("*")).history(true).await.unwrap();
+    let mut normals = spawn_node("normal-est", "normals", port, &ns, &[]);
+    let key = ns.node_key("normals");
+    let mut seen_put = false;
+    let deadline = tokio::time::Instant::now() + T;
+    while !seen_put {
+        let sample =
+            tokio::time::timeout_at(deadline, tokens.recv_async()).await.expect("token never appeared").unwrap();
+        seen_put = sample.key_expr().as_str() == key && sample.kind() == zenoh::sample::SampleKind::Put;
+    }
+    normals.signal(nix::sys::signal::Signal::SIGKILL);
+    normals.wait_timeout(T).expect("killed node still running");
+    loop {
+        let sample =
+            tokio::time::timeout_at(deadline, tokens.recv_async()).await.expect("token never vanished").unwrap();
+        if sample.key_expr().as_str() == key && sample.kind() == zenoh::sample::SampleKind::Delete {
+            break;
+        }
+    }
+    let up = ugrasp::commands::introspect::live_nodes(bus.session(), &ns, Duration::from_secs(1)).await.unwrap();
+    assert!(!up.contains(&"normals".to_owned()), "{up:?}");
+    bus.session().close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_garbage_payload_is_counted_and_the_node_keeps_running() {
+    let (port, ns) = (free_port(), unique_namespace("garbage"));
+    let _router = spawn_router(port, &ns);
+    let mut planner = spawn_node("planner", "planner", port, &ns, &[]);
+    let bus = test_bus(port, &ns).await;
+    wait_for_nodes(&bus, &["planner"], T).await;
+    let key = ns.key("joint_states");
+    let garbage = bus.session().declare_publisher(key.clone()).await.unwrap();
+    // Wait until the planner's subscription is matched, then send what no JointState is.
+    let deadline = tokio::time::Instant::now() + T;
+    while !garbage.matching_status().await.unwrap().matching() {
+        assert!(tokio::time::Instant::now() < deadline, "planner never subscribed to {key}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    // The planner keeps only the newest joint state, so send one bad payload at a time.
+    for (i, payload) in
+        [&b"not cdr at all"[..], &[0, 1, 0, 0, 0xff, 0xff, 0xff, 0x7f][..], &[][..]].into_iter().enumerate()
+    {
+        garbage.put(payload.to_vec()).await.unwrap();
+        wait_status(&bus, "planner", T, |s| s.decode_errors > i as u64).await;
+    }
+    let s = wait_status(&bus, "planner", T, |s| s.decode_errors == 3).await;
+    assert!(s.last_error.contains(&key), "{}", s.last_error);
+    assert!(s.last_error.contains("sensor_msgs/msg/JointState"), "{}", s.last_error);
+    assert_eq!(s.state, ugrasp_msgs::NodeStatus::DEGRADED);
+    assert!(planner.child.try_wait().unwrap().is_none(), "planner exited");
+
+    // It still decodes good messages after the bad ones.
+    let good = bus.publisher(JOINT_STATES).await.unwrap();
+    good.put(&ugrasp_arm_driver::joint_state_at(ugrasp_msgs::Time::now(), &ugrasp_arm_driver::HOME)).await.unwrap();
+    wait_status(&bus, "planner", T, |s| counter(s, "joint_states") >= 1).await;
+
+    // And SIGTERM still ends it cleanly.
+    planner.signal(nix::sys::signal::Signal::SIGTERM);
+    let status = planner.wait_timeout(T).expect("planner ignored SIGTERM");
+    assert!(status.success(), "{status}");
+    bus.session().close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn an_image_frame_reaches_perception_whole() {
+    let (port, ns) = (free_port(), unique_namespace("frames"));
+    let _router = spawn_router(port, &ns);
+    let _world = spawn_node("sim-world", "world", port, &ns, &["rate_hz=10"]);
+    let _perception = spawn_node("perception", "perception", port, &ns, &[]);
+    let bus = test_bus(port, &ns).await;
+    wait_for_nodes(&bus, &["world", "perception"], T).await;
+    let s = wait_status(&bus, "perception", T, |s| counter(s, "frames") >= 3).await;
+    assert_eq!(s.rejected, 0, "{}", s.last_error);
+    assert_eq!(s.decode_errors, 0, "{}", s.last_error);
+    bus.session().close().await.unwrap();
+}
