@@ -7,6 +7,7 @@ pub mod node_kinds;
 
 use clap::{Parser, Subcommand};
 
+use commands::bench::BenchArgs;
 use commands::introspect::{EchoArgs, HzArgs, NodesArgs, TopicsArgs};
 use commands::launch::LaunchArgs;
 use commands::node::{NodeCommand, RouterCommand};
@@ -37,6 +38,8 @@ pub enum Command {
     Echo(EchoArgs),
     /// Print the publication rate of a key.
     Hz(HzArgs),
+    /// Measure speed: `ugrasp bench normals [--json]`.
+    Bench(BenchArgs),
 }
 
 impl Command {
@@ -50,6 +53,7 @@ impl Command {
             Command::Topics(c) => c.execute().await,
             Command::Echo(c) => c.execute().await,
             Command::Hz(c) => c.execute().await,
+            Command::Bench(c) => c.execute().await,
         }
     }
 }

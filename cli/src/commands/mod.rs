@@ -1,5 +1,6 @@
 //! One file per subcommand group.
 
+pub mod bench;
 pub mod introspect;
 pub mod launch;
 pub mod node;

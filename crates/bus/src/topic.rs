@@ -217,7 +217,12 @@ mod tests {
                 .lines()
                 .find(|l| l.starts_with(&format!("| `{}` |", t.path)))
                 .unwrap_or_else(|| panic!("README has no row for {}", t.path));
-            assert!(row.contains(&format!("`{}`", t.type_name)), "README row of {} lacks {}: {row}", t.path, t.type_name);
+            assert!(
+                row.contains(&format!("`{}`", t.type_name)),
+                "README row of {} lacks {}: {row}",
+                t.path,
+                t.type_name
+            );
         }
     }
 }

@@ -52,6 +52,10 @@ registry!(
     crate::GraspOutcome,
     crate::Counter,
     crate::NodeStatus,
+    crate::Pixel,
+    crate::NormalQuery,
+    crate::SurfaceNormal,
+    crate::NormalResponse,
 );
 
 /// The registered type of a ROS 2 name (`sensor_msgs/msg/Image` or `sensor_msgs/Image`).

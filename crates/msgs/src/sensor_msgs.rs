@@ -65,6 +65,27 @@ impl Image {
         Self { header, height, width, encoding: encodings::RGB8.into(), is_bigendian: 0, step: width * 3, data }
     }
 
+    /// Depth in metres, row-major, NaN where missing, from a 32FC1 (m) or 16UC1 (mm) image.
+    pub fn depth_m(&self) -> Result<Vec<f32>, String> {
+        self.validate()?;
+        let row_bytes = (self.width * encodings::bytes_per_pixel(&self.encoding).unwrap_or(1)) as usize;
+        let rows = self.data.chunks_exact(self.step as usize).map(|row| &row[..row_bytes]);
+        let missing_to_nan = |d: f32| if d.is_finite() && d > 0.0 { d } else { f32::NAN };
+        match self.encoding.as_str() {
+            encodings::DEPTH_32FC1 => Ok(rows
+                .flat_map(|row| {
+                    row.chunks_exact(4).map(|b| missing_to_nan(f32::from_le_bytes([b[0], b[1], b[2], b[3]])))
+                })
+                .collect()),
+            encodings::DEPTH_16UC1 => Ok(rows
+                .flat_map(|row| {
+                    row.chunks_exact(2).map(|b| missing_to_nan(f32::from(u16::from_le_bytes([b[0], b[1]])) * 1e-3))
+                })
+                .collect()),
+            other => Err(format!("encoding '{other}' is not a depth encoding (32FC1 or 16UC1)")),
+        }
+    }
+
     /// Checks that the encoding is known and the sizes agree with the data.
     pub fn validate(&self) -> Result<(), String> {
         let bpp = encodings::bytes_per_pixel(&self.encoding)
@@ -159,6 +180,12 @@ impl CameraInfo {
     /// Focal lengths and principal point (fx, fy, cx, cy) in pixels.
     pub fn intrinsics(&self) -> (f64, f64, f64, f64) {
         (self.k[0], self.k[4], self.k[2], self.k[5])
+    }
+
+    /// The point at pixel (u, v) and depth z (m) in the optical frame (x right, y down, z forward).
+    pub fn back_project(&self, u: f64, v: f64, z: f64) -> [f64; 3] {
+        let (fx, fy, cx, cy) = self.intrinsics();
+        [(u - cx) * z / fx, (v - cy) * z / fy, z]
     }
 }
 

@@ -2,8 +2,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::builtin_interfaces::{Duration, DURATION};
+use crate::builtin_interfaces::{Duration, Time, DURATION, TIME};
 use crate::definition::message;
+use crate::geometry_msgs::{Point, Quaternion, Vector3, POINT, QUATERNION, VECTOR3};
 use crate::std_msgs::{Header, HEADER};
 
 /// One grasp found in an image: centre, angle, opening and quality (the paper's g̃ = (s, φ̃, w̃, q)).
@@ -210,4 +211,74 @@ message!(
     "ugrasp_msgs/msg/NodeStatus",
     [HEADER, DURATION, COUNTER],
     "uint8 STARTING=0\nuint8 RUNNING=1\nuint8 DEGRADED=2\nuint8 STOPPING=3\nstd_msgs/Header header\nstring node\nstring kind\nstring host\nuint32 pid\nuint8 state\nbuiltin_interfaces/Duration uptime\nuint64 received\nuint64 published\nuint64 decode_errors\nuint64 rejected\nstring last_error\nugrasp_msgs/Counter[] counters\n"
+);
+
+/// A pixel position (column u, row v), in pixels.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pixel {
+    /// Column (px).
+    pub u: f32,
+    /// Row (px).
+    pub v: f32,
+}
+
+/// A request for surface normals at pixels of a depth frame.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct NormalQuery {
+    /// Stamp of the depth frame to use; zero for the newest.
+    pub stamp: Time,
+    /// The pixels.
+    pub pixels: Vec<Pixel>,
+}
+
+/// The surface normal at one pixel, or why there is none.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SurfaceNormal {
+    /// True if `normal` holds an estimate; otherwise `error` says why not.
+    pub valid: bool,
+    /// Why there is no estimate, or empty.
+    pub error: String,
+    /// Unit normal in the optical frame, facing the camera.
+    pub normal: Vector3,
+    /// The surface point the normal belongs to, in the optical frame (m).
+    pub point: Point,
+    /// Shortest-arc rotation taking the optical axis (+z) onto the inward normal (−normal):
+    /// the orientation of an approach along the normal.
+    pub approach: Quaternion,
+    /// RMS distance of the fitted points from the plane (m).
+    pub residual_m: f32,
+    /// Points used by the fit.
+    pub points_used: u32,
+}
+
+/// Surface normals of one depth frame, in the order of the query's pixels.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct NormalResponse {
+    /// Stamp and optical frame of the depth frame used.
+    pub header: Header,
+    /// One entry per queried pixel.
+    pub normals: Vec<SurfaceNormal>,
+}
+
+message!(Pixel, PIXEL, "ugrasp_msgs/msg/Pixel", [], "float32 u\nfloat32 v\n");
+message!(
+    NormalQuery,
+    NORMAL_QUERY,
+    "ugrasp_msgs/msg/NormalQuery",
+    [TIME, PIXEL],
+    "# Stamp of the depth frame to use; zero for the newest\nbuiltin_interfaces/Time stamp\nugrasp_msgs/Pixel[] pixels\n"
+);
+message!(
+    SurfaceNormal,
+    SURFACE_NORMAL,
+    "ugrasp_msgs/msg/SurfaceNormal",
+    [VECTOR3, POINT, QUATERNION],
+    "bool valid\nstring error\n# Unit normal in the optical frame, facing the camera\ngeometry_msgs/Vector3 normal\ngeometry_msgs/Point point\n# Rotation taking the optical axis onto the inward normal\ngeometry_msgs/Quaternion approach\nfloat32 residual_m\nuint32 points_used\n"
+);
+message!(
+    NormalResponse,
+    NORMAL_RESPONSE,
+    "ugrasp_msgs/msg/NormalResponse",
+    [HEADER, SURFACE_NORMAL],
+    "std_msgs/Header header\nugrasp_msgs/SurfaceNormal[] normals\n"
 );

@@ -102,6 +102,22 @@ fn every_type_round_trips() {
         object: "box-2".into(),
         reason: "slipped".into(),
     });
+    round_trip(Pixel { u: 1.5, v: 2.5 });
+    round_trip(NormalQuery { stamp: Time { sec: 1, nanosec: 2 }, pixels: vec![Pixel { u: 1.0, v: 2.0 }; 3] });
+    let normal = SurfaceNormal {
+        valid: true,
+        error: String::new(),
+        normal: Vector3 { x: 0.0, y: 0.0, z: -1.0 },
+        point: Point { x: 0.1, y: 0.0, z: 0.5 },
+        approach: Quaternion::IDENTITY,
+        residual_m: 0.001,
+        points_used: 225,
+    };
+    round_trip(normal.clone());
+    round_trip(NormalResponse {
+        header: header("cam"),
+        normals: vec![normal, SurfaceNormal { error: "outside".into(), ..Default::default() }],
+    });
     round_trip(Counter { name: "frames".into(), value: 42 });
     round_trip(NodeStatus {
         header: header(""),
