@@ -5,7 +5,7 @@ use std::marker::PhantomData;
 
 use ugrasp_msgs::{
     CameraInfo, ExecutionStatus, GraspCandidates, GraspOutcome, GripperCommand, Image, JointState, JointTrajectory,
-    Message, NodeStatus, TFMessage,
+    Message, NodeStatus, PlanStatus, TFMessage,
 };
 
 /// The namespace every key of one robot's graph lives under, e.g. `ugrasp/jaco`.
@@ -144,6 +144,8 @@ pub const MASK_IMAGE: Topic<Image> = Topic::new("perception/mask_image", Deliver
 pub const TRAJECTORY: Topic<JointTrajectory> = Topic::new("planner/trajectory", Delivery::Block, 0.0);
 /// Gripper openings that go with the trajectory.
 pub const GRIPPER_COMMAND: Topic<GripperCommand> = Topic::new("planner/gripper_command", Delivery::Block, 0.0);
+/// What the planner made of each set of candidates: the chosen rank and every rejection's reason.
+pub const PLAN_STATUS: Topic<PlanStatus> = Topic::new("planner/status", Delivery::Block, 0.0);
 /// Execution progress of the running trajectory.
 pub const EXECUTION_STATUS: Topic<ExecutionStatus> = Topic::new("arm/execution_status", Delivery::Block, 0.0);
 /// The world's judgement of each grasp attempt.
@@ -187,6 +189,7 @@ pub fn all_topics() -> Vec<TopicInfo> {
         MASK_IMAGE.into(),
         TRAJECTORY.into(),
         GRIPPER_COMMAND.into(),
+        PLAN_STATUS.into(),
         EXECUTION_STATUS.into(),
         GRASP_OUTCOME.into(),
         TopicInfo { path: "node/<name>/status", type_name: NodeStatus::DEFINITION.name, rate_hz: 1.0 },

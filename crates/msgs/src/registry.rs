@@ -56,6 +56,7 @@ registry!(
     crate::NormalQuery,
     crate::SurfaceNormal,
     crate::NormalResponse,
+    crate::PlanStatus,
 );
 
 /// The registered type of a ROS 2 name (`sensor_msgs/msg/Image` or `sensor_msgs/Image`).

@@ -282,3 +282,28 @@ message!(
     [HEADER, SURFACE_NORMAL],
     "std_msgs/Header header\nugrasp_msgs/SurfaceNormal[] normals\n"
 );
+
+/// What the planner made of one set of grasp candidates.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanStatus {
+    /// The candidates' frame stamp and optical frame.
+    pub header: Header,
+    /// True if a plan was published.
+    pub success: bool,
+    /// Rank of the candidate planned (0 = best), −1 when none was.
+    pub chosen: i32,
+    /// Why each candidate tried before (or instead of) the chosen one was refused, by rank.
+    pub rejections: Vec<String>,
+    /// Duration of the published trajectory.
+    pub plan_duration: Duration,
+    /// Time the planner took.
+    pub planning_time: Duration,
+}
+
+message!(
+    PlanStatus,
+    PLAN_STATUS,
+    "ugrasp_msgs/msg/PlanStatus",
+    [HEADER, DURATION],
+    "std_msgs/Header header\nbool success\n# Rank of the candidate planned (0 = best), -1 when none was\nint32 chosen\n# Why each candidate tried was refused, by rank\nstring[] rejections\nbuiltin_interfaces/Duration plan_duration\nbuiltin_interfaces/Duration planning_time\n"
+);

@@ -118,6 +118,14 @@ fn every_type_round_trips() {
         header: header("cam"),
         normals: vec![normal, SurfaceNormal { error: "outside".into(), ..Default::default() }],
     });
+    round_trip(PlanStatus {
+        header: header("cam"),
+        success: true,
+        chosen: 1,
+        rejections: vec!["out of reach".into()],
+        plan_duration: Duration { sec: 9, nanosec: 1 },
+        planning_time: Duration { sec: 0, nanosec: 3_000_000 },
+    });
     round_trip(Counter { name: "frames".into(), value: 42 });
     round_trip(NodeStatus {
         header: header(""),

@@ -14,6 +14,17 @@ pub const JACO_URDF: &str = include_str!("../../../config/robot/j2s7s300.urdf");
 /// Joints of the arm.
 pub const DOF: usize = 7;
 
+/// Joint names of the arm, base to wrist, as the URDF names them.
+pub const JOINT_NAMES: [&str; DOF] = [
+    "j2s7s300_joint_1",
+    "j2s7s300_joint_2",
+    "j2s7s300_joint_3",
+    "j2s7s300_joint_4",
+    "j2s7s300_joint_5",
+    "j2s7s300_joint_6",
+    "j2s7s300_joint_7",
+];
+
 /// Kinova's Home pose (rad).
 pub const HOME: [f64; DOF] = [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88];
 
@@ -106,6 +117,9 @@ impl Jaco {
                 JointLimits { name: j.name.clone(), position, velocity }
             })
             .collect::<Vec<_>>();
+        if limits.iter().map(|l| l.name.as_str()).ne(JOINT_NAMES) {
+            return Err(bad(format!("the arm's joints are not named {JOINT_NAMES:?}")));
+        }
         if let Some(l) = limits.iter().find(|l| !(l.velocity > 0.0)) {
             return Err(bad(format!("joint {} has no velocity limit", l.name)));
         }

@@ -14,19 +14,7 @@ use ugrasp_msgs::{ExecutionStatus, Header, JointState, Time};
 /// The node kind, as `ugrasp node arm-driver` names it.
 pub const KIND: &str = "arm-driver";
 
-/// Joint names of the Kinova Jaco2 7-DOF arm (j2s7s300).
-pub const JOINT_NAMES: [&str; 7] = [
-    "j2s7s300_joint_1",
-    "j2s7s300_joint_2",
-    "j2s7s300_joint_3",
-    "j2s7s300_joint_4",
-    "j2s7s300_joint_5",
-    "j2s7s300_joint_6",
-    "j2s7s300_joint_7",
-];
-
-/// Kinova's Home pose (rad), inside every joint limit.
-pub const HOME: [f64; 7] = [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88];
+pub use ugrasp_robot::{HOME, JOINT_NAMES};
 
 /// Parameters of the arm driver.
 #[derive(Debug, Clone, Deserialize)]

@@ -1,32 +1,190 @@
-//! Planner node: grasp candidates + joint states → an approach trajectory.
+//! Planner node: ranked grasp candidates + joint states → the open-loop grasp trajectory of
+//! the first reachable candidate, and a status that gives the reason for every rejection.
 //!
-//! Today it follows the joint states and the candidates, counting both; kinematics and the
-//! open-loop approach of the paper's Algorithm 1 follow.
+//! Each candidate is mapped from its pixel to the base frame through the arm's pose at the
+//! frame's stamp (the paper's Eq. 3), oriented by the camera's viewpoint or along the surface
+//! normal that the normal-estimation node returns, and planned as the paper's Algorithm 1:
+//! pre-grasp, straight approach, close, lift, retreat.
+
+mod planning;
+
+use std::time::Duration;
 
 use serde::Deserialize;
-use ugrasp_bus::{Buffering, NodeContext, NodeParams, GRASP_CANDIDATES, JOINT_STATES};
+use tracing::{info, warn};
+use ugrasp_bus::{
+    Buffering, NodeContext, NodeParams, CAMERA_INFO, GRASP_CANDIDATES, GRIPPER_COMMAND, JOINT_STATES, PLAN_STATUS,
+    TRAJECTORY,
+};
+use ugrasp_msgs::{CameraInfo, NormalQuery, Pixel, Time};
+use ugrasp_normal_est::NORMAL_SERVICE;
+use ugrasp_robot::nalgebra::{Quaternion, UnitQuaternion};
+use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, Orientation, PlanConfig};
+
+pub use planning::{camera_from_info, positions_in_order, JointHistory, PlanOutcome, PlanRequest, Planner};
 
 /// The node kind.
 pub const KIND: &str = "planner";
 
 /// Parameters of the planner.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct Params {}
+pub struct Params {
+    /// Pre-grasp distance back along the approach axis (m).
+    pub approach_distance_m: f64,
+    /// Lift after closing (m).
+    pub lift_height_m: f64,
+    /// Fraction of the joint velocity limits used, in (0, 1].
+    pub speed_scale: f64,
+    /// Joint acceleration limit (rad/s²).
+    pub acceleration: f64,
+    /// `viewpoint` (the paper's default) or `surface-normal`.
+    pub orientation: Orientation,
+    /// Candidates tried at most, in rank order.
+    pub max_candidates: usize,
+    /// Largest gap between a frame's stamp and the joint state used for it (s).
+    pub joint_state_tolerance_s: f64,
+    /// The trajectory starts this long after it is published (s).
+    pub start_delay_s: f64,
+    /// How long to wait for surface normals (s).
+    pub normal_timeout_s: f64,
+}
 
-impl NodeParams for Params {}
+impl Default for Params {
+    fn default() -> Self {
+        let plan = PlanConfig::default();
+        Self {
+            approach_distance_m: plan.approach_distance_m,
+            lift_height_m: plan.lift_height_m,
+            speed_scale: plan.speed_scale,
+            acceleration: plan.acceleration,
+            orientation: Orientation::Viewpoint,
+            max_candidates: 5,
+            joint_state_tolerance_s: 0.1,
+            start_delay_s: 0.2,
+            normal_timeout_s: 0.5,
+        }
+    }
+}
+
+impl Params {
+    /// The plan settings these parameters give.
+    pub fn plan_config(&self) -> PlanConfig {
+        PlanConfig {
+            approach_distance_m: self.approach_distance_m,
+            lift_height_m: self.lift_height_m,
+            speed_scale: self.speed_scale,
+            acceleration: self.acceleration,
+            ..PlanConfig::default()
+        }
+    }
+}
+
+impl NodeParams for Params {
+    fn validate(&self) -> anyhow::Result<()> {
+        self.plan_config().validate()?;
+        anyhow::ensure!(self.max_candidates >= 1, "max_candidates must be at least 1");
+        anyhow::ensure!(self.joint_state_tolerance_s >= 0.0 && self.start_delay_s >= 0.0, "times must not be negative");
+        Ok(())
+    }
+}
+
+/// The planner of these parameters, on the shipped arm and camera mount.
+pub fn planner(params: &Params) -> anyhow::Result<Planner> {
+    Ok(Planner {
+        arm: Jaco::new(IkConfig::default())?,
+        ee_t_camera: CameraMount::shipped()?.ee_t_camera(),
+        config: params.plan_config(),
+        orientation: params.orientation,
+        max_candidates: params.max_candidates,
+    })
+}
 
 /// Runs the node until shutdown.
-pub async fn run(ctx: NodeContext, _params: Params) -> anyhow::Result<NodeContext> {
-    let joints = ctx.bus.subscriber(JOINT_STATES, Buffering::Latest).await?;
+pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext> {
+    let planner = planner(&params)?;
+    let shipped = Camera::shipped()?;
+    let joints = ctx.bus.subscriber(JOINT_STATES, Buffering::Queue(256)).await?;
     let candidates = ctx.bus.subscriber(GRASP_CANDIDATES, Buffering::Latest).await?;
+    let infos = ctx.bus.subscriber(CAMERA_INFO, Buffering::Latest).await?;
+    let trajectories = ctx.bus.publisher(TRAJECTORY).await?;
+    let grippers = ctx.bus.publisher(GRIPPER_COMMAND).await?;
+    let statuses = ctx.bus.publisher(PLAN_STATUS).await?;
+    let mut history = JointHistory::new(2.0);
+    let mut info: Option<CameraInfo> = None;
     let stats = ctx.bus.stats().clone();
     loop {
         tokio::select! {
             _ = ctx.shutdown.wait() => break,
-            Some(_) = joints.recv() => stats.add("joint_states", 1),
-            Some(_) = candidates.recv() => stats.add("grasp_candidates", 1),
+            Some(js) = joints.recv() => {
+                match history.push(&planner.arm, &js.msg) {
+                    Ok(()) => stats.add("joint_states", 1),
+                    Err(reason) => stats.count_rejected(format!("'{}': {reason}", js.key)),
+                }
+            }
+            Some(i) = infos.recv() => info = Some(i.msg),
+            Some(c) = candidates.recv() => {
+                stats.add("grasp_candidates", 1);
+                let reason = |why: &str| format!("'{}': {why}", c.key);
+                let Some(info) = &info else { stats.count_rejected(reason("no camera info yet")); continue };
+                let camera = match camera_from_info(info, (shipped.min_depth_m, shipped.max_depth_m)) {
+                    Ok(camera) => camera,
+                    Err(e) => { stats.count_rejected(reason(&e)); continue }
+                };
+                let Some(q_now) = history.latest().map(<[f64]>::to_vec) else { stats.count_rejected(reason("no joint state yet")); continue };
+                let Some(q_frame) = history.at(c.msg.header.stamp, params.joint_state_tolerance_s).map(<[f64]>::to_vec) else {
+                    stats.count_rejected(reason(&format!("no joint state within {} s of the frame's stamp", params.joint_state_tolerance_s)));
+                    continue;
+                };
+                let normals = match params.orientation {
+                    Orientation::SurfaceNormal => Some(look_up_normals(&ctx, &c.msg, Duration::from_secs_f64(params.normal_timeout_s)).await),
+                    Orientation::Viewpoint => None,
+                };
+                let outcome = planner.plan(&PlanRequest { candidates: &c.msg, camera: &camera, q_at_frame: &q_frame, q_now: &q_now, normals: normals.as_deref() });
+                if let Some(plan) = &outcome.plan {
+                    let start = Time::from_nanos(Time::now().as_nanos() + (params.start_delay_s * 1e9) as u64);
+                    let (trajectory, gripper) = planner.to_messages(plan, start);
+                    info!("planned candidate #{} : {} points, {:.1} s", outcome.status.chosen, trajectory.points.len(), plan.duration());
+                    let sent = async {
+                        for g in &gripper { grippers.put(g).await?; }
+                        trajectories.put(&trajectory).await
+                    };
+                    if let Err(e) = sent.await { warn!("{e}"); }
+                    stats.add("plans", 1);
+                } else {
+                    stats.add("plans_failed", 1);
+                    stats.set_last_error(format!("no candidate planned: {}", outcome.status.rejections.join("; ")));
+                }
+                if let Err(e) = statuses.put(&outcome.status).await { warn!("{e}"); }
+            }
         }
     }
     Ok(ctx)
+}
+
+/// Surface normals at every candidate's pixel, from the normal-estimation node.
+async fn look_up_normals(
+    ctx: &NodeContext,
+    candidates: &ugrasp_msgs::GraspCandidates,
+    timeout: Duration,
+) -> Vec<Result<UnitQuaternion<f64>, String>> {
+    let query = NormalQuery {
+        stamp: candidates.header.stamp,
+        pixels: candidates.candidates.iter().map(|c| Pixel { u: c.u, v: c.v }).collect(),
+    };
+    match ctx.bus.query(NORMAL_SERVICE, &query, timeout).await {
+        Ok(response) => response
+            .normals
+            .iter()
+            .map(|n| {
+                if n.valid {
+                    let q = n.approach;
+                    Ok(UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z)))
+                } else {
+                    Err(n.error.clone())
+                }
+            })
+            .collect(),
+        Err(e) => vec![Err(e.to_string()); candidates.candidates.len()],
+    }
 }
