@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 use commands::bench::BenchArgs;
 use commands::introspect::{EchoArgs, HzArgs, NodesArgs, TopicsArgs};
 use commands::launch::LaunchArgs;
+use commands::model::ModelArgs;
 use commands::node::{NodeCommand, RouterCommand};
 
 /// ugrasp: RGB-D grasping for the Kinova Jaco, distributed over Zenoh.
@@ -38,8 +39,10 @@ pub enum Command {
     Echo(EchoArgs),
     /// Print the publication rate of a key.
     Hz(HzArgs),
-    /// Measure speed: `ugrasp bench normals [--json]`.
+    /// Measure speed: `ugrasp bench normals|ik [--json]`.
     Bench(BenchArgs),
+    /// Inspect the networks: `ugrasp model info`.
+    Model(ModelArgs),
 }
 
 impl Command {
@@ -54,6 +57,7 @@ impl Command {
             Command::Echo(c) => c.execute().await,
             Command::Hz(c) => c.execute().await,
             Command::Bench(c) => c.execute().await,
+            Command::Model(c) => c.execute(),
         }
     }
 }

@@ -3,4 +3,5 @@
 pub mod bench;
 pub mod introspect;
 pub mod launch;
+pub mod model;
 pub mod node;

@@ -127,8 +127,9 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
             _ = ctx.shutdown.wait() => break,
             Some(i) = infos.recv() => info = Some(i.msg),
             Some(d) = depths.recv() => {
+                // Normal at start-up, before the first camera info: not an error.
                 let Some(info) = &info else {
-                    stats.count_rejected(format!("'{}': depth frame before any camera info: dropped", d.key));
+                    stats.add("frames_before_camera_info", 1);
                     continue;
                 };
                 match DepthFrame::new(&d.msg, info) {

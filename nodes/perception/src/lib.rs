@@ -1,13 +1,27 @@
-//! Perception node: color + depth frames → grasp candidates.
+//! Perception node: color + depth frames → UG-Net V3 → ranked grasp candidates.
 //!
-//! Today it pairs the newest color and depth frames by stamp and checks them (sizes,
-//! encodings, depth present), counting good and refused frames; the UG-Net V3 network that
-//! turns a pair into ranked candidates follows.
+//! It pairs the newest color and depth frames by stamp, always works on the newest pair (a
+//! frame that arrives while the network runs replaces the one waiting, never queues), checks
+//! each pair (sizes, encodings, depth present) and refuses bad ones with a reason and a count,
+//! and publishes the grasps of each good pair with the time from the frame's arrival to
+//! publication. With `publish_maps`, it also publishes the Q heat map and the object mask.
+
+mod detector;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
 
 use serde::Deserialize;
-use tracing::warn;
-use ugrasp_bus::{Buffering, NodeContext, NodeParams, CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE};
-use ugrasp_msgs::{encodings, Image, Time};
+use tracing::{info, warn};
+use ugrasp_bus::{
+    Buffering, NodeContext, NodeParams, CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, MASK_IMAGE,
+    QUALITY_IMAGE,
+};
+use ugrasp_model::{Config, PostParams, Variant};
+use ugrasp_msgs::{encodings, CameraInfo, GraspCandidates, Image, Time};
+
+pub use detector::{map_image, to_candidate, Detection, Detector, StageTimes, Weights};
 
 /// The node kind.
 pub const KIND: &str = "perception";
@@ -18,11 +32,38 @@ pub const KIND: &str = "perception";
 pub struct Params {
     /// Largest stamp difference between a color and a depth frame of one pair (s).
     pub pair_tolerance_s: f64,
+    /// Trained weights (safetensors, with its .json beside it); empty for random weights.
+    pub weights: String,
+    /// Variant of the random network when no weights are given.
+    pub variant: Variant,
+    /// Input side of the random network (px, a multiple of 16).
+    pub input_size: usize,
+    /// Seed of the random weights.
+    pub seed: u64,
+    /// Most candidates published per frame.
+    pub top_k: usize,
+    /// Peaks must exceed this quality.
+    pub threshold: f32,
+    /// Smallest distance between candidates (network input px).
+    pub min_distance: usize,
+    /// Also publish the Q heat map and the mask for viewing.
+    pub publish_maps: bool,
 }
 
 impl Default for Params {
     fn default() -> Self {
-        Self { pair_tolerance_s: 0.02 }
+        let post = PostParams::default();
+        Self {
+            pair_tolerance_s: 0.02,
+            weights: String::new(),
+            variant: Variant::Full,
+            input_size: 336,
+            seed: 2026,
+            top_k: post.top_k,
+            threshold: post.threshold,
+            min_distance: post.min_distance,
+            publish_maps: false,
+        }
     }
 }
 
@@ -33,7 +74,44 @@ impl NodeParams for Params {
             "pair_tolerance_s must not be negative, got {}",
             self.pair_tolerance_s
         );
+        anyhow::ensure!(
+            self.input_size >= 16 && self.input_size % 16 == 0,
+            "input_size must be a positive multiple of 16, got {}",
+            self.input_size
+        );
+        anyhow::ensure!(self.top_k >= 1, "top_k must be at least 1");
+        if !self.weights.is_empty() {
+            anyhow::ensure!(
+                std::path::Path::new(&self.weights).is_file(),
+                "weights file {} does not exist",
+                self.weights
+            );
+        }
         Ok(())
+    }
+}
+
+impl Params {
+    /// The weights these parameters name.
+    pub fn weights(&self) -> Weights {
+        if self.weights.is_empty() {
+            Weights::Random {
+                config: Config { input_size: self.input_size, ..Config::paper(self.variant) },
+                seed: self.seed,
+            }
+        } else {
+            Weights::File(PathBuf::from(&self.weights))
+        }
+    }
+
+    /// The post-processing these parameters give.
+    pub fn post(&self) -> PostParams {
+        PostParams {
+            top_k: self.top_k,
+            threshold: self.threshold,
+            min_distance: self.min_distance,
+            ..PostParams::default()
+        }
     }
 }
 
@@ -67,28 +145,84 @@ fn stamps_close(a: Time, b: Time, tolerance_s: f64) -> bool {
 
 /// Runs the node until shutdown.
 pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext> {
+    let detector = Arc::new(Detector::new(&params.weights(), params.post(), candle_core::Device::Cpu)?);
+    if detector.untrained {
+        warn!("*** perception runs UNTRAINED random weights ({}): its grasps are meaningless. Pass --param weights=FILE. ***", detector.model);
+    } else {
+        info!("perception runs {}", detector.model);
+    }
     let colors = ctx.bus.subscriber(COLOR_IMAGE, Buffering::Latest).await?;
     let depths = ctx.bus.subscriber(DEPTH_IMAGE, Buffering::Latest).await?;
     let infos = ctx.bus.subscriber(CAMERA_INFO, Buffering::Latest).await?;
-    let (mut color, mut depth): (Option<Image>, Option<Image>) = (None, None);
+    let candidates = ctx.bus.publisher(GRASP_CANDIDATES).await?;
+    let maps = if params.publish_maps {
+        Some((ctx.bus.publisher(QUALITY_IMAGE).await?, ctx.bus.publisher(MASK_IMAGE).await?))
+    } else {
+        None
+    };
+    let (mut color, mut depth): (Option<(Image, Instant)>, Option<(Image, Instant)>) = (None, None);
+    let mut info: Option<CameraInfo> = None;
     let stats = ctx.bus.stats().clone();
     loop {
         tokio::select! {
             _ = ctx.shutdown.wait() => break,
-            Some(c) = colors.recv() => color = Some(c.msg),
-            Some(d) = depths.recv() => depth = Some(d.msg),
-            Some(_) = infos.recv() => stats.add("camera_infos", 1),
+            Some(c) = colors.recv() => color = Some((c.msg, c.arrived)),
+            Some(d) = depths.recv() => depth = Some((d.msg, d.arrived)),
+            Some(i) = infos.recv() => info = Some(i.msg),
         }
-        if let (Some(c), Some(d)) = (&color, &depth) {
-            if stamps_close(c.header.stamp, d.header.stamp, params.pair_tolerance_s) {
-                match check_pair(c, d) {
-                    Ok(()) => stats.add("frames", 1),
-                    Err(reason) => {
-                        warn!("refused frame: {reason}");
-                        stats.count_rejected(format!("frame at {:.3}: {reason}", c.header.stamp.as_secs_f64()));
+        let (Some((c, c_at)), Some((d, d_at))) = (&color, &depth) else { continue };
+        if !stamps_close(c.header.stamp, d.header.stamp, params.pair_tolerance_s) {
+            continue;
+        }
+        // Normal at start-up, before the first camera info: not an error.
+        let Some(camera) = info.clone() else {
+            stats.add("frames_before_camera_info", 1);
+            (color, depth) = (None, None);
+            continue;
+        };
+        let arrived = (*c_at).max(*d_at);
+        let (c, d) = (c.clone(), d.clone());
+        (color, depth) = (None, None);
+        // The network is long, CPU-bound work: off the async workers. Frames that arrive
+        // meanwhile replace each other in the subscribers' one-slot buffers.
+        let det = detector.clone();
+        let (c2, d2) = (c.clone(), d.clone());
+        let result = tokio::task::spawn_blocking(move || det.detect(&c2, &d2, &camera)).await?;
+        match result {
+            Ok(detection) => {
+                let msg = GraspCandidates {
+                    header: c.header.clone(),
+                    candidates: detection.grasps.iter().map(to_candidate).collect(),
+                    planning_time: ugrasp_msgs::Duration::from_std(arrived.elapsed()),
+                    model: detector.model.clone(),
+                };
+                if let Err(e) = candidates.put(&msg).await {
+                    warn!("{e}");
+                }
+                stats.add("frames", 1);
+                stats.set("network_ms", detection.times.network.as_millis() as u64);
+                stats.set("planning_ms", arrived.elapsed().as_millis() as u64);
+                if let Some((quality, mask)) = &maps {
+                    let n = detection.maps.size;
+                    let sent = async {
+                        quality.put(&map_image(c.header.clone(), &detection.maps.q, n)).await?;
+                        match &detection.maps.mask {
+                            Some(m) => mask.put(&map_image(c.header.clone(), m, n)).await,
+                            None => Ok(()),
+                        }
+                    };
+                    if let Err(e) = sent.await {
+                        warn!("{e}");
                     }
                 }
-                (color, depth) = (None, None);
+            }
+            Err(reason) => {
+                warn!("refused frame at {:.3}: {reason}", c.header.stamp.as_secs_f64());
+                stats.count_rejected(format!(
+                    "'{}' frame at {:.3}: {reason}",
+                    COLOR_IMAGE.path,
+                    c.header.stamp.as_secs_f64()
+                ));
             }
         }
     }

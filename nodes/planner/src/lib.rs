@@ -110,7 +110,8 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     let trajectories = ctx.bus.publisher(TRAJECTORY).await?;
     let grippers = ctx.bus.publisher(GRIPPER_COMMAND).await?;
     let statuses = ctx.bus.publisher(PLAN_STATUS).await?;
-    let mut history = JointHistory::new(2.0);
+    // Long enough to cover a frame's trip through perception on a slow machine.
+    let mut history = JointHistory::new(10.0);
     let mut info: Option<CameraInfo> = None;
     let stats = ctx.bus.stats().clone();
     loop {

@@ -1,0 +1,122 @@
+//! The layers UG-Net V3 is built from: 3×3 and 1×1 convolutions with optional ReLU, and 2×2
+//! stride-2 transposed convolutions for upsampling. Each layer knows its cost, so the model
+//! can report its size and FLOPs without running.
+
+use candle_core::{Module, Result, Tensor};
+use candle_nn::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, VarBuilder};
+
+/// What a layer costs at a given resolution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LayerCost {
+    /// Trainable parameters.
+    pub params: usize,
+    /// Multiply-adds per output pixel × 2 (FLOPs per pixel of the layer's resolution).
+    pub flops_per_pixel: f64,
+    /// Resolution divisor: the layer runs at (H / 2^level) × (W / 2^level) output pixels.
+    pub level: u32,
+}
+
+impl LayerCost {
+    /// FLOPs of the layer for an H×W network input.
+    pub fn flops(&self, h: usize, w: usize) -> f64 {
+        let d = 2f64.powi(self.level as i32);
+        self.flops_per_pixel * (h as f64 / d) * (w as f64 / d)
+    }
+}
+
+/// A convolution with "same" padding, followed by ReLU unless it is an output layer.
+#[derive(Debug, Clone)]
+pub struct Conv {
+    conv: Conv2d,
+    relu: bool,
+    cost: LayerCost,
+}
+
+impl Conv {
+    /// A k×k convolution (k odd) at resolution `level`, with ReLU when `relu`.
+    pub fn new(cin: usize, cout: usize, k: usize, relu: bool, level: u32, vb: VarBuilder) -> Result<Self> {
+        let cfg = Conv2dConfig { padding: k / 2, ..Default::default() };
+        let conv = candle_nn::conv2d(cin, cout, k, cfg, vb)?;
+        let cost =
+            LayerCost { params: cout * cin * k * k + cout, flops_per_pixel: (2 * cin * cout * k * k) as f64, level };
+        Ok(Self { conv, relu, cost })
+    }
+
+    /// Its cost.
+    pub fn cost(&self) -> LayerCost {
+        self.cost
+    }
+}
+
+impl Module for Conv {
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let y = self.conv.forward(x)?;
+        if self.relu {
+            y.relu()
+        } else {
+            Ok(y)
+        }
+    }
+}
+
+/// U-Net's up-convolution: a 2×2 transposed convolution of stride 2, then ReLU.
+#[derive(Debug, Clone)]
+pub struct Up {
+    conv: ConvTranspose2d,
+    cost: LayerCost,
+}
+
+impl Up {
+    /// Doubles the resolution from `level + 1` to `level`, `cin` → `cout` channels.
+    pub fn new(cin: usize, cout: usize, level: u32, vb: VarBuilder) -> Result<Self> {
+        let cfg = ConvTranspose2dConfig { stride: 2, ..Default::default() };
+        let conv = candle_nn::conv_transpose2d(cin, cout, 2, cfg, vb)?;
+        // Each output pixel takes one input pixel through one of the four kernel taps.
+        let cost = LayerCost { params: cin * cout * 4 + cout, flops_per_pixel: (2 * cin * cout) as f64, level };
+        Ok(Self { conv, cost })
+    }
+
+    /// Its cost.
+    pub fn cost(&self) -> LayerCost {
+        self.cost
+    }
+}
+
+impl Module for Up {
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        self.conv.forward(x)?.relu()
+    }
+}
+
+/// Two 3×3 convolutions with ReLU: U-Net's basic block.
+#[derive(Debug, Clone)]
+pub struct DoubleConv {
+    /// First convolution.
+    pub a: Conv,
+    /// Second convolution; absent where a block was cut short.
+    pub b: Option<Conv>,
+}
+
+impl DoubleConv {
+    /// `cin` → `cout` → `cout` at `level`; with `second = false`, only the first convolution.
+    pub fn new(cin: usize, cout: usize, second: bool, level: u32, vb: VarBuilder) -> Result<Self> {
+        let a = Conv::new(cin, cout, 3, true, level, vb.pp("0"))?;
+        let b = if second { Some(Conv::new(cout, cout, 3, true, level, vb.pp("1"))?) } else { None };
+        Ok(Self { a, b })
+    }
+
+    /// Costs of its layers.
+    pub fn costs(&self) -> Vec<LayerCost> {
+        std::iter::once(self.a.cost()).chain(self.b.as_ref().map(Conv::cost)).collect()
+    }
+}
+
+impl Module for DoubleConv {
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let y = self.a.forward(x)?;
+        match &self.b {
+            Some(b) => b.forward(&y),
+            None => Ok(y),
+        }
+    }
+}

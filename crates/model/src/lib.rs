@@ -1,0 +1,39 @@
+#![doc = include_str!("../README.md")]
+
+mod layers;
+mod postprocess;
+mod preprocess;
+mod ugnet;
+mod weights;
+
+pub use layers::{Conv, DoubleConv, LayerCost, Up};
+pub use postprocess::{decode_angle, gaussian_blur, grasps, peaks, Grasp, Maps, PostParams};
+pub use preprocess::{inpaint, is_missing, prepare, resize_bilinear, CropResize, Frame, PrepareError, Prepared};
+pub use ugnet::{Background, ConfidenceNet, Config, Fusion, Heads, Outputs, UNet, UgNet, Variant};
+pub use weights::{build, config_path, expected_shapes, load, random_weights, save, WeightsError};
+
+/// Runs the network on prepared input and returns its maps (batch of one).
+pub fn run(net: &UgNet, prepared: &Prepared, device: &candle_core::Device) -> candle_core::Result<Maps> {
+    use candle_core::Tensor;
+    let n = prepared.size;
+    let rgb = Tensor::from_slice(&prepared.rgb, (1, 3, n, n), device)?;
+    let depth = Tensor::from_slice(&prepared.depth, (1, 1, n, n), device)?;
+    let mut conf = prepared.raw_depth.clone();
+    conf.extend_from_slice(&prepared.valid);
+    let conf = Tensor::from_vec(conf, (1, 2, n, n), device)?;
+    let out = net.forward(&rgb, &depth, &conf)?;
+    let flat = |t: &Tensor| t.flatten_all()?.to_vec1::<f32>();
+    let mask = match &out.mask {
+        Some(m) => Some(flat(m)?),
+        None => None,
+    };
+    Ok(Maps {
+        size: n,
+        q: flat(&out.q)?,
+        cos: flat(&out.cos)?,
+        sin: flat(&out.sin)?,
+        width: flat(&out.width)?,
+        depth: flat(&out.depth)?,
+        mask,
+    })
+}

@@ -1,0 +1,193 @@
+//! From the network's maps to ranked grasps: Gaussian smoothing, peak finding, angle and width
+//! decoding, and the way back to original pixels and metres.
+
+use crate::preprocess::Prepared;
+
+/// How maps become grasps (defaults after GG-CNN).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PostParams {
+    /// Gaussian σ on Q (input px).
+    pub q_sigma: f32,
+    /// Gaussian σ on cos 2φ and sin 2φ before the angle is decoded (input px).
+    pub angle_sigma: f32,
+    /// Gaussian σ on width (input px).
+    pub width_sigma: f32,
+    /// Smallest distance between two peaks (input px).
+    pub min_distance: usize,
+    /// Peaks must exceed this quality.
+    pub threshold: f32,
+    /// Most grasps returned.
+    pub top_k: usize,
+    /// Width of the network's width output 1.0 (input px).
+    pub width_scale_px: f32,
+}
+
+impl Default for PostParams {
+    fn default() -> Self {
+        Self {
+            q_sigma: 2.0,
+            angle_sigma: 2.0,
+            width_sigma: 1.0,
+            min_distance: 20,
+            threshold: 0.2,
+            top_k: 5,
+            width_scale_px: 150.0,
+        }
+    }
+}
+
+/// The network's output maps of one frame, size × size each, row-major.
+#[derive(Debug, Clone)]
+pub struct Maps {
+    /// Side (px).
+    pub size: usize,
+    /// Grasp quality.
+    pub q: Vec<f32>,
+    /// cos 2φ.
+    pub cos: Vec<f32>,
+    /// sin 2φ.
+    pub sin: Vec<f32>,
+    /// Width in network units.
+    pub width: Vec<f32>,
+    /// Depth estimate, scaled like the input depth.
+    pub depth: Vec<f32>,
+    /// Object mask (background module only).
+    pub mask: Option<Vec<f32>>,
+}
+
+/// A grasp in the original image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grasp {
+    /// Column in the network input (px).
+    pub x: usize,
+    /// Row in the network input (px).
+    pub y: usize,
+    /// Column in the original image (px).
+    pub u: f32,
+    /// Row in the original image (px).
+    pub v: f32,
+    /// Angle of the closing line (rad, in (−π/2, π/2]).
+    pub angle: f32,
+    /// Opening in original pixels.
+    pub width_px: f32,
+    /// Opening (m).
+    pub width_m: f32,
+    /// Smoothed quality.
+    pub quality: f32,
+    /// Depth of the centre (m).
+    pub depth_m: f32,
+    /// True if the depth is the network's estimate because the sensor had none there.
+    pub depth_estimated: bool,
+}
+
+/// A separable Gaussian blur with σ (px), edges clamped; σ ≤ 0 returns the map unchanged.
+pub fn gaussian_blur(map: &[f32], size: usize, sigma: f32) -> Vec<f32> {
+    if sigma <= 0.0 {
+        return map.to_vec();
+    }
+    let radius = (3.0 * sigma).ceil() as i64;
+    let kernel: Vec<f32> = (-radius..=radius).map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp()).collect();
+    let total: f32 = kernel.iter().sum();
+    let kernel: Vec<f32> = kernel.iter().map(|k| k / total).collect();
+    let clamp = |i: i64| i.clamp(0, size as i64 - 1) as usize;
+    let mut tmp = vec![0.0; map.len()];
+    for y in 0..size {
+        for x in 0..size {
+            tmp[y * size + x] =
+                kernel.iter().enumerate().map(|(k, w)| w * map[y * size + clamp(x as i64 + k as i64 - radius)]).sum();
+        }
+    }
+    let mut out = vec![0.0; map.len()];
+    for y in 0..size {
+        for x in 0..size {
+            out[y * size + x] =
+                kernel.iter().enumerate().map(|(k, w)| w * tmp[clamp(y as i64 + k as i64 - radius) * size + x]).sum();
+        }
+    }
+    out
+}
+
+/// The grasp angle of (cos 2φ, sin 2φ): φ = ½·atan2(sin, cos), in (−π/2, π/2].
+pub fn decode_angle(cos: f32, sin: f32) -> f32 {
+    0.5 * sin.atan2(cos)
+}
+
+/// Local maxima of `map` strictly above `threshold` and away from the border by
+/// `min_distance`: pixels that are the largest of their (2·min_distance + 1)² window, taken
+/// best first and each kept only if no kept peak lies within `min_distance` (so a plateau
+/// yields peaks at least that far apart), at most `top_k`.
+pub fn peaks(map: &[f32], size: usize, min_distance: usize, threshold: f32, top_k: usize) -> Vec<(usize, usize, f32)> {
+    let d = min_distance;
+    if size <= 2 * d {
+        return Vec::new();
+    }
+    let mut maxima = Vec::new();
+    for y in d..size - d {
+        for x in d..size - d {
+            let v = map[y * size + x];
+            if v > threshold && (y - d..=y + d).all(|yy| (x - d..=x + d).all(|xx| map[yy * size + xx] <= v)) {
+                maxima.push((x, y, v));
+            }
+        }
+    }
+    maxima.sort_by(|a, b| b.2.total_cmp(&a.2));
+    let mut kept: Vec<(usize, usize, f32)> = Vec::new();
+    for m in maxima {
+        if kept.len() == top_k {
+            break;
+        }
+        if kept.iter().all(|k| k.0.abs_diff(m.0).max(k.1.abs_diff(m.1)) > d) {
+            kept.push(m);
+        }
+    }
+    kept
+}
+
+/// Ranked grasps from the maps. Q is zeroed where the raw depth was missing; a grasp's depth
+/// is the raw depth at its original pixel, or the network's estimate where there is none
+/// (flagged); its width is converted to original pixels and, with `fx` and the depth, to metres.
+pub fn grasps(
+    maps: &Maps,
+    prepared: &Prepared,
+    raw_depth: &[f32],
+    frame_width: usize,
+    fx: f32,
+    params: &PostParams,
+) -> Vec<Grasp> {
+    let n = maps.size;
+    let q: Vec<f32> = maps.q.iter().zip(&prepared.valid).map(|(q, v)| q * v).collect();
+    let q = gaussian_blur(&q, n, params.q_sigma);
+    let cos = gaussian_blur(&maps.cos, n, params.angle_sigma);
+    let sin = gaussian_blur(&maps.sin, n, params.angle_sigma);
+    let width = gaussian_blur(&maps.width, n, params.width_sigma);
+    let scale = prepared.crop.scale() as f32;
+    let frame_height = raw_depth.len() / frame_width.max(1);
+    peaks(&q, n, params.min_distance, params.threshold, params.top_k)
+        .into_iter()
+        .map(|(x, y, quality)| {
+            let i = y * n + x;
+            let (u, v) = prepared.crop.to_original(x as f64, y as f64);
+            let (pu, pv) = (
+                u.round().clamp(0.0, (frame_width - 1) as f64) as usize,
+                v.round().clamp(0.0, (frame_height.max(1) - 1) as f64) as usize,
+            );
+            let raw = raw_depth[pv * frame_width + pu];
+            let (depth_m, depth_estimated) =
+                if crate::preprocess::is_missing(raw) { (prepared.depth_m(maps.depth[i]), true) } else { (raw, false) };
+            let width_px = width[i] * params.width_scale_px / scale;
+            Grasp {
+                x,
+                y,
+                u: u as f32,
+                v: v as f32,
+                angle: decode_angle(cos[i], sin[i]),
+                width_px,
+                width_m: width_px * depth_m / fx,
+                quality,
+                depth_m,
+                depth_estimated,
+            }
+        })
+        .collect()
+}

@@ -1,0 +1,255 @@
+//! From a camera frame to the network's input: missing-depth mask, inpainting, a square crop
+//! resized to the input size (with the mapping back to original pixels kept), and min-max
+//! scaling of RGB and depth to [0, 1] as in the paper.
+
+use std::collections::VecDeque;
+
+/// Why a frame cannot be prepared.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PrepareError {
+    /// The buffers do not match the stated size.
+    #[error("{what} holds {got} values, a {width}×{height} frame needs {needed}")]
+    Size {
+        /// Which buffer.
+        what: &'static str,
+        /// Values given.
+        got: usize,
+        /// Values needed.
+        needed: usize,
+        /// Frame width.
+        width: usize,
+        /// Frame height.
+        height: usize,
+    },
+    /// No depth pixel is valid.
+    #[error("every depth pixel is missing (0 or NaN)")]
+    NoDepth,
+    /// The frame is smaller than the network input.
+    #[error("the {width}×{height} frame is smaller than a {size}×{size} crop")]
+    TooSmall {
+        /// Frame width.
+        width: usize,
+        /// Frame height.
+        height: usize,
+        /// Network input side.
+        size: usize,
+    },
+}
+
+/// A square crop of the original image resized to the network's input, and the way back.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CropResize {
+    /// Left edge of the crop in original pixels.
+    pub x0: f64,
+    /// Top edge of the crop in original pixels.
+    pub y0: f64,
+    /// Side of the crop in original pixels.
+    pub side: f64,
+    /// Side of the network input in pixels.
+    pub size: usize,
+}
+
+impl CropResize {
+    /// The largest square centred in a `width`×`height` image, resized to `size`.
+    pub fn centered(width: usize, height: usize, size: usize) -> Self {
+        let side = width.min(height) as f64;
+        Self { x0: (width as f64 - side) / 2.0, y0: (height as f64 - side) / 2.0, side, size }
+    }
+
+    /// Network-input pixels per original pixel.
+    pub fn scale(&self) -> f64 {
+        self.size as f64 / self.side
+    }
+
+    /// The original pixel of input pixel (x, y) (pixel centres map to pixel centres).
+    pub fn to_original(&self, x: f64, y: f64) -> (f64, f64) {
+        let s = self.scale();
+        (self.x0 + (x + 0.5) / s - 0.5, self.y0 + (y + 0.5) / s - 0.5)
+    }
+
+    /// The input pixel of original pixel (u, v).
+    pub fn to_input(&self, u: f64, v: f64) -> (f64, f64) {
+        let s = self.scale();
+        ((u - self.x0 + 0.5) * s - 0.5, (v - self.y0 + 0.5) * s - 0.5)
+    }
+}
+
+/// A camera frame: rgb8 pixels and depth in metres (0 or NaN where missing), same size.
+#[derive(Debug, Clone, Copy)]
+pub struct Frame<'a> {
+    /// Columns.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Row-major RGB bytes.
+    pub rgb: &'a [u8],
+    /// Row-major depth (m).
+    pub depth: &'a [f32],
+}
+
+/// The network's input for one frame, and what post-processing needs to map back.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// Input side (px).
+    pub size: usize,
+    /// RGB, channel-major (3 × size × size), min-max scaled to [0, 1].
+    pub rgb: Vec<f32>,
+    /// Inpainted depth (size × size), min-max scaled to [0, 1].
+    pub depth: Vec<f32>,
+    /// Raw depth scaled like `depth`, 0 where missing: the confidence net's first input.
+    pub raw_depth: Vec<f32>,
+    /// 1 where the raw depth was valid, else 0: the confidence net's second input.
+    pub valid: Vec<f32>,
+    /// Depth (m) that 0 and 1 of the scaled depth stand for.
+    pub depth_range: (f32, f32),
+    /// The crop and resize.
+    pub crop: CropResize,
+}
+
+impl Prepared {
+    /// Metres of a scaled depth value.
+    pub fn depth_m(&self, scaled: f32) -> f32 {
+        self.depth_range.0 + scaled * (self.depth_range.1 - self.depth_range.0)
+    }
+}
+
+/// True where depth is missing: 0, negative, NaN or infinite.
+pub fn is_missing(d: f32) -> bool {
+    !(d.is_finite() && d > 0.0)
+}
+
+/// Passes of harmonic relaxation after the front has filled a hole.
+const RELAX_PASSES: usize = 20;
+
+/// Fills missing depth from the known pixels inward, nearest first: each missing pixel, in
+/// order of its 4-connected distance from the known region, takes the mean of its neighbours
+/// that are known or already filled (what OpenCV's inpainting at radius 1 comes down to).
+/// Then a few Gauss–Seidel passes move each filled pixel to the mean of all four neighbours,
+/// which undoes the front's bias toward the nearer side of a hole (a sloped surface across a
+/// hole comes back sloped). Known pixels never change. Returns `None` if no pixel is known.
+pub fn inpaint(depth: &[f32], width: usize, height: usize) -> Option<Vec<f32>> {
+    let mut out = depth.to_vec();
+    let mut filled: Vec<bool> = depth.iter().map(|&d| !is_missing(d)).collect();
+    if !filled.iter().any(|&f| f) {
+        return None;
+    }
+    // Breadth-first from every known pixel: the queue holds missing pixels by distance.
+    let mut queued = filled.clone();
+    let mut queue = VecDeque::new();
+    let mut order = Vec::new();
+    let neighbours = |i: usize| {
+        let (x, y) = (i % width, i / width);
+        [
+            (x > 0).then(|| i - 1),
+            (x + 1 < width).then(|| i + 1),
+            (y > 0).then(|| i - width),
+            (y + 1 < height).then(|| i + width),
+        ]
+    };
+    for i in 0..depth.len() {
+        if filled[i] {
+            for n in neighbours(i).into_iter().flatten() {
+                if !queued[n] {
+                    queued[n] = true;
+                    queue.push_back(n);
+                }
+            }
+        }
+    }
+    while let Some(i) = queue.pop_front() {
+        let (mut sum, mut count) = (0.0f32, 0u32);
+        for n in neighbours(i).into_iter().flatten() {
+            if filled[n] {
+                sum += out[n];
+                count += 1;
+            } else if !queued[n] {
+                queued[n] = true;
+                queue.push_back(n);
+            }
+        }
+        // Every queued pixel touches a filled one: it was queued from it.
+        out[i] = sum / count.max(1) as f32;
+        filled[i] = true;
+        order.push(i);
+    }
+    for _ in 0..RELAX_PASSES {
+        for &i in &order {
+            let (mut sum, mut count) = (0.0f32, 0u32);
+            for n in neighbours(i).into_iter().flatten() {
+                sum += out[n];
+                count += 1;
+            }
+            out[i] = sum / count as f32;
+        }
+    }
+    Some(out)
+}
+
+/// Bilinear samples of a `channels`-channel interleaved image over the crop, size × size per
+/// channel, channel-major.
+pub fn resize_bilinear(src: &[f32], width: usize, height: usize, channels: usize, crop: &CropResize) -> Vec<f32> {
+    let n = crop.size;
+    let mut out = vec![0.0f32; channels * n * n];
+    for y in 0..n {
+        let (_, sv) = crop.to_original(0.0, y as f64);
+        let v0 = sv.floor().clamp(0.0, (height - 1) as f64);
+        let fv = (sv - v0).clamp(0.0, 1.0) as f32;
+        let (r0, r1) = (v0 as usize, (v0 as usize + 1).min(height - 1));
+        for x in 0..n {
+            let (su, _) = crop.to_original(x as f64, 0.0);
+            let u0 = su.floor().clamp(0.0, (width - 1) as f64);
+            let fu = (su - u0).clamp(0.0, 1.0) as f32;
+            let (c0, c1) = (u0 as usize, (u0 as usize + 1).min(width - 1));
+            for c in 0..channels {
+                let at = |r: usize, col: usize| src[(r * width + col) * channels + c];
+                let top = at(r0, c0) * (1.0 - fu) + at(r0, c1) * fu;
+                let bottom = at(r1, c0) * (1.0 - fu) + at(r1, c1) * fu;
+                out[c * n * n + y * n + x] = top * (1.0 - fv) + bottom * fv;
+            }
+        }
+    }
+    out
+}
+
+fn min_max(values: &[f32]) -> (f32, f32) {
+    values.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)))
+}
+
+fn scale_into(values: &mut [f32], (lo, hi): (f32, f32)) {
+    let span = hi - lo;
+    for v in values {
+        *v = if span > 0.0 { (*v - lo) / span } else { 0.0 };
+    }
+}
+
+/// Prepares a frame for a `size`×`size` network: inpaint, crop the centred square, resize,
+/// scale. The valid mask is resized too; a pixel is valid if all four of its bilinear
+/// neighbours were.
+pub fn prepare(frame: &Frame<'_>, size: usize) -> Result<Prepared, PrepareError> {
+    let (w, h) = (frame.width, frame.height);
+    let size_err = |what, got, per| PrepareError::Size { what, got, needed: w * h * per, width: w, height: h };
+    if frame.rgb.len() != w * h * 3 {
+        return Err(size_err("rgb", frame.rgb.len(), 3));
+    }
+    if frame.depth.len() != w * h {
+        return Err(size_err("depth", frame.depth.len(), 1));
+    }
+    if w.min(h) < size {
+        return Err(PrepareError::TooSmall { width: w, height: h, size });
+    }
+    let inpainted = inpaint(frame.depth, w, h).ok_or(PrepareError::NoDepth)?;
+    let crop = CropResize::centered(w, h, size);
+    let rgb_f: Vec<f32> = frame.rgb.iter().map(|&b| f32::from(b)).collect();
+    let mut rgb = resize_bilinear(&rgb_f, w, h, 3, &crop);
+    let mut depth = resize_bilinear(&inpainted, w, h, 1, &crop);
+    let valid_src: Vec<f32> = frame.depth.iter().map(|&d| if is_missing(d) { 0.0 } else { 1.0 }).collect();
+    let valid: Vec<f32> =
+        resize_bilinear(&valid_src, w, h, 1, &crop).iter().map(|&v| if v > 0.999 { 1.0 } else { 0.0 }).collect();
+    let rgb_range = min_max(&rgb);
+    scale_into(&mut rgb, rgb_range);
+    let depth_range = min_max(&depth);
+    scale_into(&mut depth, depth_range);
+    let raw_depth = depth.iter().zip(&valid).map(|(d, v)| d * v).collect();
+    Ok(Prepared { size, rgb, depth, raw_depth, valid, depth_range, crop })
+}

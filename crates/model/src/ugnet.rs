@@ -1,0 +1,428 @@
+//! UG-Net V3: *Deep Robotic Grasping Prediction with Hierarchical RGB-D Fusion* (Song et al.).
+//!
+//! Inputs: RGB (B×3×H×W), inpainted depth (B×1×H×W), both min-max scaled to [0, 1], and the
+//! confidence net's input (B×2×H×W: raw scaled depth with 0 where missing, and the valid mask).
+//! H and W are multiples of 16 (336 in the paper). Outputs, each B×1×H×W: grasp quality Q,
+//! cos 2φ, sin 2φ, width (network units), the auxiliary depth estimate (scaled like the input)
+//! and, with the background module, the object mask. Choices the paper leaves open are written
+//! down in docs/model.md.
+
+use candle_core::{Module, Result, Tensor};
+use candle_nn::VarBuilder;
+use serde::{Deserialize, Serialize};
+
+use crate::layers::{Conv, DoubleConv, LayerCost, Up};
+
+/// Which modules the network has: the paper's four ablation variants and a depth-only net.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Variant {
+    /// RGB and depth U-Nets, fused by plain concatenation.
+    Baseline,
+    /// Baseline + the confidence net re-weighting depth features.
+    Confidence,
+    /// Baseline + the background extraction module.
+    Background,
+    /// Both: UG-Net V3 as published.
+    Full,
+    /// One depth U-Net and the heads, for comparison (GG-CNN-like input).
+    DepthOnly,
+}
+
+impl Variant {
+    /// Every variant, in the order the paper's ablation lists them, then depth-only.
+    pub const ALL: [Variant; 5] =
+        [Variant::Baseline, Variant::Confidence, Variant::Background, Variant::Full, Variant::DepthOnly];
+
+    /// The variant's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Baseline => "baseline",
+            Variant::Confidence => "confidence",
+            Variant::Background => "background",
+            Variant::Full => "full",
+            Variant::DepthOnly => "depth-only",
+        }
+    }
+
+    /// The variant of a name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|v| v.name() == name)
+    }
+
+    fn has_rgb(self) -> bool {
+        self != Variant::DepthOnly
+    }
+    fn has_confidence(self) -> bool {
+        matches!(self, Variant::Confidence | Variant::Full)
+    }
+    fn has_background(self) -> bool {
+        matches!(self, Variant::Background | Variant::Full)
+    }
+}
+
+/// The network's configuration, as saved next to its weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Which modules it has.
+    pub variant: Variant,
+    /// Channels of the first U-Net level (the paper's quarter U-Net: 16; then 32, 64, 128, 256).
+    pub base_channels: usize,
+    /// Side of the square input (px); a multiple of 16.
+    pub input_size: usize,
+    /// Width represented by 1.0 of the width output (input px), GG-CNN's convention.
+    pub width_scale_px: f64,
+}
+
+impl Config {
+    /// A variant at the paper's size: 336×336, channels 16–256.
+    pub fn paper(variant: Variant) -> Self {
+        Self { variant, base_channels: 16, input_size: 336, width_scale_px: 150.0 }
+    }
+
+    fn channels(&self) -> [usize; 5] {
+        let c = self.base_channels;
+        [c, 2 * c, 4 * c, 8 * c, 16 * c]
+    }
+}
+
+/// A U-Net with four pooling levels, the final 3×3 convolution and the 1×1 output of the
+/// original dropped ("the last two layers"); returns decoder features at 1/8, 1/4, 1/2, 1.
+#[derive(Debug, Clone)]
+pub struct UNet {
+    down: Vec<DoubleConv>,
+    up: Vec<Up>,
+    dec: Vec<DoubleConv>,
+}
+
+impl UNet {
+    /// A U-Net from `cin` input channels.
+    pub fn new(cin: usize, ch: [usize; 5], vb: VarBuilder) -> Result<Self> {
+        let mut down = Vec::with_capacity(5);
+        for (level, &c) in ch.iter().enumerate() {
+            let input = if level == 0 { cin } else { ch[level - 1] };
+            down.push(DoubleConv::new(input, c, true, level as u32, vb.pp(format!("down.{level}")))?);
+        }
+        let (mut up, mut dec) = (Vec::with_capacity(4), Vec::with_capacity(4));
+        for (i, level) in (0..4).rev().enumerate() {
+            up.push(Up::new(ch[level + 1], ch[level], level as u32, vb.pp(format!("up.{i}")))?);
+            // The top block keeps only its first convolution.
+            dec.push(DoubleConv::new(2 * ch[level], ch[level], level != 0, level as u32, vb.pp(format!("dec.{i}")))?);
+        }
+        Ok(Self { down, up, dec })
+    }
+
+    /// Decoder features from coarse (1/8) to full resolution.
+    pub fn forward(&self, x: &Tensor) -> Result<Vec<Tensor>> {
+        let mut skips = Vec::with_capacity(5);
+        let mut h = x.clone();
+        for (i, block) in self.down.iter().enumerate() {
+            if i > 0 {
+                h = h.max_pool2d(2)?;
+            }
+            h = block.forward(&h)?;
+            skips.push(h.clone());
+        }
+        let mut outs = Vec::with_capacity(4);
+        for (i, (up, dec)) in self.up.iter().zip(&self.dec).enumerate() {
+            let skip = &skips[3 - i];
+            h = dec.forward(&Tensor::cat(&[skip, &up.forward(&h)?], 1)?)?;
+            outs.push(h.clone());
+        }
+        Ok(outs)
+    }
+
+    fn costs(&self) -> Vec<LayerCost> {
+        let mut c: Vec<LayerCost> = self.down.iter().flat_map(DoubleConv::costs).collect();
+        c.extend(self.up.iter().map(Up::cost));
+        c.extend(self.dec.iter().flat_map(DoubleConv::costs));
+        c
+    }
+}
+
+/// The confidence net: five convolutions on (raw depth, valid mask) give a one-channel map at
+/// full resolution, max-pooled three times for 1/2, 1/4, 1/8 (after HFM-Net).
+#[derive(Debug, Clone)]
+pub struct ConfidenceNet {
+    convs: Vec<Conv>,
+}
+
+impl ConfidenceNet {
+    fn new(c: usize, vb: VarBuilder) -> Result<Self> {
+        let widths = [2, c, c, c, c / 2, 1];
+        let convs = (0..5)
+            .map(|i| Conv::new(widths[i], widths[i + 1], 3, i < 4, 0, vb.pp(format!("conv.{i}"))))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self { convs })
+    }
+
+    /// Confidence maps in (0, 1) at 1/8, 1/4, 1/2 and full resolution.
+    pub fn forward(&self, x: &Tensor) -> Result<Vec<Tensor>> {
+        let mut h = x.clone();
+        for conv in &self.convs {
+            h = conv.forward(&h)?;
+        }
+        let full = candle_nn::ops::sigmoid(&h)?;
+        let half = full.max_pool2d(2)?;
+        let quarter = half.max_pool2d(2)?;
+        let eighth = quarter.max_pool2d(2)?;
+        Ok(vec![eighth, quarter, half, full])
+    }
+
+    fn costs(&self) -> Vec<LayerCost> {
+        self.convs.iter().map(Conv::cost).collect()
+    }
+}
+
+/// The background extraction module: three encoder layers per modality, concatenated, three
+/// decoder layers, and a linear 1×1 output giving the object mask.
+#[derive(Debug, Clone)]
+pub struct Background {
+    rgb: Vec<Conv>,
+    depth: Vec<Conv>,
+    dec: Vec<Conv>,
+    out: Conv,
+}
+
+impl Background {
+    fn new(ch: [usize; 5], vb: VarBuilder) -> Result<Self> {
+        let enc = |cin: usize, vb: VarBuilder| -> Result<Vec<Conv>> {
+            (0..3)
+                .map(|i| Conv::new(if i == 0 { cin } else { ch[i - 1] }, ch[i], 3, true, i as u32, vb.pp(i)))
+                .collect()
+        };
+        let rgb = enc(3, vb.pp("rgb"))?;
+        let depth = enc(1, vb.pp("depth"))?;
+        let dec = vec![
+            Conv::new(2 * ch[2], ch[2], 3, true, 2, vb.pp("dec.0"))?,
+            Conv::new(ch[2], ch[1], 3, true, 1, vb.pp("dec.1"))?,
+            Conv::new(ch[1], ch[0], 3, true, 0, vb.pp("dec.2"))?,
+        ];
+        let out = Conv::new(ch[0], 1, 1, false, 0, vb.pp("out"))?;
+        Ok(Self { rgb, depth, dec, out })
+    }
+
+    /// The mask and the third decoder layer's features (full resolution).
+    pub fn forward(&self, rgb: &Tensor, depth: &Tensor) -> Result<(Tensor, Tensor)> {
+        let encode = |layers: &[Conv], x: &Tensor| -> Result<Tensor> {
+            let mut h = x.clone();
+            for (i, l) in layers.iter().enumerate() {
+                if i > 0 {
+                    h = h.max_pool2d(2)?;
+                }
+                h = l.forward(&h)?;
+            }
+            Ok(h)
+        };
+        let mut h = Tensor::cat(&[encode(&self.rgb, rgb)?, encode(&self.depth, depth)?], 1)?;
+        for (i, l) in self.dec.iter().enumerate() {
+            if i > 0 {
+                let (_, _, hh, ww) = h.dims4()?;
+                h = h.upsample_nearest2d(2 * hh, 2 * ww)?;
+            }
+            h = l.forward(&h)?;
+        }
+        Ok((self.out.forward(&h)?, h))
+    }
+
+    fn costs(&self) -> Vec<LayerCost> {
+        self.rgb.iter().chain(&self.depth).chain(&self.dec).chain(std::iter::once(&self.out)).map(Conv::cost).collect()
+    }
+}
+
+/// The hierarchical fusion path: at 1/8, 1/4, 1/2 and full resolution, the RGB decoder's
+/// features concatenated with the (re-weighted) depth decoder's, F_c ⊕ (F_d ⊙ C), merged with
+/// the upsampled coarser fusion and reduced by a 3×3 convolution.
+#[derive(Debug, Clone)]
+pub struct Fusion {
+    convs: Vec<Conv>,
+    ups: Vec<Up>,
+}
+
+impl Fusion {
+    fn new(ch: [usize; 5], vb: VarBuilder) -> Result<Self> {
+        let mut convs = Vec::with_capacity(4);
+        let mut ups = Vec::with_capacity(3);
+        for (i, level) in (0..4).rev().enumerate() {
+            let upsampled = if i == 0 { 0 } else { ch[level] };
+            convs.push(Conv::new(
+                2 * ch[level] + upsampled,
+                ch[level],
+                3,
+                true,
+                level as u32,
+                vb.pp(format!("conv.{i}")),
+            )?);
+            if level > 0 {
+                ups.push(Up::new(ch[level], ch[level - 1], level as u32 - 1, vb.pp(format!("up.{i}")))?);
+            }
+        }
+        Ok(Self { convs, ups })
+    }
+
+    fn forward(&self, rgb: &[Tensor], depth: &[Tensor], confidence: Option<&[Tensor]>) -> Result<Tensor> {
+        let mut h: Option<Tensor> = None;
+        for (i, conv) in self.convs.iter().enumerate() {
+            let d = match confidence {
+                Some(c) => depth[i].broadcast_mul(&c[i])?,
+                None => depth[i].clone(),
+            };
+            let mut parts = vec![rgb[i].clone(), d];
+            if let Some(prev) = &h {
+                parts.push(self.ups[i - 1].forward(prev)?);
+            }
+            h = Some(conv.forward(&Tensor::cat(&parts, 1)?)?);
+        }
+        h.ok_or_else(|| candle_core::Error::Msg("fusion has no levels".into()))
+    }
+
+    fn costs(&self) -> Vec<LayerCost> {
+        self.convs.iter().map(Conv::cost).chain(self.ups.iter().map(Up::cost)).collect()
+    }
+}
+
+/// Three 3×3 convolutions, then linear 1×1 outputs: Q, cos 2φ, sin 2φ, width, depth.
+#[derive(Debug, Clone)]
+pub struct Heads {
+    trunk: Vec<Conv>,
+    q: Conv,
+    cos: Conv,
+    sin: Conv,
+    width: Conv,
+    depth: Conv,
+}
+
+impl Heads {
+    fn new(cin: usize, c: usize, vb: VarBuilder) -> Result<Self> {
+        let widths = [cin, 2 * c, 2 * c, c];
+        let trunk = (0..3)
+            .map(|i| Conv::new(widths[i], widths[i + 1], 3, true, 0, vb.pp(format!("trunk.{i}"))))
+            .collect::<Result<_>>()?;
+        let out = |name: &str| Conv::new(c, 1, 1, false, 0, vb.pp(name));
+        Ok(Self { trunk, q: out("q")?, cos: out("cos")?, sin: out("sin")?, width: out("width")?, depth: out("depth")? })
+    }
+
+    fn costs(&self) -> Vec<LayerCost> {
+        self.trunk.iter().chain([&self.q, &self.cos, &self.sin, &self.width, &self.depth]).map(Conv::cost).collect()
+    }
+}
+
+/// The network's outputs, each B×1×H×W.
+#[derive(Debug, Clone)]
+pub struct Outputs {
+    /// Grasp quality.
+    pub q: Tensor,
+    /// cos 2φ.
+    pub cos: Tensor,
+    /// sin 2φ.
+    pub sin: Tensor,
+    /// Opening, in units of `width_scale_px` input pixels.
+    pub width: Tensor,
+    /// Depth estimate, scaled like the input depth.
+    pub depth: Tensor,
+    /// Object mask (background module only).
+    pub mask: Option<Tensor>,
+}
+
+/// UG-Net V3 and its variants.
+#[derive(Debug, Clone)]
+pub struct UgNet {
+    /// Its configuration.
+    pub config: Config,
+    rgb: Option<UNet>,
+    depth: UNet,
+    confidence: Option<ConfidenceNet>,
+    background: Option<Background>,
+    fusion: Option<Fusion>,
+    heads: Heads,
+}
+
+impl UgNet {
+    /// Builds the network; tensor names are those of `vb`'s prefixes (`rgb.down.0.0.weight`, …).
+    pub fn new(config: &Config, vb: VarBuilder) -> Result<Self> {
+        if config.input_size % 16 != 0 || config.base_channels < 2 {
+            return Err(candle_core::Error::Msg(format!(
+                "input_size {} must be a multiple of 16 and base_channels {} at least 2",
+                config.input_size, config.base_channels
+            )));
+        }
+        let ch = config.channels();
+        let v = config.variant;
+        let rgb = if v.has_rgb() { Some(UNet::new(3, ch, vb.pp("rgb"))?) } else { None };
+        let depth = UNet::new(1, ch, vb.pp("depth"))?;
+        let confidence = if v.has_confidence() { Some(ConfidenceNet::new(ch[0], vb.pp("confidence"))?) } else { None };
+        let background = if v.has_background() { Some(Background::new(ch, vb.pp("background"))?) } else { None };
+        let fusion = if v.has_rgb() { Some(Fusion::new(ch, vb.pp("fusion"))?) } else { None };
+        let heads_in = ch[0] + if background.is_some() { ch[0] } else { 0 };
+        let heads = Heads::new(heads_in, ch[0], vb.pp("heads"))?;
+        Ok(Self { config: config.clone(), rgb, depth, confidence, background, fusion, heads })
+    }
+
+    /// Runs the network (see the module docs for the inputs).
+    pub fn forward(&self, rgb: &Tensor, depth: &Tensor, confidence_input: &Tensor) -> Result<Outputs> {
+        // 1. Depth branch (every variant).
+        let depth_features = self.depth.forward(depth)?;
+        // 2. RGB branch and hierarchical fusion, with the confidence maps where present.
+        let top = match (&self.rgb, &self.fusion) {
+            (Some(rgb_net), Some(fusion)) => {
+                let rgb_features = rgb_net.forward(rgb)?;
+                let confidence = match &self.confidence {
+                    Some(c) => Some(c.forward(confidence_input)?),
+                    None => None,
+                };
+                fusion.forward(&rgb_features, &depth_features, confidence.as_deref())?
+            }
+            _ => depth_features[3].clone(),
+        };
+        // 3. Background module: its third decoder layer joins the last fusion layer.
+        let (top, mask) = match &self.background {
+            Some(bem) => {
+                let (mask, features) = bem.forward(rgb, depth)?;
+                (Tensor::cat(&[&top, &features], 1)?, Some(mask))
+            }
+            None => (top, None),
+        };
+        // 4. Heads.
+        let mut h = top;
+        for conv in &self.heads.trunk {
+            h = conv.forward(&h)?;
+        }
+        Ok(Outputs {
+            q: self.heads.q.forward(&h)?,
+            cos: self.heads.cos.forward(&h)?,
+            sin: self.heads.sin.forward(&h)?,
+            width: self.heads.width.forward(&h)?,
+            depth: self.heads.depth.forward(&h)?,
+            mask,
+        })
+    }
+
+    /// Every layer's cost.
+    pub fn costs(&self) -> Vec<LayerCost> {
+        let mut c = self.depth.costs();
+        for part in [
+            self.rgb.as_ref().map(UNet::costs),
+            self.confidence.as_ref().map(ConfidenceNet::costs),
+            self.background.as_ref().map(Background::costs),
+            self.fusion.as_ref().map(Fusion::costs),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            c.extend(part);
+        }
+        c.extend(self.heads.costs());
+        c
+    }
+
+    /// Trainable parameters.
+    pub fn parameter_count(&self) -> usize {
+        self.costs().iter().map(|c| c.params).sum()
+    }
+
+    /// FLOPs of one forward pass at H×W.
+    pub fn flops(&self, h: usize, w: usize) -> f64 {
+        self.costs().iter().map(|c| c.flops(h, w)).sum()
+    }
+}

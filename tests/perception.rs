@@ -1,0 +1,106 @@
+//! The perception node over Zenoh on synthetic frames: candidates come out, bad frames are
+//! refused with a reason and counted, and the node carries on.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use ugrasp_bus::{Buffering, CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES};
+use ugrasp_msgs::{Header, Image, Time};
+
+const T: Duration = Duration::from_secs(60);
+
+#[tokio::test(flavor = "multi_thread")]
+async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
+    let (port, ns) = (free_port(), unique_namespace("perception"));
+    let _router = spawn_router(port, &ns);
+    // A small random network, and no threshold, so every frame yields candidates.
+    let _perception = spawn_node(
+        "perception",
+        "perception",
+        port,
+        &ns,
+        &["input_size=64", "threshold=-1e9", "top_k=3", "min_distance=4"],
+    );
+    let bus = test_bus(port, &ns).await;
+    wait_for_nodes(&bus, &["perception"], T).await;
+    let out = bus.subscriber(GRASP_CANDIDATES, Buffering::Queue(8)).await.unwrap();
+    let (colors, depths, infos) = (
+        bus.publisher(COLOR_IMAGE).await.unwrap(),
+        bus.publisher(DEPTH_IMAGE).await.unwrap(),
+        bus.publisher(CAMERA_INFO).await.unwrap(),
+    );
+    let params = ugrasp_sim_world::Params { width: 160, height: 120, focal_px: 150.0, ..Default::default() };
+
+    // A good frame: candidates with the frame's stamp, inside the image, with metres.
+    let stamp = Time { sec: 42, nanosec: 7 };
+    let frame = ugrasp_sim_world::render_table(&params, stamp);
+    let got = loop {
+        infos.put(&frame.info).await.unwrap();
+        colors.put(&frame.color).await.unwrap();
+        depths.put(&frame.depth).await.unwrap();
+        if let Ok(Some(c)) = tokio::time::timeout(Duration::from_millis(500), out.recv()).await {
+            break c.msg;
+        }
+    };
+    assert_eq!(got.header.stamp, stamp);
+    assert_eq!(got.candidates.len(), 3);
+    assert!(got.model.contains("random"), "{}", got.model);
+    for c in &got.candidates {
+        assert!((0.0..160.0).contains(&c.u) && (0.0..120.0).contains(&c.v), "{c:?}");
+        assert!((c.depth_m - 0.6).abs() < 1e-4 && !c.depth_estimated);
+        assert!((c.width_m - c.width_px * 0.6 / 150.0).abs() < 1e-5);
+        assert!(c.angle.abs() <= std::f32::consts::FRAC_PI_2 + 1e-6);
+    }
+    assert!(got.candidates.windows(2).all(|w| w[0].quality >= w[1].quality));
+    assert!(got.planning_time.as_secs_f64() > 0.0);
+
+    // Bad frames: sizes that differ, depth all missing. Each refused, counted, and the next
+    // good frame is still processed.
+    let bad_stamp = Time { sec: 43, nanosec: 0 };
+    let small_depth = Image::from_depth_m(Header::new(bad_stamp, "cam"), 80, 60, &vec![0.5; 80 * 60]);
+    let mut color = frame.color.clone();
+    color.header.stamp = bad_stamp;
+    colors.put(&color).await.unwrap();
+    depths.put(&small_depth).await.unwrap();
+    let s = wait_status(&bus, "perception", T, |s| s.rejected >= 1).await;
+    assert!(s.last_error.contains("color is 160×120 but depth is 80×60"), "{}", s.last_error);
+    let empty_stamp = Time { sec: 44, nanosec: 0 };
+    color.header.stamp = empty_stamp;
+    colors.put(&color).await.unwrap();
+    depths
+        .put(&Image::from_depth_m(Header::new(empty_stamp, "cam"), 160, 120, &vec![f32::NAN; 160 * 120]))
+        .await
+        .unwrap();
+    let s = wait_status(&bus, "perception", T, |s| s.rejected >= 2).await;
+    assert!(s.last_error.contains("every depth pixel is missing"), "{}", s.last_error);
+
+    let stamp = Time { sec: 45, nanosec: 0 };
+    let frame = ugrasp_sim_world::render_table(&params, stamp);
+    colors.put(&frame.color).await.unwrap();
+    depths.put(&frame.depth).await.unwrap();
+    loop {
+        let c = tokio::time::timeout(T, out.recv()).await.expect("no candidates after bad frames").unwrap();
+        if c.msg.header.stamp == stamp {
+            break;
+        }
+    }
+    bus.session().close().await.unwrap();
+}
+
+#[test]
+fn the_perception_benchmark_reports_json() {
+    let out = ugrasp()
+        .args(["bench", "perception", "--variant", "depth-only", "--size", "64", "--n", "2", "--warmup", "0", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let row = &report["variants"][0];
+    assert_eq!(row["variant"], "depth-only");
+    assert!(
+        row["network_ms"][0].as_f64().unwrap() > 0.0 && report["sgemm_peak_gflops"].as_f64().unwrap() > 0.0,
+        "{report}"
+    );
+}
