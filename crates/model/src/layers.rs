@@ -5,6 +5,8 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, VarBuilder};
 
+use crate::nhwc::{FastConv, FastUp, Nhwc};
+
 /// What a layer costs at a given resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LayerCost {
@@ -28,6 +30,7 @@ impl LayerCost {
 #[derive(Debug, Clone)]
 pub struct Conv {
     conv: Conv2d,
+    fast: FastConv,
     relu: bool,
     cost: LayerCost,
 }
@@ -37,9 +40,16 @@ impl Conv {
     pub fn new(cin: usize, cout: usize, k: usize, relu: bool, level: u32, vb: VarBuilder) -> Result<Self> {
         let cfg = Conv2dConfig { padding: k / 2, ..Default::default() };
         let conv = candle_nn::conv2d(cin, cout, k, cfg, vb)?;
+        let bias = conv.bias().cloned().ok_or_else(|| candle_core::Error::Msg("conv without bias".into()))?;
+        let fast = FastConv::new(conv.weight(), &bias, relu)?;
         let cost =
             LayerCost { params: cout * cin * k * k + cout, flops_per_pixel: (2 * cin * cout * k * k) as f64, level };
-        Ok(Self { conv, relu, cost })
+        Ok(Self { conv, fast, relu, cost })
+    }
+
+    /// The same convolution on a channels-last map (the CPU fast path).
+    pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Nhwc> {
+        self.fast.forward(x)
     }
 
     /// Its cost.
@@ -63,6 +73,7 @@ impl Module for Conv {
 #[derive(Debug, Clone)]
 pub struct Up {
     conv: ConvTranspose2d,
+    fast: FastUp,
     cost: LayerCost,
 }
 
@@ -71,9 +82,16 @@ impl Up {
     pub fn new(cin: usize, cout: usize, level: u32, vb: VarBuilder) -> Result<Self> {
         let cfg = ConvTranspose2dConfig { stride: 2, ..Default::default() };
         let conv = candle_nn::conv_transpose2d(cin, cout, 2, cfg, vb)?;
+        let bias = conv.bias().cloned().ok_or_else(|| candle_core::Error::Msg("up-conv without bias".into()))?;
+        let fast = FastUp::new(conv.weight(), &bias)?;
         // Each output pixel takes one input pixel through one of the four kernel taps.
         let cost = LayerCost { params: cin * cout * 4 + cout, flops_per_pixel: (2 * cin * cout) as f64, level };
-        Ok(Self { conv, cost })
+        Ok(Self { conv, fast, cost })
+    }
+
+    /// The same up-convolution on a channels-last map.
+    pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Nhwc> {
+        self.fast.forward(x)
     }
 
     /// Its cost.
@@ -108,6 +126,15 @@ impl DoubleConv {
     /// Costs of its layers.
     pub fn costs(&self) -> Vec<LayerCost> {
         std::iter::once(self.a.cost()).chain(self.b.as_ref().map(Conv::cost)).collect()
+    }
+
+    /// The block on a channels-last map.
+    pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Nhwc> {
+        let y = self.a.forward_nhwc(x)?;
+        match &self.b {
+            Some(b) => b.forward_nhwc(&y),
+            None => Ok(y),
+        }
     }
 }
 

@@ -1,21 +1,45 @@
 #![doc = include_str!("../README.md")]
 
 mod layers;
+mod nhwc;
 mod postprocess;
 mod preprocess;
 mod ugnet;
 mod weights;
 
 pub use layers::{Conv, DoubleConv, LayerCost, Up};
+pub use nhwc::{FastConv, FastUp, Nhwc};
 pub use postprocess::{decode_angle, gaussian_blur, grasps, peaks, Grasp, Maps, PostParams};
 pub use preprocess::{inpaint, is_missing, prepare, resize_bilinear, CropResize, Frame, PrepareError, Prepared};
 pub use ugnet::{Background, ConfidenceNet, Config, Fusion, Heads, Outputs, UNet, UgNet, Variant};
 pub use weights::{build, config_path, expected_shapes, load, random_weights, save, WeightsError};
 
-/// Runs the network on prepared input and returns its maps (batch of one).
+/// Runs the network on prepared input and returns its maps (batch of one): on the CPU through
+/// the channels-last fast path, elsewhere through candle's layers.
 pub fn run(net: &UgNet, prepared: &Prepared, device: &candle_core::Device) -> candle_core::Result<Maps> {
     use candle_core::Tensor;
     let n = prepared.size;
+    if device.is_cpu() {
+        let channels_last = |planes: &[&[f32]]| Nhwc {
+            h: n,
+            w: n,
+            c: planes.len(),
+            data: (0..n * n).flat_map(|i| planes.iter().map(move |p| p[i])).collect(),
+        };
+        let rgb = channels_last(&[&prepared.rgb[..n * n], &prepared.rgb[n * n..2 * n * n], &prepared.rgb[2 * n * n..]]);
+        let depth = Nhwc { h: n, w: n, c: 1, data: prepared.depth.clone() };
+        let conf = channels_last(&[&prepared.raw_depth, &prepared.valid]);
+        let out = net.forward_nhwc(&rgb, &depth, &conf)?;
+        return Ok(Maps {
+            size: n,
+            q: out.q,
+            cos: out.cos,
+            sin: out.sin,
+            width: out.width,
+            depth: out.depth,
+            mask: out.mask,
+        });
+    }
     let rgb = Tensor::from_slice(&prepared.rgb, (1, 3, n, n), device)?;
     let depth = Tensor::from_slice(&prepared.depth, (1, 1, n, n), device)?;
     let mut conf = prepared.raw_depth.clone();

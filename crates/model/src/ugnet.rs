@@ -12,6 +12,7 @@ use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
 use crate::layers::{Conv, DoubleConv, LayerCost, Up};
+use crate::nhwc::Nhwc;
 
 /// Which modules the network has: the paper's four ablation variants and a depth-only net.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -133,6 +134,25 @@ impl UNet {
         Ok(outs)
     }
 
+    /// [`UNet::forward`] on channels-last maps.
+    pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Vec<Nhwc>> {
+        let mut skips = Vec::with_capacity(5);
+        let mut h = x.clone();
+        for (i, block) in self.down.iter().enumerate() {
+            if i > 0 {
+                h = h.max_pool2();
+            }
+            h = block.forward_nhwc(&h)?;
+            skips.push(h.clone());
+        }
+        let mut outs = Vec::with_capacity(4);
+        for (i, (up, dec)) in self.up.iter().zip(&self.dec).enumerate() {
+            h = dec.forward_nhwc(&Nhwc::cat(&[&skips[3 - i], &up.forward_nhwc(&h)?]))?;
+            outs.push(h.clone());
+        }
+        Ok(outs)
+    }
+
     fn costs(&self) -> Vec<LayerCost> {
         let mut c: Vec<LayerCost> = self.down.iter().flat_map(DoubleConv::costs).collect();
         c.extend(self.up.iter().map(Up::cost));
@@ -168,6 +188,19 @@ impl ConfidenceNet {
         let quarter = half.max_pool2d(2)?;
         let eighth = quarter.max_pool2d(2)?;
         Ok(vec![eighth, quarter, half, full])
+    }
+
+    /// [`ConfidenceNet::forward`] on channels-last maps.
+    pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Vec<Nhwc>> {
+        let mut h = x.clone();
+        for conv in &self.convs {
+            h = conv.forward_nhwc(&h)?;
+        }
+        h.data.iter_mut().for_each(|v| *v = 1.0 / (1.0 + (-*v).exp()));
+        let half = h.max_pool2();
+        let quarter = half.max_pool2();
+        let eighth = quarter.max_pool2();
+        Ok(vec![eighth, quarter, half, h])
     }
 
     fn costs(&self) -> Vec<LayerCost> {
@@ -226,6 +259,28 @@ impl Background {
         Ok((self.out.forward(&h)?, h))
     }
 
+    /// [`Background::forward`] on channels-last maps.
+    pub fn forward_nhwc(&self, rgb: &Nhwc, depth: &Nhwc) -> Result<(Nhwc, Nhwc)> {
+        let encode = |layers: &[Conv], x: &Nhwc| -> Result<Nhwc> {
+            let mut h = x.clone();
+            for (i, l) in layers.iter().enumerate() {
+                if i > 0 {
+                    h = h.max_pool2();
+                }
+                h = l.forward_nhwc(&h)?;
+            }
+            Ok(h)
+        };
+        let mut h = Nhwc::cat(&[&encode(&self.rgb, rgb)?, &encode(&self.depth, depth)?]);
+        for (i, l) in self.dec.iter().enumerate() {
+            if i > 0 {
+                h = h.upsample2();
+            }
+            h = l.forward_nhwc(&h)?;
+        }
+        Ok((self.out.forward_nhwc(&h)?, h))
+    }
+
     fn costs(&self) -> Vec<LayerCost> {
         self.rgb.iter().chain(&self.depth).chain(&self.dec).chain(std::iter::once(&self.out)).map(Conv::cost).collect()
     }
@@ -277,6 +332,26 @@ impl Fusion {
         h.ok_or_else(|| candle_core::Error::Msg("fusion has no levels".into()))
     }
 
+    fn forward_nhwc(&self, rgb: &[Nhwc], depth: &[Nhwc], confidence: Option<&[Nhwc]>) -> Result<Nhwc> {
+        let mut h: Option<Nhwc> = None;
+        for (i, conv) in self.convs.iter().enumerate() {
+            let d = match confidence {
+                Some(c) => depth[i].scale_by(&c[i]),
+                None => depth[i].clone(),
+            };
+            let up = match &h {
+                Some(prev) => Some(self.ups[i - 1].forward_nhwc(prev)?),
+                None => None,
+            };
+            let mut parts = vec![&rgb[i], &d];
+            if let Some(u) = &up {
+                parts.push(u);
+            }
+            h = Some(conv.forward_nhwc(&Nhwc::cat(&parts))?);
+        }
+        h.ok_or_else(|| candle_core::Error::Msg("fusion has no levels".into()))
+    }
+
     fn costs(&self) -> Vec<LayerCost> {
         self.convs.iter().map(Conv::cost).chain(self.ups.iter().map(Up::cost)).collect()
     }
@@ -323,6 +398,23 @@ pub struct Outputs {
     pub depth: Tensor,
     /// Object mask (background module only).
     pub mask: Option<Tensor>,
+}
+
+/// The outputs of the fast path: one-channel maps, row-major, H×W each.
+#[derive(Debug, Clone)]
+pub struct NhwcOutputs {
+    /// Grasp quality.
+    pub q: Vec<f32>,
+    /// cos 2φ.
+    pub cos: Vec<f32>,
+    /// sin 2φ.
+    pub sin: Vec<f32>,
+    /// Width (network units).
+    pub width: Vec<f32>,
+    /// Depth estimate (scaled).
+    pub depth: Vec<f32>,
+    /// Object mask (background module only).
+    pub mask: Option<Vec<f32>>,
 }
 
 /// UG-Net V3 and its variants.
@@ -394,6 +486,42 @@ impl UgNet {
             sin: self.heads.sin.forward(&h)?,
             width: self.heads.width.forward(&h)?,
             depth: self.heads.depth.forward(&h)?,
+            mask,
+        })
+    }
+
+    /// [`UgNet::forward`] on the CPU's channels-last fast path; same weights, same outputs.
+    pub fn forward_nhwc(&self, rgb: &Nhwc, depth: &Nhwc, confidence_input: &Nhwc) -> Result<NhwcOutputs> {
+        let depth_features = self.depth.forward_nhwc(depth)?;
+        let top = match (&self.rgb, &self.fusion) {
+            (Some(rgb_net), Some(fusion)) => {
+                let rgb_features = rgb_net.forward_nhwc(rgb)?;
+                let confidence = match &self.confidence {
+                    Some(c) => Some(c.forward_nhwc(confidence_input)?),
+                    None => None,
+                };
+                fusion.forward_nhwc(&rgb_features, &depth_features, confidence.as_deref())?
+            }
+            _ => depth_features[3].clone(),
+        };
+        let (top, mask) = match &self.background {
+            Some(bem) => {
+                let (mask, features) = bem.forward_nhwc(rgb, depth)?;
+                (Nhwc::cat(&[&top, &features]), Some(mask.data))
+            }
+            None => (top, None),
+        };
+        let mut h = top;
+        for conv in &self.heads.trunk {
+            h = conv.forward_nhwc(&h)?;
+        }
+        let out = |c: &Conv| c.forward_nhwc(&h).map(|m| m.data);
+        Ok(NhwcOutputs {
+            q: out(&self.heads.q)?,
+            cos: out(&self.heads.cos)?,
+            sin: out(&self.heads.sin)?,
+            width: out(&self.heads.width)?,
+            depth: out(&self.heads.depth)?,
             mask,
         })
     }
