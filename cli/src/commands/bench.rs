@@ -395,19 +395,23 @@ struct PerceptionReport {
     variants: Vec<PerceptionRow>,
 }
 
-/// The best of a few large single-precision matrix products, in GFLOP/s: the machine's peak
-/// for the network's main operation.
+/// The best of ten 1536³ single-precision matrix products (candle, all threads), in GFLOP/s:
+/// the machine's peak for the network's main operation.
 pub fn sgemm_peak_gflops() -> anyhow::Result<f64> {
-    let n = 1024;
+    let n = 1536;
     let dev = candle_core::Device::Cpu;
     let a = candle_core::Tensor::randn(0f32, 1.0, (n, n), &dev)?;
     let b = candle_core::Tensor::randn(0f32, 1.0, (n, n), &dev)?;
     let mut best = f64::INFINITY;
-    for _ in 0..8 {
+    // Warm-up (thread pool, caches, clocks), then the best of ten.
+    for i in 0..15 {
         let t = Instant::now();
         let c = a.matmul(&b)?;
-        std::hint::black_box(c.sum_all()?.to_scalar::<f32>()?);
-        best = best.min(t.elapsed().as_secs_f64());
+        let dt = t.elapsed().as_secs_f64();
+        std::hint::black_box(c);
+        if i >= 5 {
+            best = best.min(dt);
+        }
     }
     Ok(2.0 * (n as f64).powi(3) / best / 1e9)
 }

@@ -87,15 +87,68 @@ impl Nhwc {
     }
 }
 
-/// Rows of the im2col matrix per matrix product: large enough for an efficient product,
-/// small enough to stay in cache.
-const BAND_PIXELS: usize = 8192;
+/// Pixels of the im2col matrix per matrix product: large enough for an efficient product,
+/// small enough that a band's im2col stays in cache.
+const BAND_PIXELS: usize = 768;
+
+/// `dst (m×n) += lhs (m×k) · rhs (k×n)`, all row-major and dense, on this thread.
+#[allow(unsafe_code)]
+fn matmul_acc(dst: &mut [f32], lhs: &[f32], rhs: &[f32], m: usize, n: usize, k: usize) {
+    assert!(dst.len() >= m * n && lhs.len() >= m * k && rhs.len() >= k * n, "matrix sizes");
+    // SAFETY: the assert bounds every element gemm touches: dst is m×n with row stride n, lhs
+    // m×k with row stride k, rhs k×n with row stride n, all with column stride 1; `dst` is a
+    // unique borrow, so it overlaps neither input.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            true,
+            lhs.as_ptr(),
+            1,
+            k as isize,
+            rhs.as_ptr(),
+            1,
+            n as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        )
+    }
+}
+
+/// Splits `out` into bands of `band_len` values and runs `work(band_index, band)` on every
+/// core, each thread taking every n-th band.
+fn for_each_band(out: &mut [f32], band_len: usize, work: impl Fn(usize, &mut [f32]) + Sync) {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let bands: Vec<(usize, &mut [f32])> = out.chunks_mut(band_len.max(1)).enumerate().collect();
+    if threads <= 1 || bands.len() <= 1 {
+        bands.into_iter().for_each(|(i, b)| work(i, b));
+        return;
+    }
+    let mut per_thread: Vec<Vec<(usize, &mut [f32])>> = (0..threads).map(|_| Vec::new()).collect();
+    for (n, band) in bands.into_iter().enumerate() {
+        per_thread[n % threads].push(band);
+    }
+    std::thread::scope(|scope| {
+        for jobs in per_thread {
+            let work = &work;
+            scope.spawn(move || jobs.into_iter().for_each(|(i, b)| work(i, b)));
+        }
+    });
+}
 
 /// A k×k "same" convolution (k = 1 or 3) with its weights packed for channels-last input.
 #[derive(Debug, Clone)]
 pub struct FastConv {
     /// [k·k·cin, cout], rows ordered (ky, kx, ci).
-    weight: Tensor,
+    weight: Vec<f32>,
     bias: Vec<f32>,
     k: usize,
     cin: usize,
@@ -107,68 +160,76 @@ impl FastConv {
     /// From candle's [cout, cin, k, k] weight and [cout] bias.
     pub fn new(weight: &Tensor, bias: &Tensor, relu: bool) -> Result<Self> {
         let (cout, cin, k, _) = weight.dims4()?;
-        let packed = weight.permute((2, 3, 1, 0))?.contiguous()?.reshape((k * k * cin, cout))?;
+        let packed = weight.permute((2, 3, 1, 0))?.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
         Ok(Self { weight: packed, bias: bias.to_vec1::<f32>()?, k, cin, cout, relu })
     }
 
-    /// Applies the convolution.
+    /// Applies the convolution: bands of rows in parallel, each an im2col (for 3×3) and one
+    /// product accumulated onto the bias, then ReLU while the band is in cache.
     pub fn forward(&self, x: &Nhwc) -> Result<Nhwc> {
-        assert_eq!(x.c, self.cin, "channels");
-        let (h, w, cin, k) = (x.h, x.w, x.c, self.k);
-        let r = (k / 2) as i64;
+        if x.c != self.cin {
+            return Err(candle_core::Error::Msg(format!("conv expects {} channels, got {}", self.cin, x.c)));
+        }
+        let (h, w, cin, k, cout) = (x.h, x.w, x.c, self.k, self.cout);
         let cols = k * k * cin;
-        let mut out = Vec::with_capacity(h * w * self.cout);
         let rows_per_band = (BAND_PIXELS / w).max(1);
-        for y0 in (0..h).step_by(rows_per_band) {
-            let y1 = (y0 + rows_per_band).min(h);
-            let pixels = (y1 - y0) * w;
-            let band = if k == 1 {
-                Tensor::from_slice(&x.data[y0 * w * cin..y1 * w * cin], (pixels, cin), self.weight.device())?
+        let mut out: Vec<f32> = std::iter::repeat_n(&self.bias, h * w).flatten().copied().collect();
+        for_each_band(&mut out, rows_per_band * w * cout, |band, dst| {
+            let y0 = band * rows_per_band;
+            let pixels = dst.len() / cout;
+            if k == 1 {
+                matmul_acc(dst, &x.data[y0 * w * cin..(y0 * w + pixels) * cin], &self.weight, pixels, cout, cin);
             } else {
-                let mut m = vec![0.0f32; pixels * cols];
-                for y in y0..y1 {
-                    for xx in 0..w {
-                        let row = &mut m[((y - y0) * w + xx) * cols..((y - y0) * w + xx + 1) * cols];
-                        for ky in 0..k {
-                            let sy = y as i64 + ky as i64 - r;
-                            if sy < 0 || sy >= h as i64 {
-                                continue;
-                            }
-                            for kx in 0..k {
-                                let sx = xx as i64 + kx as i64 - r;
-                                if sx < 0 || sx >= w as i64 {
-                                    continue;
-                                }
-                                let src = (sy as usize * w + sx as usize) * cin;
-                                let dst = (ky * k + kx) * cin;
-                                row[dst..dst + cin].copy_from_slice(&x.data[src..src + cin]);
-                            }
+                let m = im2col3(x, y0, pixels / w);
+                matmul_acc(dst, &m, &self.weight, pixels, cout, cols);
+            }
+            if self.relu {
+                dst.iter_mut().for_each(|v| *v = v.max(0.0));
+            }
+        });
+        Ok(Nhwc { h, w, c: cout, data: out })
+    }
+}
+
+/// The 3×3 im2col rows of `rows` image rows from `y0`: per pixel its nine neighbours'
+/// channels, (ky, kx, ci) order, zeros beyond the border.
+fn im2col3(x: &Nhwc, y0: usize, rows: usize) -> Vec<f32> {
+    let (h, w, cin) = (x.h, x.w, x.c);
+    let mut m = Vec::with_capacity(rows * w * 9 * cin);
+    let zeros = vec![0.0f32; 3 * cin];
+    for y in y0..y0 + rows {
+        for xx in 0..w {
+            for sy in [y.wrapping_sub(1), y, y + 1] {
+                if sy >= h {
+                    // Above the first row (wrapped) or below the last: zero padding.
+                    m.extend_from_slice(&zeros);
+                } else if xx > 0 && xx + 1 < w {
+                    // Inside: the three neighbours of a row are contiguous in channels-last order.
+                    let src = (sy * w + xx - 1) * cin;
+                    m.extend_from_slice(&x.data[src..src + 3 * cin]);
+                } else {
+                    for sx in [xx.wrapping_sub(1), xx, xx + 1] {
+                        if sx >= w {
+                            m.extend_from_slice(&zeros[..cin]);
+                        } else {
+                            let src = (sy * w + sx) * cin;
+                            m.extend_from_slice(&x.data[src..src + cin]);
                         }
                     }
                 }
-                Tensor::from_vec(m, (pixels, cols), self.weight.device())?
-            };
-            let mut y = band.matmul(&self.weight)?.flatten_all()?.to_vec1::<f32>()?;
-            for px in y.chunks_exact_mut(self.cout) {
-                for (v, b) in px.iter_mut().zip(&self.bias) {
-                    *v += b;
-                    if self.relu && *v < 0.0 {
-                        *v = 0.0;
-                    }
-                }
             }
-            out.extend_from_slice(&y);
         }
-        Ok(Nhwc { h, w, c: self.cout, data: out })
     }
+    m
 }
 
 /// A 2×2 stride-2 transposed convolution followed by ReLU.
 #[derive(Debug, Clone)]
 pub struct FastUp {
     /// [cin, 4·cout], columns ordered (ky, kx, co).
-    weight: Tensor,
+    weight: Vec<f32>,
     bias: Vec<f32>,
+    cin: usize,
     cout: usize,
 }
 
@@ -176,30 +237,34 @@ impl FastUp {
     /// From candle's [cin, cout, 2, 2] weight and [cout] bias.
     pub fn new(weight: &Tensor, bias: &Tensor) -> Result<Self> {
         let (cin, cout, _, _) = weight.dims4()?;
-        let packed = weight.permute((0, 2, 3, 1))?.contiguous()?.reshape((cin, 4 * cout))?;
-        Ok(Self { weight: packed, bias: bias.to_vec1::<f32>()?, cout })
+        let packed = weight.permute((0, 2, 3, 1))?.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
+        Ok(Self { weight: packed, bias: bias.to_vec1::<f32>()?, cin, cout })
     }
 
-    /// Applies the up-convolution.
+    /// Applies the up-convolution: one product per input row, scattered to the 2×2 blocks.
     pub fn forward(&self, x: &Nhwc) -> Result<Nhwc> {
+        if x.c != self.cin {
+            return Err(candle_core::Error::Msg(format!("up-conv expects {} channels, got {}", self.cin, x.c)));
+        }
         let (h, w, co) = (x.h, x.w, self.cout);
-        let m = Tensor::from_slice(&x.data, (h * w, x.c), self.weight.device())?;
-        let y = m.matmul(&self.weight)?.flatten_all()?.to_vec1::<f32>()?;
-        let (oh, ow) = (2 * h, 2 * w);
-        let mut out = vec![0.0f32; oh * ow * co];
-        for py in 0..h {
+        let ow = 2 * w;
+        let mut out = vec![0.0f32; 2 * h * ow * co];
+        // One band = one input row = two output rows.
+        for_each_band(&mut out, 2 * ow * co, |py, dst| {
+            let mut y = vec![0.0f32; w * 4 * co];
+            matmul_acc(&mut y, &x.data[py * w * x.c..(py + 1) * w * x.c], &self.weight, w, 4 * co, x.c);
             for px in 0..w {
-                let src = &y[(py * w + px) * 4 * co..(py * w + px + 1) * 4 * co];
+                let src = &y[px * 4 * co..(px + 1) * 4 * co];
                 for ky in 0..2 {
                     for kx in 0..2 {
-                        let dst = ((2 * py + ky) * ow + 2 * px + kx) * co;
+                        let d = (ky * ow + 2 * px + kx) * co;
                         for c in 0..co {
-                            out[dst + c] = (src[(ky * 2 + kx) * co + c] + self.bias[c]).max(0.0);
+                            dst[d + c] = (src[(ky * 2 + kx) * co + c] + self.bias[c]).max(0.0);
                         }
                     }
                 }
             }
-        }
-        Ok(Nhwc { h: oh, w: ow, c: co, data: out })
+        });
+        Ok(Nhwc { h: 2 * h, w: ow, c: co, data: out })
     }
 }

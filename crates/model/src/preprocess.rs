@@ -147,8 +147,8 @@ pub fn inpaint(depth: &[f32], width: usize, height: usize) -> Option<Vec<f32>> {
             (y + 1 < height).then(|| i + width),
         ]
     };
-    for i in 0..depth.len() {
-        if filled[i] {
+    for (i, &known) in filled.iter().enumerate() {
+        if known {
             for n in neighbours(i).into_iter().flatten() {
                 if !queued[n] {
                     queued[n] = true;

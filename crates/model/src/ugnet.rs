@@ -136,19 +136,20 @@ impl UNet {
 
     /// [`UNet::forward`] on channels-last maps.
     pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Vec<Nhwc>> {
-        let mut skips = Vec::with_capacity(5);
-        let mut h = x.clone();
-        for (i, block) in self.down.iter().enumerate() {
-            if i > 0 {
-                h = h.max_pool2();
-            }
-            h = block.forward_nhwc(&h)?;
-            skips.push(h.clone());
+        // Each level's output is kept once, as the skip it also is: no copies.
+        let mut skips: Vec<Nhwc> = Vec::with_capacity(5);
+        for block in &self.down {
+            let h = match skips.last() {
+                Some(above) => block.forward_nhwc(&above.max_pool2())?,
+                None => block.forward_nhwc(x)?,
+            };
+            skips.push(h);
         }
-        let mut outs = Vec::with_capacity(4);
+        let mut outs: Vec<Nhwc> = Vec::with_capacity(4);
         for (i, (up, dec)) in self.up.iter().zip(&self.dec).enumerate() {
-            h = dec.forward_nhwc(&Nhwc::cat(&[&skips[3 - i], &up.forward_nhwc(&h)?]))?;
-            outs.push(h.clone());
+            let below = outs.last().unwrap_or(&skips[4]);
+            let h = dec.forward_nhwc(&Nhwc::cat(&[&skips[3 - i], &up.forward_nhwc(below)?]))?;
+            outs.push(h);
         }
         Ok(outs)
     }

@@ -90,7 +90,7 @@ fn prepare_scales_depth_and_marks_what_was_missing() {
     }
     let p = prepare(&Frame { width: w, height: h, rgb: &rgb, depth: &depth }, 32).unwrap();
     assert!(p.depth.iter().all(|d| (0.0..=1.0).contains(d)));
-    assert!(p.valid.iter().any(|&v| v == 0.0) && p.valid.iter().filter(|&&v| v == 1.0).count() > 900);
+    assert!(p.valid.contains(&0.0) && p.valid.iter().filter(|&&v| v == 1.0).count() > 900);
     assert!(p.raw_depth.iter().zip(&p.valid).all(|(r, v)| *v == 1.0 || *r == 0.0));
     assert!((p.depth_m(0.0) - p.depth_range.0).abs() < 1e-6 && p.depth_range.0 >= 0.5 && p.depth_range.1 <= 0.548);
     let none = vec![0.0f32; w * h];
@@ -191,7 +191,7 @@ fn peaks_keep_their_distance_and_threshold() {
     q[10 * n + 14] = 0.8; // too close to the first
     q[30 * n + 30] = 0.5;
     q[40 * n + 20] = 0.15; // below the threshold
-    q[1 * n + 1] = 0.99; // on the border
+    q[n + 1] = 0.99; // on the border, at (1, 1)
     let p = peaks(&q, n, 5, 0.2, 10);
     assert_eq!(p.iter().map(|&(x, y, _)| (x, y)).collect::<Vec<_>>(), [(10, 10), (30, 30)]);
     assert_eq!(peaks(&q, n, 5, 0.2, 1).len(), 1);

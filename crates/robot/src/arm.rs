@@ -120,7 +120,7 @@ impl Jaco {
         if limits.iter().map(|l| l.name.as_str()).ne(JOINT_NAMES) {
             return Err(bad(format!("the arm's joints are not named {JOINT_NAMES:?}")));
         }
-        if let Some(l) = limits.iter().find(|l| !(l.velocity > 0.0)) {
+        if let Some(l) = limits.iter().find(|l| l.velocity.is_nan() || l.velocity <= 0.0) {
             return Err(bad(format!("joint {} has no velocity limit", l.name)));
         }
         let solver =

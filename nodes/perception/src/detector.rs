@@ -96,7 +96,7 @@ impl Detector {
             ));
         }
         let (fx, ..) = info.intrinsics();
-        if !(fx > 0.0) {
+        if fx.is_nan() || fx <= 0.0 {
             return Err("camera info has no focal length".into());
         }
         let rgb = rgb_bytes(color);

@@ -160,7 +160,9 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     } else {
         None
     };
-    let (mut color, mut depth): (Option<(Image, Instant)>, Option<(Image, Instant)>) = (None, None);
+    // The newest frame of each stream and when it arrived.
+    let mut color: Option<(Image, Instant)> = None;
+    let mut depth: Option<(Image, Instant)> = None;
     let mut info: Option<CameraInfo> = None;
     let stats = ctx.bus.stats().clone();
     loop {
