@@ -6,7 +6,9 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use ugrasp_bus::{Buffering, CAMERA_INFO, GRASP_CANDIDATES, GRIPPER_COMMAND, JOINT_STATES, PLAN_STATUS, TRAJECTORY};
+use ugrasp_bus::{
+    Buffering, CAMERA_INFO, DEPTH_IMAGE, GRASP_CANDIDATES, GRIPPER_COMMAND, JOINT_STATES, PLAN_STATUS, TRAJECTORY,
+};
 use ugrasp_msgs::{CameraInfo, GraspCandidate, GraspCandidates, Header, Time};
 use ugrasp_robot::{Camera, HOME};
 
@@ -108,4 +110,71 @@ fn the_ik_benchmark_reports_json() {
     assert_eq!(report["n"], 100);
     assert!(report["success_rate"].as_f64().unwrap() >= 0.95, "{report}");
     assert!(report["max_position_error_m"].as_f64().unwrap() <= 1.5e-3, "{report}");
+}
+
+/// With `orientation=surface-normal`, the planner asks normal-est for the candidate's normal
+/// and the gripper approaches along it.
+#[tokio::test(flavor = "multi_thread")]
+async fn the_surface_normal_option_approaches_along_the_normal() {
+    use ugrasp_normal_est::scenes::{render, tilted_plane, CAMERA, HEIGHT, WIDTH};
+    use ugrasp_robot::nalgebra::{UnitQuaternion, Vector3};
+    use ugrasp_robot::{CameraMount, IkConfig, Jaco};
+
+    let (port, ns) = (free_port(), unique_namespace("planner-normals"));
+    let _router = spawn_router(port, &ns);
+    let _normals = spawn_node("normal-est", "normals", port, &ns, &[]);
+    let _planner = spawn_node("planner", "planner", port, &ns, &["orientation=\"surface-normal\""]);
+    let bus = test_bus(port, &ns).await;
+    wait_for_nodes(&bus, &["planner", "normals"], T).await;
+    let trajectories = bus.subscriber(TRAJECTORY, Buffering::Queue(4)).await.unwrap();
+    let statuses = bus.subscriber(PLAN_STATUS, Buffering::Queue(4)).await.unwrap();
+    let grippers = bus.subscriber(GRIPPER_COMMAND, Buffering::Queue(8)).await.unwrap();
+
+    // A plane 0.35 m ahead of the camera, tilted 25° about the optical x axis.
+    let tilt = 25f64.to_radians();
+    let plane = tilted_plane(0.35, tilt, 0.0);
+    let stamp = Time::now();
+    let header = Header::new(stamp, "camera_color_optical_frame");
+    let info =
+        CameraInfo::pinhole(header.clone(), WIDTH as u32, HEIGHT as u32, CAMERA.fx, CAMERA.fy, CAMERA.cx, CAMERA.cy);
+    let depth = ugrasp_msgs::Image::from_depth_m(header.clone(), WIDTH as u32, HEIGHT as u32, &render(&[plane]));
+    let (joints, infos, depths) = (
+        bus.publisher(JOINT_STATES).await.unwrap(),
+        bus.publisher(CAMERA_INFO).await.unwrap(),
+        bus.publisher(DEPTH_IMAGE).await.unwrap(),
+    );
+    let feeder = tokio::spawn(async move {
+        loop {
+            joints.put(&ugrasp_arm_driver::joint_state_at(Time::now(), &HOME)).await.unwrap();
+            infos.put(&info).await.unwrap();
+            depths.put(&depth).await.unwrap();
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    });
+    wait_status(&bus, "normals", T, |s| counter(s, "depth_frames") > 0).await;
+    wait_status(&bus, "planner", T, |s| counter(s, "joint_states") > 5).await;
+    let z = plane.depth_at(&CAMERA, 319.5, 239.5).unwrap() as f32;
+    let frame = GraspCandidates { header, candidates: vec![candidate(319.5, 239.5, z)], ..Default::default() };
+    bus.publisher(GRASP_CANDIDATES).await.unwrap().put(&frame).await.unwrap();
+    let status = tokio::time::timeout(T, statuses.recv()).await.expect("no plan status").unwrap().msg;
+    assert!(status.success, "{:?}", status.rejections);
+    let traj = tokio::time::timeout(T, trajectories.recv()).await.unwrap().unwrap().msg;
+    let _open = tokio::time::timeout(T, grippers.recv()).await.unwrap().unwrap().msg;
+    let close = tokio::time::timeout(T, grippers.recv()).await.unwrap().unwrap().msg;
+    feeder.abort();
+
+    // Where the fingers close, the approach axis is the inward normal, in the base frame.
+    let at_close = close.header.stamp.as_secs_f64() - traj.header.stamp.as_secs_f64();
+    let point = traj.points.iter().find(|p| p.time_from_start.as_secs_f64() >= at_close - 1e-6).unwrap();
+    let arm = Jaco::new(IkConfig::default()).unwrap();
+    let approach = arm.forward(&point.positions).unwrap().rotation * Vector3::z();
+    let inward_camera = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), tilt) * Vector3::z();
+    let base_r_camera = arm.forward(&HOME).unwrap().rotation * CameraMount::shipped().unwrap().ee_t_camera().rotation;
+    let expected = base_r_camera * inward_camera;
+    let off = approach.dot(&expected).clamp(-1.0, 1.0).acos().to_degrees();
+    assert!(off < 2.0, "approach {:.1}° off the normal", off);
+    // And not simply the camera's viewpoint: that is 25° away.
+    let viewpoint = base_r_camera * Vector3::z();
+    assert!((approach.dot(&viewpoint).acos().to_degrees() - 25.0).abs() < 2.0);
+    bus.session().close().await.unwrap();
 }
