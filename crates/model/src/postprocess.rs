@@ -37,7 +37,7 @@ impl Default for PostParams {
     }
 }
 
-/// The network's output maps of one frame, size × size each, row-major.
+/// The network's output maps of one frame, size × size each, row-major (square inputs).
 #[derive(Debug, Clone)]
 pub struct Maps {
     /// Side (px).

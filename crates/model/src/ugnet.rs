@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::layers::{Conv, DoubleConv, LayerCost, Up};
 use crate::nhwc::Nhwc;
+use crate::postprocess::Maps;
 
 /// Which modules the network has: the paper's four ablation variants and a depth-only net.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -401,23 +402,6 @@ pub struct Outputs {
     pub mask: Option<Tensor>,
 }
 
-/// The outputs of the fast path: one-channel maps, row-major, H×W each.
-#[derive(Debug, Clone)]
-pub struct NhwcOutputs {
-    /// Grasp quality.
-    pub q: Vec<f32>,
-    /// cos 2φ.
-    pub cos: Vec<f32>,
-    /// sin 2φ.
-    pub sin: Vec<f32>,
-    /// Width (network units).
-    pub width: Vec<f32>,
-    /// Depth estimate (scaled).
-    pub depth: Vec<f32>,
-    /// Object mask (background module only).
-    pub mask: Option<Vec<f32>>,
-}
-
 /// UG-Net V3 and its variants.
 #[derive(Debug, Clone)]
 pub struct UgNet {
@@ -492,7 +476,7 @@ impl UgNet {
     }
 
     /// [`UgNet::forward`] on the CPU's channels-last fast path; same weights, same outputs.
-    pub fn forward_nhwc(&self, rgb: &Nhwc, depth: &Nhwc, confidence_input: &Nhwc) -> Result<NhwcOutputs> {
+    pub fn forward_nhwc(&self, rgb: &Nhwc, depth: &Nhwc, confidence_input: &Nhwc) -> Result<Maps> {
         let depth_features = self.depth.forward_nhwc(depth)?;
         let top = match (&self.rgb, &self.fusion) {
             (Some(rgb_net), Some(fusion)) => {
@@ -517,7 +501,8 @@ impl UgNet {
             h = conv.forward_nhwc(&h)?;
         }
         let out = |c: &Conv| c.forward_nhwc(&h).map(|m| m.data);
-        Ok(NhwcOutputs {
+        Ok(Maps {
+            size: h.h,
             q: out(&self.heads.q)?,
             cos: out(&self.heads.cos)?,
             sin: out(&self.heads.sin)?,

@@ -183,13 +183,15 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
             continue;
         };
         let arrived = (*c_at).max(*d_at);
-        let (c, d) = (c.clone(), d.clone());
-        (color, depth) = (None, None);
+        let (Some((c, _)), Some((d, _))) = (color.take(), depth.take()) else { continue };
         // The network is long, CPU-bound work: off the async workers. Frames that arrive
         // meanwhile replace each other in the subscribers' one-slot buffers.
         let det = detector.clone();
-        let (c2, d2) = (c.clone(), d.clone());
-        let result = tokio::task::spawn_blocking(move || det.detect(&c2, &d2, &camera)).await?;
+        let (result, c) = tokio::task::spawn_blocking(move || {
+            let result = det.detect(&c, &d, &camera);
+            (result, c)
+        })
+        .await?;
         match result {
             Ok(detection) => {
                 let msg = GraspCandidates {
