@@ -22,8 +22,8 @@ async fn two_node_processes_exchange_typed_messages() {
     let joints = bus.subscriber(JOINT_STATES, Buffering::Queue(16)).await.unwrap();
     let js = tokio::time::timeout(T, joints.recv()).await.expect("no joint state").unwrap();
     assert_eq!(js.key, ns.key("joint_states"));
-    assert_eq!(js.msg.name.len(), 7);
-    assert_eq!(js.msg.position, ugrasp_arm_driver::HOME.to_vec());
+    assert_eq!(js.msg.name.len(), 8, "7 arm joints and the gripper");
+    assert_eq!(js.msg.position[..7], ugrasp_arm_driver::HOME);
 
     // … and the planner process decodes it too.
     let s = wait_status(&bus, "planner", T, |s| counter(s, "joint_states") >= 10).await;

@@ -112,7 +112,7 @@ fn a_graph_across_two_network_namespaces_talks_through_a_router() {
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("position: [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88]"), "{text}");
+    assert!(text.contains("position: [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88, 0.13]"), "{text}");
 
     // The namespaces really are apart: host B has no route to host A's loopback.
     let out = hosts

@@ -82,6 +82,23 @@ async fn candidates_become_a_trajectory_or_a_reasoned_refusal() {
     assert!((open.position - 0.06).abs() < 1e-6 && close.position == 0.0);
     assert!(close.header.stamp > open.header.stamp && open.header.stamp == traj.header.stamp);
 
+    // While the plan executes, new candidates wait; once the arm reports its end, they are planned.
+    let busy = GraspCandidates {
+        header: Header::new(Time::now(), "cam"),
+        candidates: vec![candidate(330.0, 250.0, 0.3)],
+        ..Default::default()
+    };
+    publisher.put(&busy).await.unwrap();
+    wait_status(&bus, "planner", T, |s| counter(s, "skipped_while_executing") == 1).await;
+    let arm_status = bus.publisher(ugrasp_bus::EXECUTION_STATUS).await.unwrap();
+    let done = ugrasp_msgs::ExecutionStatus {
+        goal_id: traj.header.stamp.as_nanos(),
+        state: ugrasp_msgs::ExecutionStatus::ABORTED,
+        ..Default::default()
+    };
+    arm_status.put(&done).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+
     // Only unreachable candidates: a status that says why, and no trajectory.
     let frame = GraspCandidates {
         header: Header::new(Time::now(), "cam"),

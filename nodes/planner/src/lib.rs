@@ -13,10 +13,10 @@ use std::time::Duration;
 use serde::Deserialize;
 use tracing::{info, warn};
 use ugrasp_bus::{
-    Buffering, NodeContext, NodeParams, CAMERA_INFO, GRASP_CANDIDATES, GRIPPER_COMMAND, JOINT_STATES, PLAN_STATUS,
-    TRAJECTORY,
+    Buffering, NodeContext, NodeParams, CAMERA_INFO, EXECUTION_STATUS, GRASP_CANDIDATES, GRIPPER_COMMAND, JOINT_STATES,
+    PLAN_STATUS, TRAJECTORY,
 };
-use ugrasp_msgs::{CameraInfo, NormalQuery, Pixel, Time};
+use ugrasp_msgs::{CameraInfo, ExecutionStatus, NormalQuery, Pixel, Time};
 use ugrasp_normal_est::NORMAL_SERVICE;
 use ugrasp_robot::nalgebra::{Quaternion, UnitQuaternion};
 use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, Orientation, PlanConfig};
@@ -110,6 +110,10 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     let trajectories = ctx.bus.publisher(TRAJECTORY).await?;
     let grippers = ctx.bus.publisher(GRIPPER_COMMAND).await?;
     let statuses = ctx.bus.publisher(PLAN_STATUS).await?;
+    let executions = ctx.bus.subscriber(EXECUTION_STATUS, Buffering::Queue(32)).await?;
+    // The plan the arm is running, and when to stop waiting for its end (a lost status or a
+    // missing driver must not stall the planner): no new plan while one executes.
+    let mut executing: Option<(u64, std::time::Instant)> = None;
     // Long enough to cover a frame's trip through perception on a slow machine.
     let mut history = JointHistory::new(10.0);
     let mut info: Option<CameraInfo> = None;
@@ -124,8 +128,18 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
                 }
             }
             Some(i) = infos.recv() => info = Some(i.msg),
+            Some(e) = executions.recv() => {
+                let done = matches!(e.msg.state, ExecutionStatus::SUCCEEDED | ExecutionStatus::ABORTED | ExecutionStatus::REJECTED);
+                if done && executing.is_some_and(|(id, _)| id == e.msg.goal_id) {
+                    executing = None;
+                }
+            }
             Some(c) = candidates.recv() => {
                 stats.add("grasp_candidates", 1);
+                if executing.is_some_and(|(_, deadline)| std::time::Instant::now() < deadline) {
+                    stats.add("skipped_while_executing", 1);
+                    continue;
+                }
                 let reason = |why: &str| format!("'{}': {why}", c.key);
                 let Some(info) = &info else { stats.count_rejected(reason("no camera info yet")); continue };
                 let camera = match camera_from_info(info, (shipped.min_depth_m, shipped.max_depth_m)) {
@@ -151,6 +165,9 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
                         trajectories.put(&trajectory).await
                     };
                     if let Err(e) = sent.await { warn!("{e}"); }
+                    // MoveIt's rule for a trajectory that runs late: expected × 1.1 + 0.5 s.
+                    let wait = Duration::from_secs_f64(params.start_delay_s + plan.duration() * 1.1 + 0.5);
+                    executing = Some((trajectory.header.stamp.as_nanos(), std::time::Instant::now() + wait));
                     stats.add("plans", 1);
                 } else {
                     stats.add("plans_failed", 1);
