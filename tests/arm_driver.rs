@@ -8,8 +8,8 @@ use std::time::Duration;
 use common::*;
 use ugrasp_arm_driver::{EMERGENCY_STOP_SERVICE, HOME, RESET_SERVICE, STOP_SERVICE};
 use ugrasp_bus::{Buffering, Subscriber, EXECUTION_STATUS, JOINT_STATES, TRAJECTORY};
-use ugrasp_msgs::{Empty, ExecutionStatus, Header, JointState, JointTrajectory, JointTrajectoryPoint, Time};
-use ugrasp_robot::{time_path, IkConfig, Jaco, MotionLimits};
+use ugrasp_msgs::{Empty, ExecutionStatus, Header, JointState, JointTrajectory, Time};
+use ugrasp_robot::{time_path, to_joint_trajectory, IkConfig, Jaco, MotionLimits};
 
 const T: Duration = Duration::from_secs(30);
 
@@ -18,20 +18,7 @@ fn joint_move(arm: &Jaco, from: &[f64], joint: usize, delta: f64, id: i32) -> Jo
     let mut goal = from.to_vec();
     goal[joint] += delta;
     let points = time_path(&[from.to_vec(), goal], &MotionLimits::for_arm(arm, 1.0, 1.0, 0.01), 0.0);
-    JointTrajectory {
-        header: Header::new(Time { sec: id, nanosec: 0 }, "j2s7s300_link_base"),
-        joint_names: arm.joint_names(),
-        points: points
-            .iter()
-            .map(|p| JointTrajectoryPoint {
-                positions: p.positions.clone(),
-                velocities: p.velocities.clone(),
-                accelerations: p.accelerations.clone(),
-                effort: vec![],
-                time_from_start: ugrasp_msgs::Duration::from_secs_f64(p.t),
-            })
-            .collect(),
-    }
+    to_joint_trajectory(Header::new(Time { sec: id, nanosec: 0 }, "j2s7s300_link_base"), arm.joint_names(), &points)
 }
 
 async fn next_status(statuses: &Subscriber<ExecutionStatus>) -> ExecutionStatus {

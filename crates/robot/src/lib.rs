@@ -18,4 +18,6 @@ pub use error::{Error, Result};
 /// The nalgebra that `k` is built on: every kinematic type of this crate is one of its types.
 pub use k::nalgebra;
 pub use plan::{plan_grasp, GraspPlan, GripperEvent, Phase, PlanConfig};
-pub use trajectory::{cartesian_line, check_points, distance_to_segment, time_path, MotionLimits, TimedPoint};
+pub use trajectory::{
+    cartesian_line, check_points, distance_to_segment, time_path, to_joint_trajectory, MotionLimits, TimedPoint,
+};

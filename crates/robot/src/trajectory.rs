@@ -4,6 +4,8 @@
 
 use k::nalgebra::{Isometry3, Translation3};
 
+use ugrasp_msgs::{Header, JointTrajectory, JointTrajectoryPoint};
+
 use crate::arm::Jaco;
 use crate::error::{Error, Result};
 
@@ -230,4 +232,22 @@ pub fn check_points(arm: &Jaco, points: &[TimedPoint], limits: &MotionLimits) ->
         }
     }
     Ok(())
+}
+
+/// Timed points as a `trajectory_msgs/JointTrajectory` (positions, velocities, accelerations).
+pub fn to_joint_trajectory(header: Header, joint_names: Vec<String>, points: &[TimedPoint]) -> JointTrajectory {
+    JointTrajectory {
+        header,
+        joint_names,
+        points: points
+            .iter()
+            .map(|p| JointTrajectoryPoint {
+                positions: p.positions.clone(),
+                velocities: p.velocities.clone(),
+                accelerations: p.accelerations.clone(),
+                effort: vec![],
+                time_from_start: ugrasp_msgs::Duration::from_secs_f64(p.t),
+            })
+            .collect(),
+    }
 }

@@ -118,8 +118,8 @@ pub fn check_trajectory(
 mod tests {
     use super::*;
     use crate::backend::{ArmBackend, Progress, SimJaco};
-    use ugrasp_msgs::{Duration, Header, JointTrajectoryPoint, Time};
-    use ugrasp_robot::{time_path, IkConfig, MotionLimits, HOME};
+    use ugrasp_msgs::{Header, Time};
+    use ugrasp_robot::{time_path, to_joint_trajectory, IkConfig, MotionLimits, HOME};
 
     /// A timed joint move from Home by `delta` on joint 4, as a message.
     fn move_msg(arm: &Jaco, delta: f64) -> JointTrajectory {
@@ -127,20 +127,7 @@ mod tests {
         goal[3] += delta;
         let limits = MotionLimits::for_arm(arm, 1.0, 1.0, 0.01);
         let points = time_path(&[HOME.to_vec(), goal], &limits, 0.0);
-        JointTrajectory {
-            header: Header::new(Time { sec: 5, nanosec: 0 }, "base"),
-            joint_names: arm.joint_names(),
-            points: points
-                .iter()
-                .map(|p| JointTrajectoryPoint {
-                    positions: p.positions.clone(),
-                    velocities: p.velocities.clone(),
-                    accelerations: vec![],
-                    effort: vec![],
-                    time_from_start: Duration::from_secs_f64(p.t),
-                })
-                .collect(),
-        }
+        to_joint_trajectory(Header::new(Time { sec: 5, nanosec: 0 }, "base"), arm.joint_names(), &points)
     }
 
     #[test]

@@ -6,12 +6,12 @@ use std::time::Instant;
 
 use ugrasp_msgs::{
     CameraInfo, Duration, GraspCandidate, GraspCandidates, GripperCommand, Header, JointState, JointTrajectory,
-    JointTrajectoryPoint, PlanStatus, Time,
+    PlanStatus, Time,
 };
 use ugrasp_robot::nalgebra::{Isometry3, UnitQuaternion};
 use ugrasp_robot::{
-    align_with_normal, grasp_in_base, grasp_in_camera, plan_grasp, Camera, GraspPlan, ImageGrasp, Jaco, Orientation,
-    PlanConfig,
+    align_with_normal, grasp_in_base, grasp_in_camera, plan_grasp, to_joint_trajectory, Camera, GraspPlan, ImageGrasp,
+    Jaco, Orientation, PlanConfig,
 };
 
 /// Joint states of the last seconds, to find the arm's pose when a frame was taken.
@@ -194,21 +194,8 @@ impl Planner {
 
     /// The plan as a joint trajectory starting at `start` and its gripper commands.
     pub fn to_messages(&self, plan: &GraspPlan, start: Time) -> (JointTrajectory, Vec<GripperCommand>) {
-        let trajectory = JointTrajectory {
-            header: Header::new(start, ugrasp_robot::BASE_LINK),
-            joint_names: self.arm.joint_names(),
-            points: plan
-                .points
-                .iter()
-                .map(|p| JointTrajectoryPoint {
-                    positions: p.positions.clone(),
-                    velocities: p.velocities.clone(),
-                    accelerations: p.accelerations.clone(),
-                    effort: vec![],
-                    time_from_start: Duration::from_secs_f64(p.t),
-                })
-                .collect(),
-        };
+        let header = Header::new(start, ugrasp_robot::BASE_LINK);
+        let trajectory = to_joint_trajectory(header, self.arm.joint_names(), &plan.points);
         let start_ns = start.as_nanos();
         let gripper = plan
             .gripper
