@@ -48,7 +48,7 @@ zenoh = {{ listen = ["tcp/127.0.0.1:{port}"] }}
 [[node]]
 name = "world"
 kind = "sim-world"
-params = {{ rate_hz = 5.0, width = 64, height = 48 }}
+params = {{ rate_hz = 5.0 }}
 
 [[node]]
 name = "arm"

@@ -31,11 +31,27 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
         bus.publisher(DEPTH_IMAGE).await.unwrap(),
         bus.publisher(CAMERA_INFO).await.unwrap(),
     );
-    let params = ugrasp_sim_world::Params { width: 160, height: 120, focal_px: 150.0, ..Default::default() };
+    // An empty table 0.6 m below a small camera, with perfect depth.
+    let camera = ugrasp_robot::Camera {
+        width: 160,
+        height: 120,
+        fx: 150.0,
+        fy: 150.0,
+        cx: 80.0,
+        cy: 60.0,
+        min_depth_m: 0.2,
+        max_depth_m: 1.5,
+    };
+    let table = |stamp| {
+        let scene = ugrasp_sim_world::Scene::empty(0.0, 0);
+        let pose = ugrasp_sim_world::looking_down(0.0, -0.5, 0.6);
+        let header = Header::new(stamp, "cam");
+        ugrasp_sim_world::camera_frame(&scene, &camera, &pose, &ugrasp_sim_world::DepthSensor::ideal(), 0, header, 1)
+    };
 
     // A good frame: candidates with the frame's stamp, inside the image, with metres.
     let stamp = Time { sec: 42, nanosec: 7 };
-    let frame = ugrasp_sim_world::render_table(&params, stamp);
+    let frame = table(stamp);
     let got = loop {
         infos.put(&frame.info).await.unwrap();
         colors.put(&frame.color).await.unwrap();
@@ -77,7 +93,7 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
     assert!(s.last_error.contains("every depth pixel is missing"), "{}", s.last_error);
 
     let stamp = Time { sec: 45, nanosec: 0 };
-    let frame = ugrasp_sim_world::render_table(&params, stamp);
+    let frame = table(stamp);
     colors.put(&frame.color).await.unwrap();
     depths.put(&frame.depth).await.unwrap();
     loop {

@@ -99,6 +99,10 @@ async fn candidates_become_a_trajectory_or_a_reasoned_refusal() {
     arm_status.put(&done).await.unwrap();
     tokio::time::sleep(Duration::from_millis(300)).await;
 
+    // A frame taken before the plan ended shows the scene before the grasp: not planned on.
+    publisher.put(&busy).await.unwrap();
+    wait_status(&bus, "planner", T, |s| counter(s, "skipped_older_than_last_plan") == 1).await;
+
     // Only unreachable candidates: a status that says why, and no trajectory.
     let frame = GraspCandidates {
         header: Header::new(Time::now(), "cam"),

@@ -5,7 +5,10 @@ use std::path::PathBuf;
 use clap::Args;
 use ugrasp_bus::Shutdown;
 
-use crate::launch::{run_graph, LaunchFile};
+use std::time::Duration;
+
+use crate::launch::{run_cycles, run_graph, summary, CycleConfig, CycleReport, LaunchFile, NodeOutcome, NodeSpec};
+use crate::node_kinds::NodeKind;
 
 /// Start the nodes of a launch file, each in its own process; Ctrl-C stops them in reverse order.
 #[derive(Debug, Args)]
@@ -18,6 +21,13 @@ pub struct LaunchArgs {
     /// Check the file and print what would run, without starting anything.
     #[arg(long)]
     pub dry_run: bool,
+    /// Run this many grasp cycles (observe, plan, execute, outcome), print each outcome and the
+    /// success rate, then stop the graph and exit.
+    #[arg(long, value_name = "N")]
+    pub attempts: Option<u32>,
+    /// Longest one grasp cycle may take before it counts as failed (s).
+    #[arg(long, default_value_t = 120.0, value_name = "S")]
+    pub attempt_timeout: f64,
 }
 
 impl LaunchArgs {
@@ -44,7 +54,25 @@ impl LaunchArgs {
             return Ok(());
         }
         let shutdown = Shutdown::on_signals()?;
-        let outcomes = run_graph(nodes, file.namespace.clone(), shutdown).await;
+        let outcomes = match self.attempts {
+            None => run_graph(nodes, file.namespace.clone(), shutdown).await,
+            Some(attempts) => {
+                let config = CycleConfig {
+                    attempts,
+                    timeout: Duration::from_secs_f64(self.attempt_timeout),
+                    max_failed_plans: 20,
+                };
+                let (outcomes, cycles) = run_with_cycles(nodes, &file.namespace, &config, shutdown).await?;
+                println!("[attempts] done:");
+                for line in summary(&cycles) {
+                    println!("[attempts] {line}");
+                }
+                if cycles.len() < attempts as usize {
+                    println!("[attempts] stopped after {} of {attempts} cycles", cycles.len());
+                }
+                outcomes
+            }
+        };
         let failed: Vec<_> = outcomes.iter().filter(|o| o.failed).collect();
         println!("[launch] summary:");
         for o in &outcomes {
@@ -61,5 +89,67 @@ impl LaunchArgs {
             anyhow::bail!("{} node(s) failed: {}", failed.len(), names.join(", "));
         }
         Ok(())
+    }
+}
+
+/// Runs the graph and, on a session of its own, the grasp cycles; stops the graph when the
+/// cycles are done, on Ctrl-C, or when the graph ends first.
+async fn run_with_cycles(
+    nodes: Vec<NodeSpec>,
+    namespace: &ugrasp_bus::Namespace,
+    config: &CycleConfig,
+    shutdown: Shutdown,
+) -> anyhow::Result<(Vec<NodeOutcome>, Vec<CycleReport>)> {
+    // Join the graph the way its nodes do.
+    let client = nodes
+        .iter()
+        .find(|n| n.kind != NodeKind::Router)
+        .ok_or_else(|| anyhow::anyhow!("--attempts needs nodes besides the router"))?;
+    let names: Vec<String> = nodes.iter().filter(|n| n.kind != NodeKind::Router).map(|n| n.name.clone()).collect();
+    let args = ugrasp_bus::BusArgs {
+        namespace: namespace.as_str().to_owned(),
+        config: client.zenoh.config.clone(),
+        mode: None,
+        connect: client.zenoh.connect.clone(),
+        listen: Vec::new(),
+        no_multicast_scouting: false,
+        cfg: Vec::new(),
+    };
+    let (graph_trigger, graph_stop) = Shutdown::manual();
+    let mut graph = tokio::spawn(run_graph(nodes, namespace.clone(), graph_stop));
+    let session = ugrasp_bus::open_session(&args, ugrasp_bus::Role::Node).await?;
+    let bus = ugrasp_bus::Bus::new(session, namespace.clone());
+    let cycles = async {
+        wait_for_nodes(&bus, &names, Duration::from_secs(60)).await?;
+        println!("[attempts] all {} nodes up; running {} grasp cycles", names.len(), config.attempts);
+        run_cycles(&bus, config, &shutdown).await
+    };
+    let (reports, outcomes) = tokio::select! {
+        reports = cycles => {
+            graph_trigger.fire();
+            (reports, graph.await?)
+        }
+        outcomes = &mut graph => (Ok(Vec::new()), outcomes?),
+    };
+    let _ = bus.session().close().await;
+    Ok((outcomes, reports?))
+}
+
+/// Waits until every named node's liveliness token is up.
+async fn wait_for_nodes(bus: &ugrasp_bus::Bus, names: &[String], timeout: Duration) -> anyhow::Result<()> {
+    let deadline = std::time::Instant::now() + timeout;
+    loop {
+        let up =
+            crate::commands::introspect::live_nodes(bus.session(), bus.namespace(), Duration::from_millis(500)).await?;
+        let missing: Vec<&str> = names.iter().filter(|n| !up.contains(n)).map(String::as_str).collect();
+        if missing.is_empty() {
+            return Ok(());
+        }
+        anyhow::ensure!(
+            std::time::Instant::now() < deadline,
+            "nodes not up within {timeout:?}: {}",
+            missing.join(", ")
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
     }
 }

@@ -13,7 +13,7 @@ mod topic;
 
 pub use args::{open_session, BusArgs, Mode, Role, DEFAULT_ROUTER_ENDPOINT};
 pub use error::{Error, Result};
-pub use logging::init_logging;
+pub use logging::{init_logging, Throttle};
 pub use node::{hostname, run_node, NodeArgs, NodeContext, STATUS_PERIOD};
 pub use params::{param_value, parse_params, NodeParams};
 pub use pubsub::{encoding_of, type_name_of, Buffering, Bus, Publisher, Received, Subscriber};
@@ -23,5 +23,5 @@ pub use stats::{NodeStats, StatsSnapshot};
 pub use topic::{
     all_topics, status_topic, Delivery, Namespace, Topic, TopicInfo, CAMERA_INFO, COLOR_IMAGE, DEFAULT_NAMESPACE,
     DEPTH_IMAGE, EXECUTION_STATUS, GRASP_CANDIDATES, GRASP_OUTCOME, GRIPPER_COMMAND, JOINT_STATES, MASK_IMAGE,
-    NODE_PREFIX, PLAN_STATUS, QUALITY_IMAGE, STATUS_DELIVERY, TF, TRAJECTORY,
+    NODE_PREFIX, OBJECT_MASK, PLAN_STATUS, QUALITY_IMAGE, SCENE, STATUS_DELIVERY, TF, TRAJECTORY,
 };

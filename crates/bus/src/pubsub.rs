@@ -40,7 +40,8 @@ pub struct Bus {
 pub enum Buffering {
     /// Keep only the newest sample (frames: never work on a stale one).
     Latest,
-    /// Keep up to this many in arrival order.
+    /// Keep up to this many in arrival order. A full queue holds up delivery on the whole
+    /// session (Zenoh's FIFO handler waits for room), so read every queued subscriber often.
     Queue(usize),
 }
 

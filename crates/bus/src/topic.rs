@@ -5,7 +5,7 @@ use std::marker::PhantomData;
 
 use ugrasp_msgs::{
     CameraInfo, ExecutionStatus, GraspCandidates, GraspOutcome, GripperCommand, Image, JointState, JointTrajectory,
-    Message, NodeStatus, PlanStatus, TFMessage,
+    Message, NodeStatus, PlanStatus, SceneDescription, TFMessage,
 };
 
 /// The namespace every key of one robot's graph lives under, e.g. `ugrasp/jaco`.
@@ -151,6 +151,11 @@ pub const EXECUTION_STATUS: Topic<ExecutionStatus> = Topic::new("arm/execution_s
 /// The world's judgement of each grasp attempt.
 pub const GRASP_OUTCOME: Topic<GraspOutcome> = Topic::new("world/grasp_outcome", Delivery::Block, 0.0);
 
+/// The simulated world's per-pixel object mask (mono8: 0 table, else object index + 1).
+pub const OBJECT_MASK: Topic<Image> = Topic::new("world/object_mask", Delivery::Drop, 30.0);
+/// The simulated scene, at each reset and once a second.
+pub const SCENE: Topic<SceneDescription> = Topic::new("world/scene", Delivery::Block, 1.0);
+
 /// The status topic of every node (the path carries the node name, so this is a pattern).
 pub fn status_topic(node: &str) -> String {
     format!("{NODE_PREFIX}/{node}/status")
@@ -192,6 +197,8 @@ pub fn all_topics() -> Vec<TopicInfo> {
         PLAN_STATUS.into(),
         EXECUTION_STATUS.into(),
         GRASP_OUTCOME.into(),
+        OBJECT_MASK.into(),
+        SCENE.into(),
         TopicInfo { path: "node/<name>/status", type_name: NodeStatus::DEFINITION.name, rate_hz: 1.0 },
     ]
 }

@@ -29,8 +29,9 @@ pub use tf2_msgs::{TFMessage, TF_MESSAGE};
 pub use trajectory_msgs::{JointTrajectory, JointTrajectoryPoint, JOINT_TRAJECTORY, JOINT_TRAJECTORY_POINT};
 pub use ugrasp_msgs::{
     Counter, ExecutionStatus, GraspCandidate, GraspCandidates, GraspOutcome, GripperCommand, NodeStatus, NormalQuery,
-    NormalResponse, Pixel, PlanStatus, SurfaceNormal, COUNTER, EXECUTION_STATUS, GRASP_CANDIDATE, GRASP_CANDIDATES,
-    GRASP_OUTCOME, GRIPPER_COMMAND, NODE_STATUS, NORMAL_QUERY, NORMAL_RESPONSE, PIXEL, PLAN_STATUS, SURFACE_NORMAL,
+    NormalResponse, Pixel, PlanStatus, ResetWorld, SceneDescription, SceneObject, SurfaceNormal, COUNTER,
+    EXECUTION_STATUS, GRASP_CANDIDATE, GRASP_CANDIDATES, GRASP_OUTCOME, GRIPPER_COMMAND, NODE_STATUS, NORMAL_QUERY,
+    NORMAL_RESPONSE, PIXEL, PLAN_STATUS, RESET_WORLD, SCENE_DESCRIPTION, SCENE_OBJECT, SURFACE_NORMAL,
 };
 
 /// Version of the wire layout of the project's own types; bump when a field changes.

@@ -57,6 +57,9 @@ registry!(
     crate::SurfaceNormal,
     crate::NormalResponse,
     crate::PlanStatus,
+    crate::ResetWorld,
+    crate::SceneObject,
+    crate::SceneDescription,
 );
 
 /// The registered type of a ROS 2 name (`sensor_msgs/msg/Image` or `sensor_msgs/Image`).

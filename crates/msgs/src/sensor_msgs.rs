@@ -65,6 +65,11 @@ impl Image {
         Self { header, height, width, encoding: encodings::RGB8.into(), is_bigendian: 0, step: width * 3, data }
     }
 
+    /// A mono8 image from one byte per pixel, row-major.
+    pub fn from_mono8(header: Header, width: u32, height: u32, data: Vec<u8>) -> Self {
+        Self { header, height, width, encoding: encodings::MONO8.into(), is_bigendian: 0, step: width, data }
+    }
+
     /// Depth in metres, row-major, NaN where missing, from a 32FC1 (m) or 16UC1 (mm) image.
     pub fn depth_m(&self) -> Result<Vec<f32>, String> {
         self.validate()?;

@@ -107,6 +107,41 @@ pub struct GraspOutcome {
     pub reason: String,
 }
 
+/// A request to reset the simulated world to a new random scene.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ResetWorld {
+    /// Use `seed`; otherwise the world takes its next seed.
+    pub use_seed: bool,
+    /// The scene's seed.
+    pub seed: u64,
+}
+
+/// One object of a simulated scene.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SceneObject {
+    /// Unique name, e.g. `box_1`.
+    pub name: String,
+    /// box, cylinder, sphere, bottle or adversarial.
+    pub kind: String,
+    /// Pose in the base frame.
+    pub pose: crate::Pose,
+    /// Size of its axis-aligned bounding box in the base frame (m).
+    pub size: crate::Vector3,
+}
+
+/// The simulated scene: its seed and objects.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SceneDescription {
+    /// Time of the reset; frame of the poses.
+    pub header: Header,
+    /// The seed the scene was drawn from.
+    pub seed: u64,
+    /// Attempts judged so far.
+    pub attempts: u32,
+    /// The objects.
+    pub objects: Vec<SceneObject>,
+}
+
 /// A named counter in a node's status.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Counter {
@@ -203,6 +238,21 @@ message!(
     "ugrasp_msgs/msg/GraspOutcome",
     [HEADER],
     "std_msgs/Header header\nuint32 attempt\nbool success\nstring object\nstring reason\n"
+);
+message!(ResetWorld, RESET_WORLD, "ugrasp_msgs/msg/ResetWorld", [], "bool use_seed\nuint64 seed\n");
+message!(
+    SceneObject,
+    SCENE_OBJECT,
+    "ugrasp_msgs/msg/SceneObject",
+    [crate::POSE, crate::VECTOR3],
+    "string name\nstring kind\ngeometry_msgs/Pose pose\n# Axis-aligned bounding box in the base frame (m)\ngeometry_msgs/Vector3 size\n"
+);
+message!(
+    SceneDescription,
+    SCENE_DESCRIPTION,
+    "ugrasp_msgs/msg/SceneDescription",
+    [HEADER, SCENE_OBJECT],
+    "std_msgs/Header header\nuint64 seed\nuint32 attempts\nugrasp_msgs/SceneObject[] objects\n"
 );
 message!(Counter, COUNTER, "ugrasp_msgs/msg/Counter", [], "string name\nuint64 value\n");
 message!(

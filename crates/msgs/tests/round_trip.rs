@@ -102,6 +102,24 @@ fn every_type_round_trips() {
         object: "box-2".into(),
         reason: "slipped".into(),
     });
+    round_trip(ResetWorld { use_seed: true, seed: u64::MAX - 3 });
+    round_trip(SceneDescription {
+        header: header("j2s7s300_link_base"),
+        seed: 42,
+        attempts: 7,
+        objects: vec![
+            SceneObject {
+                name: "bottle_1".into(),
+                kind: "bottle".into(),
+                pose: Pose {
+                    position: Point { x: 0.1, y: -0.5, z: 0.0 },
+                    orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }
+                },
+                size: Vector3 { x: 0.06, y: 0.06, z: 0.2 },
+            };
+            2
+        ],
+    });
     round_trip(Pixel { u: 1.5, v: 2.5 });
     round_trip(NormalQuery { stamp: Time { sec: 1, nanosec: 2 }, pixels: vec![Pixel { u: 1.0, v: 2.0 }; 3] });
     let normal = SurfaceNormal {

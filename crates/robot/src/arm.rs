@@ -25,8 +25,15 @@ pub const JOINT_NAMES: [&str; DOF] = [
     "j2s7s300_joint_7",
 ];
 
+/// The joint-state name of the gripper's opening between the fingers (m).
+pub const GRIPPER_JOINT: &str = "j2s7s300_gripper_opening";
+
 /// Kinova's Home pose (rad).
 pub const HOME: [f64; DOF] = [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88];
+
+/// The observation pose: the eye-in-hand camera 0.55 m above the table at (0, −0.5) m in the
+/// base frame, looking straight down (solved by IK for the shipped camera mount).
+pub const OBSERVATION: [f64; DOF] = [4.9007, 3.4551, -0.2454, 1.9, 6.3577, 4.7343, 3.097];
 
 /// All joints at π: straight up, singular.
 pub const VERTICAL: [f64; DOF] = [PI; DOF];
@@ -200,6 +207,30 @@ impl Jaco {
         Ok(frames)
     }
 
+    /// The arm's joint positions in a JointState, in the arm's order; an error names a missing
+    /// or non-finite joint.
+    pub fn positions_of(&self, state: &ugrasp_msgs::JointState) -> std::result::Result<Vec<f64>, String> {
+        if state.name.len() != state.position.len() {
+            return Err(format!("{} names but {} positions", state.name.len(), state.position.len()));
+        }
+        self.limits
+            .iter()
+            .map(|l| {
+                let i = state
+                    .name
+                    .iter()
+                    .position(|n| *n == l.name)
+                    .ok_or_else(|| format!("no position for {}", l.name))?;
+                let q = state.position[i];
+                if q.is_finite() {
+                    Ok(q)
+                } else {
+                    Err(format!("{} is not finite", l.name))
+                }
+            })
+            .collect()
+    }
+
     /// Joint positions that put the end effector at `target`, within limits, near `seed`.
     ///
     /// Starts from the seed, then from random configurations inside the limits. A solution's
@@ -335,5 +366,17 @@ impl SplitMix {
     /// Uniform in [0, 1).
     pub fn uniform(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+
+    /// A standard normal sample (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(f64::MIN_POSITIVE);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
 }

@@ -7,8 +7,8 @@ mod plan;
 mod trajectory;
 
 pub use arm::{
-    pose_error, pose_from_xyz_rpy, IkConfig, Jaco, JointLimits, SplitMix, BASE_LINK, DOF, END_EFFECTOR_LINK, HOME,
-    JACO_URDF, JOINT_NAMES, VERTICAL,
+    pose_error, pose_from_xyz_rpy, IkConfig, Jaco, JointLimits, SplitMix, BASE_LINK, DOF, END_EFFECTOR_LINK,
+    GRIPPER_JOINT, HOME, JACO_URDF, JOINT_NAMES, OBSERVATION, VERTICAL,
 };
 pub use camera::{
     align_with_normal, grasp_in_base, grasp_in_camera, Camera, CameraMount, ImageGrasp, Orientation, CAMERA_MOUNT_TOML,

@@ -14,6 +14,9 @@ use crate::trajectory::{cartesian_line, check_points, time_path, MotionLimits, T
 pub struct PlanConfig {
     /// Pre-grasp distance back along the approach axis (m).
     pub approach_distance_m: f64,
+    /// How far past the seen surface point the fingertips go, along the approach (m): the
+    /// camera sees the top of an object, the fingers must close below it.
+    pub grasp_depth_offset_m: f64,
     /// Lift after closing, straight up in the base frame (m).
     pub lift_height_m: f64,
     /// Fraction of the joint velocity limits to use, in (0, 1].
@@ -40,6 +43,7 @@ impl Default for PlanConfig {
     fn default() -> Self {
         Self {
             approach_distance_m: 0.10,
+            grasp_depth_offset_m: 0.025,
             lift_height_m: 0.10,
             speed_scale: 0.5,
             acceleration: 1.0,
@@ -64,7 +68,11 @@ impl PlanConfig {
         if !(self.acceleration > 0.0 && self.dt > 0.0 && self.line_step_m > 0.0 && self.line_tolerance_m > 0.0) {
             return bad("acceleration, dt, line_step_m and line_tolerance_m must be positive");
         }
-        if !(self.approach_distance_m >= 0.0 && self.lift_height_m >= 0.0 && self.close_time_s >= 0.0) {
+        if !(self.approach_distance_m >= 0.0
+            && self.grasp_depth_offset_m >= 0.0
+            && self.lift_height_m >= 0.0
+            && self.close_time_s >= 0.0)
+        {
             return bad("distances and times must not be negative");
         }
         if !(self.opening_range_m[0] >= 0.0 && self.opening_range_m[0] < self.opening_range_m[1]) {
@@ -114,7 +122,7 @@ pub struct GraspPlan {
     pub phases: Vec<(Phase, f64)>,
     /// Gripper commands in time order.
     pub gripper: Vec<GripperEvent>,
-    /// The grasp pose in the base frame.
+    /// The fingertips' pose at the grasp in the base frame (the offset applied).
     pub grasp: Isometry3<f64>,
     /// The pre-grasp pose in the base frame.
     pub pre_grasp: Isometry3<f64>,
@@ -127,8 +135,9 @@ impl GraspPlan {
     }
 }
 
-/// Plans the grasp of `grasp` (base frame, z approach, x closing) with opening `width_m`,
-/// starting at rest at `current`.
+/// Plans the grasp of `grasp` (base frame, z approach, x closing; the seen surface point) with
+/// opening `width_m`, starting at rest at `current`. The fingertips go `grasp_depth_offset_m`
+/// past the surface point.
 pub fn plan_grasp(
     arm: &Jaco,
     current: &[f64],
@@ -138,6 +147,7 @@ pub fn plan_grasp(
 ) -> Result<GraspPlan> {
     config.validate()?;
     arm.check_limits(current)?;
+    let grasp = &(grasp * Translation3::new(0.0, 0.0, config.grasp_depth_offset_m));
     let limits = MotionLimits::for_arm(arm, config.acceleration, config.speed_scale, config.dt);
     let pre_grasp = grasp * Translation3::new(0.0, 0.0, -config.approach_distance_m);
     let lifted = Translation3::from(Vector3::new(0.0, 0.0, config.lift_height_m)) * grasp;

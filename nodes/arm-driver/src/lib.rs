@@ -6,6 +6,8 @@
 
 mod backend;
 mod checks;
+#[cfg(feature = "kinova")]
+mod kinova;
 
 use std::time::Duration;
 
@@ -22,13 +24,12 @@ use ugrasp_robot::{CameraMount, IkConfig, Jaco, BASE_LINK, DOF, END_EFFECTOR_LIN
 
 pub use backend::{ArmBackend, Progress, SimJaco, Trajectory};
 pub use checks::{check_trajectory, Refusal};
-pub use ugrasp_robot::{HOME, JOINT_NAMES};
+#[cfg(feature = "kinova")]
+pub use kinova::KinovaJaco;
+pub use ugrasp_robot::{GRIPPER_JOINT, HOME, JOINT_NAMES, OBSERVATION};
 
 /// The node kind, as `ugrasp node arm-driver` names it.
 pub const KIND: &str = "arm-driver";
-
-/// The joint-state name of the gripper's opening (m).
-pub const GRIPPER_JOINT: &str = "j2s7s300_gripper_opening";
 
 /// Stop the running trajectory and hold.
 pub const STOP_SERVICE: Service<Empty, ExecutionStatus> = Service::new("arm/stop");
@@ -43,24 +44,30 @@ pub const RESET_SERVICE: Service<Empty, ExecutionStatus> = Service::new("arm/res
 pub struct Params {
     /// Control and joint-state rate (Hz).
     pub rate_hz: f64,
-    /// Joint positions at start (rad).
-    pub start: Vec<f64>,
+    /// Where the arm starts: `home`, `observation`, or seven joint positions (rad).
+    pub start: StartPose,
     /// Gripper opening at start (m).
     pub start_opening_m: f64,
     /// How far a trajectory's first point may be from the current positions (rad).
     pub start_tolerance: f64,
     /// A control step longer than this many nominal periods halts the arm.
     pub watchdog_periods: f64,
+    /// `sim` (the simulated Jaco) or `kinova` (the real arm; needs `--features kinova`).
+    pub backend: String,
+    /// The real arm to open (serial number or address), for the `kinova` backend.
+    pub device: String,
 }
 
 impl Default for Params {
     fn default() -> Self {
         Self {
             rate_hz: 100.0,
-            start: HOME.to_vec(),
+            start: StartPose::Named("home".into()),
             start_opening_m: 0.13,
             start_tolerance: 0.05,
             watchdog_periods: 5.0,
+            backend: "sim".into(),
+            device: String::new(),
         }
     }
 }
@@ -73,13 +80,41 @@ impl NodeParams for Params {
             self.rate_hz
         );
         anyhow::ensure!(self.watchdog_periods >= 1.0, "watchdog_periods must be at least 1");
-        anyhow::ensure!(
-            self.start.len() == JOINT_NAMES.len(),
-            "start needs {} joint positions, got {}",
-            JOINT_NAMES.len(),
-            self.start.len()
-        );
+        self.start.positions()?;
+        match self.backend.as_str() {
+            "sim" => {}
+            "kinova" if cfg!(feature = "kinova") => {}
+            "kinova" => anyhow::bail!("backend `kinova` needs ugrasp built with `--features kinova`"),
+            other => anyhow::bail!("backend must be `sim` or `kinova`, got `{other}`"),
+        }
         Ok(())
+    }
+}
+
+/// A named pose or joint positions.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum StartPose {
+    /// `home` (Kinova's Home) or `observation` (the camera looking down at the table).
+    Named(String),
+    /// Joint positions (rad), one per joint.
+    Joints(Vec<f64>),
+}
+
+impl StartPose {
+    /// The joint positions it names.
+    pub fn positions(&self) -> anyhow::Result<[f64; DOF]> {
+        match self {
+            StartPose::Named(name) => match name.as_str() {
+                "home" => Ok(HOME),
+                "observation" => Ok(OBSERVATION),
+                other => anyhow::bail!("start must be `home`, `observation` or {DOF} joint positions, got `{other}`"),
+            },
+            StartPose::Joints(q) => {
+                anyhow::ensure!(q.len() == DOF, "start needs {DOF} joint positions, got {}", q.len());
+                Ok(std::array::from_fn(|j| q[j]))
+            }
+        }
     }
 }
 
@@ -115,13 +150,22 @@ fn transform(
     }
 }
 
+/// The backend the parameters name (checked by `validate`).
+fn open_backend(params: &Params, start: [f64; DOF]) -> Box<dyn ArmBackend> {
+    #[cfg(feature = "kinova")]
+    if params.backend == "kinova" {
+        return Box::new(KinovaJaco { device: params.device.clone() });
+    }
+    Box::new(SimJaco::new(start, params.start_opening_m))
+}
+
 /// Runs the node until shutdown.
 pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext> {
     let arm = Jaco::new(IkConfig::default())?;
     let mount = CameraMount::shipped()?;
     let ee_t_camera = mount.ee_t_camera();
-    let start: [f64; DOF] = std::array::from_fn(|j| params.start[j]);
-    let mut backend: Box<dyn ArmBackend> = Box::new(SimJaco::new(start, params.start_opening_m));
+    let start = params.start.positions()?;
+    let mut backend = open_backend(&params, start);
     backend.connect().map_err(anyhow::Error::msg)?;
     let joints = ctx.bus.publisher(JOINT_STATES).await?;
     let tf = ctx.bus.publisher(TF).await?;
@@ -250,4 +294,26 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
         }
     }
     Ok(ctx)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_start_pose_and_backend_are_checked() {
+        let with = |start: StartPose, backend: &str| Params { start, backend: backend.into(), ..Params::default() };
+        assert_eq!(with(StartPose::Named("observation".into()), "sim").start.positions().unwrap(), OBSERVATION);
+        assert!(with(StartPose::Joints(vec![0.0; 7]), "sim").validate().is_ok());
+        let e = with(StartPose::Joints(vec![0.0; 6]), "sim").validate().unwrap_err();
+        assert!(e.to_string().contains("7 joint positions, got 6"), "{e}");
+        let e = with(StartPose::Named("park".into()), "sim").validate().unwrap_err();
+        assert!(e.to_string().contains("`park`"), "{e}");
+        let e = with(StartPose::Named("home".into()), "ros").validate().unwrap_err();
+        assert!(e.to_string().contains("`sim` or `kinova`"), "{e}");
+        if !cfg!(feature = "kinova") {
+            let e = with(StartPose::Named("home".into()), "kinova").validate().unwrap_err();
+            assert!(e.to_string().contains("--features kinova"), "{e}");
+        }
+    }
 }

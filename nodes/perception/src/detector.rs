@@ -148,13 +148,5 @@ pub fn map_image(header: ugrasp_msgs::Header, map: &[f32], size: usize) -> Image
     let (lo, hi) = map.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
     let span = if hi > lo { hi - lo } else { 1.0 };
     let data = map.iter().map(|&v| ((v - lo) / span * 255.0).round() as u8).collect();
-    Image {
-        header,
-        height: size as u32,
-        width: size as u32,
-        encoding: encodings::MONO8.into(),
-        is_bigendian: 0,
-        step: size as u32,
-        data,
-    }
+    Image::from_mono8(header, size as u32, size as u32, data)
 }

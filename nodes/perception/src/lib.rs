@@ -165,6 +165,7 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     let mut depth: Option<(Image, Instant)> = None;
     let mut info: Option<CameraInfo> = None;
     let stats = ctx.bus.stats().clone();
+    let mut refusals = ugrasp_bus::Throttle::new(std::time::Duration::from_secs(5));
     loop {
         tokio::select! {
             _ = ctx.shutdown.wait() => break,
@@ -221,7 +222,11 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
                 }
             }
             Err(reason) => {
-                warn!("refused frame at {:.3}: {reason}", c.header.stamp.as_secs_f64());
+                if let Some(line) =
+                    refusals.pass(&reason, format!("refused frame at {:.3}: {reason}", c.header.stamp.as_secs_f64()))
+                {
+                    warn!("{line}");
+                }
                 stats.count_rejected(format!(
                     "'{}' frame at {:.3}: {reason}",
                     COLOR_IMAGE.path,

@@ -21,10 +21,13 @@ use ugrasp_normal_est::NORMAL_SERVICE;
 use ugrasp_robot::nalgebra::{Quaternion, UnitQuaternion};
 use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, Orientation, PlanConfig};
 
-pub use planning::{camera_from_info, positions_in_order, JointHistory, PlanOutcome, PlanRequest, Planner};
+pub use planning::{camera_from_info, JointHistory, PlanOutcome, PlanRequest, Planner};
 
 /// The node kind.
 pub const KIND: &str = "planner";
+
+/// How long a trajectory the planner did not send keeps it waiting, if its end is never seen.
+const FOREIGN_TRAJECTORY_WAIT: Duration = Duration::from_secs(30);
 
 /// Parameters of the planner.
 #[derive(Debug, Clone, Deserialize)]
@@ -32,6 +35,8 @@ pub const KIND: &str = "planner";
 pub struct Params {
     /// Pre-grasp distance back along the approach axis (m).
     pub approach_distance_m: f64,
+    /// How far past the seen surface point the fingertips go (m).
+    pub grasp_depth_offset_m: f64,
     /// Lift after closing (m).
     pub lift_height_m: f64,
     /// Fraction of the joint velocity limits used, in (0, 1].
@@ -55,6 +60,7 @@ impl Default for Params {
         let plan = PlanConfig::default();
         Self {
             approach_distance_m: plan.approach_distance_m,
+            grasp_depth_offset_m: plan.grasp_depth_offset_m,
             lift_height_m: plan.lift_height_m,
             speed_scale: plan.speed_scale,
             acceleration: plan.acceleration,
@@ -72,6 +78,7 @@ impl Params {
     pub fn plan_config(&self) -> PlanConfig {
         PlanConfig {
             approach_distance_m: self.approach_distance_m,
+            grasp_depth_offset_m: self.grasp_depth_offset_m,
             lift_height_m: self.lift_height_m,
             speed_scale: self.speed_scale,
             acceleration: self.acceleration,
@@ -114,6 +121,9 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     // The plan the arm is running, and when to stop waiting for its end (a lost status or a
     // missing driver must not stall the planner): no new plan while one executes.
     let mut executing: Option<(u64, std::time::Instant)> = None;
+    // When the last plan ended: frames taken before it show the scene as it was before the
+    // grasp changed it, so they are not planned on.
+    let mut ended_at: Option<Time> = None;
     // Long enough to cover a frame's trip through perception on a slow machine.
     let mut history = JointHistory::new(10.0);
     let mut info: Option<CameraInfo> = None;
@@ -132,12 +142,25 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
                 let done = matches!(e.msg.state, ExecutionStatus::SUCCEEDED | ExecutionStatus::ABORTED | ExecutionStatus::REJECTED);
                 if done && executing.is_some_and(|(id, _)| id == e.msg.goal_id) {
                     executing = None;
+                    ended_at = Some(Time::now());
+                } else if e.msg.state == ExecutionStatus::ACCEPTED && executing.is_none_or(|(id, _)| id != e.msg.goal_id) {
+                    // Someone else's trajectory (a tool moving the arm): the arm is busy until
+                    // it ends, as with our own.
+                    executing = Some((e.msg.goal_id, std::time::Instant::now() + FOREIGN_TRAJECTORY_WAIT));
                 }
             }
             Some(c) = candidates.recv() => {
                 stats.add("grasp_candidates", 1);
                 if executing.is_some_and(|(_, deadline)| std::time::Instant::now() < deadline) {
                     stats.add("skipped_while_executing", 1);
+                    continue;
+                }
+                if executing.take().is_some() {
+                    // Its end was never reported: stop waiting, as if it had ended now.
+                    ended_at = Some(Time::now());
+                }
+                if ended_at.is_some_and(|t| c.msg.header.stamp < t) {
+                    stats.add("skipped_older_than_last_plan", 1);
                     continue;
                 }
                 let reason = |why: &str| format!("'{}': {why}", c.key);

@@ -29,7 +29,7 @@ impl JointHistory {
 
     /// Adds a state, in the arm's joint order; an error names a missing joint.
     pub fn push(&mut self, arm: &Jaco, state: &JointState) -> Result<(), String> {
-        let q = positions_in_order(arm, state)?;
+        let q = arm.positions_of(state)?;
         let t = state.header.stamp;
         while self.states.front().is_some_and(|(old, _)| t.as_secs_f64() - old.as_secs_f64() > self.span_s) {
             self.states.pop_front();
@@ -53,26 +53,6 @@ impl JointHistory {
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .map(|(_, q)| q.as_slice())
     }
-}
-
-/// The joint positions of `state` in the arm's order.
-pub fn positions_in_order(arm: &Jaco, state: &JointState) -> Result<Vec<f64>, String> {
-    if state.name.len() != state.position.len() {
-        return Err(format!("{} names but {} positions", state.name.len(), state.position.len()));
-    }
-    arm.limits()
-        .iter()
-        .map(|l| {
-            let i =
-                state.name.iter().position(|n| *n == l.name).ok_or_else(|| format!("no position for {}", l.name))?;
-            let q = state.position[i];
-            if q.is_finite() {
-                Ok(q)
-            } else {
-                Err(format!("{} is not finite", l.name))
-            }
-        })
-        .collect()
 }
 
 /// A camera model from a CameraInfo message (depth range of the shipped camera).

@@ -1,0 +1,252 @@
+//! The eye-in-hand camera: a CPU ray caster drawing color, ideal depth and the object mask of
+//! a scene from a camera pose, and the SR300-like depth sensor applied to the ideal depth.
+
+use ugrasp_robot::nalgebra::{Isometry3, Vector3};
+use ugrasp_robot::{Camera, SplitMix};
+
+use crate::raycast::{CastScene, Ray};
+use crate::scene::Scene;
+
+/// What the camera sees, before the depth sensor's imperfections.
+#[derive(Debug, Clone, PartialEq)]
+pub struct View {
+    /// Width (px).
+    pub width: usize,
+    /// Height (px).
+    pub height: usize,
+    /// rgb8, row-major.
+    pub color: Vec<u8>,
+    /// Depth along the optical axis (m); 0 where a ray hits nothing.
+    pub depth: Vec<f32>,
+    /// 0 for the table or nothing, else the object's index + 1.
+    pub mask: Vec<u8>,
+    /// Cosine between the surface normal and the direction back to the camera.
+    pub facing: Vec<f32>,
+    /// Luminance of the surface's albedo in [0, 1].
+    pub albedo: Vec<f32>,
+    /// Whether the surface is specular.
+    pub shiny: Vec<bool>,
+}
+
+/// The optical frame (x right, y down, z forward) above (x, y) of the base frame at `height`,
+/// looking straight down, its x along the base's x.
+pub fn looking_down(x: f64, y: f64, height: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        ugrasp_robot::nalgebra::Translation3::new(x, y, height),
+        ugrasp_robot::nalgebra::UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
+    )
+}
+
+/// Direction of the light (base frame, towards the light): above, a little to the side.
+fn light() -> Vector3<f64> {
+    Vector3::new(0.3, 0.2, 1.0).normalize()
+}
+
+/// Renders `scene` as seen by `camera` at `base_t_camera` (optical frame: x right, y down, z
+/// forward), splitting rows over `threads` threads.
+pub fn render(scene: &Scene, camera: &Camera, base_t_camera: &Isometry3<f64>, threads: usize) -> View {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let cast = CastScene::new(scene, |_| true);
+    let mut view = View {
+        width: w,
+        height: h,
+        color: vec![0; w * h * 3],
+        depth: vec![0.0; w * h],
+        mask: vec![0; w * h],
+        facing: vec![0.0; w * h],
+        albedo: vec![0.0; w * h],
+        shiny: vec![false; w * h],
+    };
+    let threads = threads.clamp(1, h.max(1));
+    let rows_per_band = h.div_ceil(threads);
+    let light = light();
+    let origin = base_t_camera.translation.vector;
+    std::thread::scope(|s| {
+        let bands = view
+            .color
+            .chunks_mut(rows_per_band * w * 3)
+            .zip(view.depth.chunks_mut(rows_per_band * w))
+            .zip(view.mask.chunks_mut(rows_per_band * w))
+            .zip(view.facing.chunks_mut(rows_per_band * w))
+            .zip(view.albedo.chunks_mut(rows_per_band * w))
+            .zip(view.shiny.chunks_mut(rows_per_band * w))
+            .enumerate();
+        for (band, (((((color, depth), mask), facing), albedo), shiny)) in bands {
+            let cast = &cast;
+            s.spawn(move || {
+                for (i, d) in depth.iter_mut().enumerate() {
+                    let (u, v) = (i % w, band * rows_per_band + i / w);
+                    let dir_cam =
+                        Vector3::new((u as f64 - camera.cx) / camera.fx, (v as f64 - camera.cy) / camera.fy, 1.0)
+                            .normalize();
+                    let ray = Ray { origin, dir: base_t_camera.rotation * dir_cam };
+                    let Some(hit) = cast.cast(&ray, 10.0) else {
+                        color[i * 3..i * 3 + 3].copy_from_slice(&[20, 20, 24]);
+                        continue;
+                    };
+                    let material = hit.object.map_or(&scene.table, |o| &scene.objects[o].material);
+                    let base = material.albedo_at(&hit.local);
+                    let to_camera = -ray.dir;
+                    let diffuse = hit.normal.dot(&light).max(0.0);
+                    let specular = if material.shiny {
+                        hit.normal.dot(&(light + to_camera).normalize()).max(0.0).powi(40) * 0.7
+                    } else {
+                        0.0
+                    };
+                    for c in 0..3 {
+                        let value = f64::from(base[c]) * (0.35 + 0.65 * diffuse) + specular;
+                        color[i * 3 + c] = (value.clamp(0.0, 1.0) * 255.0).round() as u8;
+                    }
+                    *d = (hit.t * dir_cam.z) as f32;
+                    mask[i] = hit.object.map_or(0, |o| (o + 1).min(255) as u8);
+                    facing[i] = hit.normal.dot(&to_camera) as f32;
+                    albedo[i] = 0.299 * base[0] + 0.587 * base[1] + 0.114 * base[2];
+                    shiny[i] = material.shiny;
+                }
+            });
+        }
+    });
+    view
+}
+
+/// An SR300-like depth sensor: range limits, holes at edges, on dark and on specular surfaces
+/// seen head-on and at grazing angles, and axial noise growing with distance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthSensor {
+    /// Nearest measured depth (m).
+    pub min_m: f64,
+    /// Farthest measured depth (m).
+    pub max_m: f64,
+    /// A jump to a 4-neighbour beyond this marks an edge pixel (m).
+    pub edge_jump_m: f64,
+    /// Chance that an edge pixel has no depth.
+    pub edge_hole_probability: f64,
+    /// Albedo luminance below which a surface is too dark for the IR pattern.
+    pub dark_albedo: f32,
+    /// Chance that a dark pixel has no depth.
+    pub dark_hole_probability: f64,
+    /// A specular surface facing the camera closer than this cosine gives no depth.
+    pub specular_cos: f32,
+    /// A surface seen more obliquely than this cosine gives no depth.
+    pub grazing_cos: f32,
+    /// Add axial noise σ = 1.2 mm + 1.9 mm·(z − 0.4)² (the Kinect model of Nguyen et al. 2012).
+    pub noise: bool,
+    /// Depth unit (m): the SR300 reports 1/8 mm steps.
+    pub quantum_m: f64,
+}
+
+impl Default for DepthSensor {
+    fn default() -> Self {
+        Self {
+            min_m: 0.2,
+            max_m: 1.5,
+            edge_jump_m: 0.01,
+            edge_hole_probability: 0.6,
+            dark_albedo: 0.1,
+            dark_hole_probability: 0.7,
+            specular_cos: 0.985,
+            grazing_cos: 0.12,
+            noise: true,
+            quantum_m: 0.000_125,
+        }
+    }
+}
+
+impl DepthSensor {
+    /// A perfect sensor: only the range limits apply.
+    pub fn ideal() -> Self {
+        Self {
+            edge_hole_probability: 0.0,
+            dark_hole_probability: 0.0,
+            specular_cos: 2.0,
+            grazing_cos: -2.0,
+            noise: false,
+            quantum_m: 0.0,
+            ..Self::default()
+        }
+    }
+
+    /// The measured depth (m, 0 where missing) of a view; `seed` makes the noise reproducible.
+    pub fn measure(&self, view: &View, seed: u64) -> Vec<f32> {
+        let (w, h) = (view.width, view.height);
+        let mut rng = SplitMix(seed);
+        let mut out = vec![0.0f32; w * h];
+        for v in 0..h {
+            for u in 0..w {
+                let i = v * w + u;
+                let z = f64::from(view.depth[i]);
+                // Draw every pixel's random numbers, so a hole does not shift the others' noise.
+                let (edge_draw, dark_draw, noise_draw) = (rng.uniform(), rng.uniform(), rng.normal());
+                if !(z >= self.min_m && z <= self.max_m) {
+                    continue;
+                }
+                let jump = [
+                    (u > 0).then(|| i - 1),
+                    (u + 1 < w).then(|| i + 1),
+                    (v > 0).then(|| i - w),
+                    (v + 1 < h).then(|| i + w),
+                ]
+                .into_iter()
+                .flatten()
+                .any(|n| (f64::from(view.depth[n]) - z).abs() > self.edge_jump_m || view.mask[n] != view.mask[i]);
+                if jump && edge_draw < self.edge_hole_probability {
+                    continue;
+                }
+                if view.albedo[i] < self.dark_albedo && dark_draw < self.dark_hole_probability {
+                    continue;
+                }
+                if (view.shiny[i] && view.facing[i] > self.specular_cos) || view.facing[i] < self.grazing_cos {
+                    continue;
+                }
+                let mut measured = z;
+                if self.noise {
+                    measured += noise_draw * (0.0012 + 0.0019 * (z - 0.4).powi(2));
+                }
+                if self.quantum_m > 0.0 {
+                    measured = (measured / self.quantum_m).round() * self.quantum_m;
+                }
+                out[i] = measured as f32;
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small_camera() -> Camera {
+        Camera { width: 80, height: 60, fx: 60.0, fy: 60.0, cx: 39.5, cy: 29.5, min_depth_m: 0.2, max_depth_m: 1.5 }
+    }
+
+    fn down(height: f64) -> Isometry3<f64> {
+        looking_down(0.0, -0.5, height)
+    }
+
+    #[test]
+    fn noise_grows_with_distance_and_holes_follow_the_rules() {
+        let camera = small_camera();
+        let sensor = DepthSensor::default();
+        let spread = |height: f64| {
+            let view = render(&Scene::empty(0.0, 0), &camera, &down(height), 1);
+            let d = sensor.measure(&view, 3);
+            let n = d.len() as f64;
+            let mean = d.iter().map(|&x| f64::from(x)).sum::<f64>() / n;
+            let var = d.iter().map(|&x| (f64::from(x) - mean).powi(2)).sum::<f64>() / n;
+            (mean, var.sqrt())
+        };
+        let (near_mean, near) = spread(0.45);
+        let (far_mean, far) = spread(1.2);
+        assert!(near > 0.0005 && near < 0.003, "σ at 0.45 m: {near}");
+        assert!(far > 2.0 * near, "σ {far} at 1.2 m vs {near} at 0.45 m");
+        // Depth along the optical axis is the plane's distance everywhere, not the ray length.
+        assert!((near_mean - 0.45).abs() < 0.001 && (far_mean - 1.2).abs() < 0.002);
+        // Out of range: nothing.
+        let view = render(&Scene::empty(0.0, 0), &camera, &down(1.6), 1);
+        assert!(sensor.measure(&view, 1).iter().all(|&d| d == 0.0));
+        // The same seed gives the same frame.
+        let view = render(&Scene::empty(0.0, 0), &camera, &down(0.5), 1);
+        assert_eq!(sensor.measure(&view, 9), sensor.measure(&view, 9));
+    }
+}
