@@ -4,6 +4,7 @@ pub mod commands;
 pub mod display;
 pub mod launch;
 pub mod node_kinds;
+pub mod offline;
 
 use clap::{Parser, Subcommand};
 
@@ -12,6 +13,7 @@ use commands::introspect::{EchoArgs, HzArgs, NodesArgs, TopicsArgs};
 use commands::launch::LaunchArgs;
 use commands::model::ModelArgs;
 use commands::node::{NodeCommand, RouterCommand};
+use commands::record::{InfoArgs, RecordArgs, ReplayArgs};
 
 /// ugrasp: RGB-D grasping for the Kinova Jaco, distributed over Zenoh.
 #[derive(Debug, Parser)]
@@ -39,7 +41,13 @@ pub enum Command {
     Echo(EchoArgs),
     /// Print the publication rate of a key.
     Hz(HzArgs),
-    /// Measure speed: `ugrasp bench normals|ik [--json]`.
+    /// Record topics to an MCAP file (Foxglove and ROS 2 tools read it).
+    Record(RecordArgs),
+    /// Publish a recording with its timing, or feed it through a node offline and compare.
+    Replay(ReplayArgs),
+    /// Print what a recording holds: channels, types, counts, rates, duration.
+    Info(InfoArgs),
+    /// Measure speed: `ugrasp bench normals|ik|perception|world [--json]`.
     Bench(BenchArgs),
     /// Inspect the networks: `ugrasp model info`.
     Model(ModelArgs),
@@ -56,6 +64,9 @@ impl Command {
             Command::Topics(c) => c.execute().await,
             Command::Echo(c) => c.execute().await,
             Command::Hz(c) => c.execute().await,
+            Command::Record(c) => c.execute().await,
+            Command::Replay(c) => c.execute().await,
+            Command::Info(c) => c.execute(),
             Command::Bench(c) => c.execute().await,
             Command::Model(c) => c.execute(),
         }

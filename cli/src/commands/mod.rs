@@ -5,3 +5,4 @@ pub mod introspect;
 pub mod launch;
 pub mod model;
 pub mod node;
+pub mod record;

@@ -7,6 +7,8 @@ mod node;
 mod params;
 mod pubsub;
 mod query;
+pub mod recorder;
+pub mod recording;
 mod shutdown;
 mod stats;
 mod topic;
@@ -18,6 +20,8 @@ pub use node::{hostname, run_node, NodeArgs, NodeContext, STATUS_PERIOD};
 pub use params::{param_value, parse_params, NodeParams};
 pub use pubsub::{encoding_of, type_name_of, Buffering, Bus, Publisher, Received, Subscriber};
 pub use query::{Queryable, Request, Service};
+pub use recorder::{RecordOptions, Recorder, Sample};
+pub use recording::{Info, RecordedMessage, Recording};
 pub use shutdown::{Shutdown, ShutdownTrigger};
 pub use stats::{NodeStats, StatsSnapshot};
 pub use topic::{

@@ -1,0 +1,429 @@
+//! `ugrasp record`, `ugrasp replay` and `ugrasp info`: MCAP sessions as rosbag2 users expect,
+//! and offline replay through a node's processing (`replay --offline --through NODE`).
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use clap::Args;
+use ugrasp_bus::recording::RecordedMessage;
+use ugrasp_bus::{open_session, type_name_of, BusArgs, RecordOptions, Recorder, Recording, Role, Sample, Shutdown};
+use zenoh::qos::CongestionControl;
+
+use crate::commands::introspect::resolve_key;
+use crate::offline::{replay_offline, OfflineNode};
+
+/// A size such as `500MB`, `2GiB` or `1048576` (bytes).
+pub fn parse_size(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
+    let (number, unit) = t.split_at(split);
+    let value: f64 = number.parse().map_err(|_| format!("`{text}` is not a size like 500MB or 2GiB"))?;
+    let scale = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1.0,
+        "k" | "kb" => 1e3,
+        "kib" => 1024.0,
+        "m" | "mb" => 1e6,
+        "mib" => 1024.0 * 1024.0,
+        "g" | "gb" => 1e9,
+        "gib" => 1024.0 * 1024.0 * 1024.0,
+        other => return Err(format!("unknown size unit `{other}` in `{text}` (B, KB, MB, GB, KiB, MiB, GiB)")),
+    };
+    Ok((value * scale) as u64)
+}
+
+fn now_ns() -> u64 {
+    ugrasp_msgs::Time::now().as_nanos()
+}
+
+/// Record topics to an MCAP file until Ctrl-C (or `--duration`).
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// The output file, e.g. session.mcap.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Keys to record, under the namespace (`camera/**`) or absolute (`/other/ns/**`); default:
+    /// everything in the namespace.
+    pub keys: Vec<String>,
+    /// Start a new file when this one holds this much, e.g. 500MB (files NAME_0.mcap, NAME_1.mcap…).
+    #[arg(long, value_parser = parse_size)]
+    pub split_size: Option<u64>,
+    /// Start a new file after this many seconds.
+    #[arg(long)]
+    pub split_duration: Option<f64>,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Messages held between the network and the disk; beyond it messages are dropped and
+    /// counted, so publishers are never slowed down.
+    #[arg(long, default_value_t = 2048)]
+    pub queue: usize,
+    /// Network flags.
+    #[command(flatten)]
+    pub bus: BusArgs,
+}
+
+impl RecordArgs {
+    /// Runs the command.
+    pub async fn execute(self) -> anyhow::Result<()> {
+        let ns = self.bus.namespace()?;
+        let keys: Vec<String> = if self.keys.is_empty() {
+            vec![ns.key("**")]
+        } else {
+            self.keys.iter().map(|k| resolve_key(&ns, k)).collect()
+        };
+        let mut options = RecordOptions::new(&self.output, ns.as_str());
+        options.split_size = self.split_size;
+        options.split_duration = self.split_duration.map(Duration::from_secs_f64);
+        let recorder = Recorder::create(options)?;
+        let shutdown = Shutdown::on_signals()?;
+        let session = open_session(&self.bus, Role::Tool).await?;
+
+        // The network side only hands samples over; a thread of its own writes them.
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Sample>(self.queue.max(1));
+        let dropped = Arc::new(AtomicU64::new(0));
+        let received = Arc::new(AtomicU64::new(0));
+        let mut subscribers = Vec::new();
+        for key in &keys {
+            let (tx, dropped, received) = (tx.clone(), dropped.clone(), received.clone());
+            let subscriber = session
+                .declare_subscriber(key)
+                .callback(move |sample| {
+                    received.fetch_add(1, Ordering::Relaxed);
+                    let log_time = now_ns();
+                    let publish_time = sample
+                        .timestamp()
+                        .and_then(|t| t.get_time().to_system_time().duration_since(std::time::UNIX_EPOCH).ok())
+                        .map_or(log_time, |d| d.as_nanos() as u64);
+                    let sample = Sample {
+                        key: sample.key_expr().as_str().to_owned(),
+                        type_name: type_name_of(sample.encoding()),
+                        data: sample.payload().to_bytes().into_owned(),
+                        log_time,
+                        publish_time,
+                    };
+                    if tx.try_send(sample).is_err() {
+                        dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                })
+                .await
+                .map_err(|e| anyhow::anyhow!("subscribing to '{key}': {e}"))?;
+            subscribers.push(subscriber);
+        }
+        drop(tx);
+        let progress = Arc::new((AtomicU64::new(0), AtomicU64::new(0)));
+        let writer_progress = progress.clone();
+        let writer = std::thread::spawn(move || -> anyhow::Result<(Recorder, Vec<String>)> {
+            let mut recorder = recorder;
+            let mut errors = Vec::new();
+            for sample in rx {
+                if let Err(e) = recorder.write(&sample) {
+                    if errors.len() < 5 {
+                        errors.push(e.to_string());
+                    }
+                }
+                writer_progress.0.store(recorder.messages, Ordering::Relaxed);
+                writer_progress.1.store(recorder.bytes, Ordering::Relaxed);
+            }
+            Ok((recorder, errors))
+        });
+        eprintln!("[record] recording {} to {} (Ctrl-C to stop)", keys.join(", "), self.output.display());
+
+        let started = Instant::now();
+        let tty = std::io::stderr().is_terminal();
+        let mut tick = tokio::time::interval(Duration::from_secs(1));
+        let (mut last_messages, mut last_bytes) = (0u64, 0u64);
+        let deadline = self.duration.map(|d| started + Duration::from_secs_f64(d));
+        loop {
+            tokio::select! {
+                _ = shutdown.wait() => break,
+                _ = async { match deadline { Some(d) => tokio::time::sleep_until(d.into()).await, None => std::future::pending().await } } => break,
+                _ = tick.tick() => {
+                    let (messages, bytes) = (progress.0.load(Ordering::Relaxed), progress.1.load(Ordering::Relaxed));
+                    let line = format!(
+                        "[record] {messages} messages, {:.1} MB, {} msg/s, {:.1} MB/s, {} dropped, {:.0} s",
+                        bytes as f64 / 1e6,
+                        messages - last_messages,
+                        (bytes - last_bytes) as f64 / 1e6,
+                        dropped.load(Ordering::Relaxed),
+                        started.elapsed().as_secs_f64()
+                    );
+                    (last_messages, last_bytes) = (messages, bytes);
+                    // A live line on a terminal; a line every ten seconds in a log.
+                    if tty {
+                        eprint!("\r{line}   ");
+                    } else if started.elapsed().as_secs() % 10 == 0 {
+                        eprintln!("{line}");
+                    }
+                }
+            }
+        }
+        if tty {
+            eprintln!();
+        }
+        for subscriber in subscribers {
+            let _ = subscriber.undeclare().await;
+        }
+        let _ = session.close().await;
+        let (recorder, errors) = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
+        let (messages, bytes, unknown) = (recorder.messages, recorder.bytes, recorder.unknown_types().to_vec());
+        let files = recorder.finish()?;
+        for e in &errors {
+            eprintln!("[record] write error: {e}");
+        }
+        if !unknown.is_empty() {
+            eprintln!("[record] no schema for {}: recorded with an empty schema", unknown.join(", "));
+        }
+        let dropped = dropped.load(Ordering::Relaxed);
+        let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+        eprintln!(
+            "[record] done: {messages} messages ({:.1} MB) of {} received in {:.1} s, {dropped} dropped (queue full), in {}",
+            bytes as f64 / 1e6,
+            received.load(Ordering::Relaxed),
+            started.elapsed().as_secs_f64(),
+            names.join(", ")
+        );
+        if dropped > 0 {
+            eprintln!(
+                "[record] {dropped} messages were dropped: the disk fell behind; raise --queue or record fewer keys"
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Publish a recording's messages on their keys with their original timing, or feed them
+/// through a node's processing offline (`--offline --through perception|planner`).
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// Replay only keys matching these key expressions (paths under the recorded namespace,
+    /// e.g. `camera/**`).
+    pub keys: Vec<String>,
+    /// Speed factor: 2 plays twice as fast.
+    #[arg(long, default_value_t = 1.0)]
+    pub rate: f64,
+    /// Start over at the end, until Ctrl-C.
+    #[arg(long = "loop")]
+    pub repeat: bool,
+    /// Skip this many seconds from the start.
+    #[arg(long, default_value_t = 0.0)]
+    pub start: f64,
+    /// Play at most this many seconds (of recording time).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Wait this many seconds before playing, instead of waiting for subscribers.
+    #[arg(long)]
+    pub delay: Option<f64>,
+    /// Wait up to this many seconds for a subscriber of the first key before playing.
+    #[arg(long, default_value_t = 5.0)]
+    pub wait_for_subscribers: f64,
+    /// Feed the recorded inputs through a node's processing in this process, with no network
+    /// and no waiting, and compare its outputs with the recorded ones.
+    #[arg(long)]
+    pub offline: bool,
+    /// The node for `--offline`: perception or planner.
+    #[arg(long, value_enum, requires = "offline")]
+    pub through: Option<OfflineNode>,
+    /// A parameter of that node, as `ugrasp node` takes it (repeatable).
+    #[arg(long = "param", value_name = "KEY=VALUE")]
+    pub params: Vec<String>,
+    /// Print the offline report as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Network flags; `--namespace` remaps the recording into another namespace.
+    #[command(flatten)]
+    pub bus: BusArgs,
+}
+
+impl ReplayArgs {
+    /// Runs the command.
+    pub async fn execute(self) -> anyhow::Result<()> {
+        let recording = Recording::open(&self.file)?;
+        if self.offline {
+            let node = self.through.ok_or_else(|| anyhow::anyhow!("--offline needs --through perception|planner"))?;
+            let report = replay_offline(&recording, node, &self.params)?;
+            if self.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                for line in report.lines() {
+                    println!("{line}");
+                }
+            }
+            anyhow::ensure!(
+                report.differences.is_empty(),
+                "{} outputs differ from the recording",
+                report.differing_outputs
+            );
+            return Ok(());
+        }
+        anyhow::ensure!(
+            self.rate > 0.0 && self.rate.is_finite(),
+            "--rate must be a positive number, got {}",
+            self.rate
+        );
+        let filters: Vec<zenoh::key_expr::OwnedKeyExpr> = self
+            .keys
+            .iter()
+            .map(|k| {
+                zenoh::key_expr::OwnedKeyExpr::autocanonize(k.clone()).map_err(|e| anyhow::anyhow!("key '{k}': {e}"))
+            })
+            .collect::<anyhow::Result<_>>()?;
+        let selected = |m: &RecordedMessage| {
+            filters.is_empty()
+                || zenoh::key_expr::keyexpr::new(m.path()).is_ok_and(|path| filters.iter().any(|f| f.intersects(path)))
+        };
+        let ns = self.bus.namespace()?;
+        let shutdown = Shutdown::on_signals()?;
+        let session = open_session(&self.bus, Role::Tool).await?;
+        let mut publishers: std::collections::HashMap<String, zenoh::pubsub::Publisher<'static>> = Default::default();
+        let mut played = 0u64;
+        let mut first_pass = true;
+        'passes: loop {
+            let mut messages = recording.messages()?;
+            // The recording's first selected message, and (once playing) the log time and wall
+            // time that line up.
+            let mut origin: Option<u64> = None;
+            let mut clock: Option<(u64, Instant)> = None;
+            for m in messages.by_ref() {
+                if !selected(&m) {
+                    continue;
+                }
+                let offset_s = m.log_time.saturating_sub(*origin.get_or_insert(m.log_time)) as f64 / 1e9;
+                if offset_s < self.start {
+                    continue;
+                }
+                if self.duration.is_some_and(|d| offset_s > self.start + d) {
+                    break;
+                }
+                let key = ns.key(m.path());
+                if !publishers.contains_key(&key) {
+                    let encoding = zenoh::bytes::Encoding::APPLICATION_CDR.with_schema(m.type_name.clone());
+                    let publisher = session
+                        .declare_publisher(key.clone())
+                        .encoding(encoding)
+                        .congestion_control(CongestionControl::Block)
+                        .await
+                        .map_err(|e| anyhow::anyhow!("declaring publisher on '{key}': {e}"))?;
+                    if first_pass && publishers.is_empty() {
+                        ready_for_subscribers(&publisher, &key, self.delay, self.wait_for_subscribers, &shutdown).await;
+                    }
+                    publishers.insert(key.clone(), publisher);
+                }
+                let (t0, wall0) = *clock.get_or_insert_with(|| (m.log_time, Instant::now()));
+                let due = wall0 + Duration::from_secs_f64(m.log_time.saturating_sub(t0) as f64 / 1e9 / self.rate);
+                tokio::select! {
+                    _ = shutdown.wait() => break 'passes,
+                    _ = tokio::time::sleep_until(due.into()) => {}
+                }
+                publishers[&key].put(m.data).await.map_err(|e| anyhow::anyhow!("publishing on '{key}': {e}"))?;
+                played += 1;
+            }
+            if let Some(damage) = messages.damage() {
+                eprintln!("[replay] warning: {damage}");
+            }
+            first_pass = false;
+            if !self.repeat || shutdown.is_fired() {
+                break;
+            }
+        }
+        eprintln!("[replay] published {played} messages on {} keys", publishers.len());
+        for (_, p) in publishers {
+            let _ = p.undeclare().await;
+        }
+        let _ = session.close().await;
+        Ok(())
+    }
+}
+
+/// Waits for `--delay`, or until a subscriber matches `publisher` (at most `wait_s`).
+async fn ready_for_subscribers(
+    publisher: &zenoh::pubsub::Publisher<'static>,
+    key: &str,
+    delay: Option<f64>,
+    wait_s: f64,
+    shutdown: &Shutdown,
+) {
+    if let Some(d) = delay {
+        tokio::select! { _ = shutdown.wait() => {}, _ = tokio::time::sleep(Duration::from_secs_f64(d)) => {} }
+        return;
+    }
+    let deadline = Instant::now() + Duration::from_secs_f64(wait_s);
+    while Instant::now() < deadline && !shutdown.is_fired() {
+        if publisher.matching_status().await.is_ok_and(|s| s.matching()) {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    eprintln!("[replay] no subscriber on '{key}' after {wait_s} s: playing anyway");
+}
+
+/// Print what a recording holds: channels, types, counts, rates, duration.
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl InfoArgs {
+    /// Runs the command.
+    pub fn execute(self) -> anyhow::Result<()> {
+        let info = Recording::open(&self.file)?.info()?;
+        if self.json {
+            let channels: Vec<serde_json::Value> = info
+                .channels
+                .iter()
+                .map(|c| {
+                    serde_json::json!({ "topic": c.topic, "type": c.type_name, "count": c.count, "bytes": c.bytes, "rate_hz": c.rate_hz() })
+                })
+                .collect();
+            let report = serde_json::json!({
+                "file": info.path.display().to_string(),
+                "size": info.size,
+                "messages": info.messages,
+                "duration_s": info.duration_s(),
+                "start_ns": info.start,
+                "end_ns": info.end,
+                "chunks": info.chunks,
+                "compression": info.compression,
+                "summary_messages": info.summary_messages,
+                "damage": info.damage,
+                "channels": channels,
+            });
+            println!("{}", serde_json::to_string_pretty(&report)?);
+            return Ok(());
+        }
+        println!("file:        {} ({:.1} MB)", info.path.display(), info.size as f64 / 1e6);
+        println!("duration:    {:.3} s", info.duration_s());
+        if let (Some(start), Some(end)) = (info.start, info.end) {
+            println!("start, end:  {:.3}, {:.3} (s since the epoch)", start as f64 / 1e9, end as f64 / 1e9);
+        }
+        println!("messages:    {}", info.messages);
+        match (info.chunks, &info.compression) {
+            (Some(n), Some(c)) => println!("chunks:      {n} ({c})"),
+            _ => println!("chunks:      no summary (the file was not finished)"),
+        }
+        println!("channels:    {}", info.channels.len());
+        let width = info.channels.iter().map(|c| c.topic.len()).max().unwrap_or(5);
+        for c in &info.channels {
+            println!(
+                "  {:<width$}  {:<36} {:>7} msgs  {:>8.2} Hz  {:>9.1} MB",
+                c.topic,
+                c.type_name,
+                c.count,
+                c.rate_hz(),
+                c.bytes as f64 / 1e6
+            );
+        }
+        if let Some(damage) = &info.damage {
+            eprintln!("warning: {damage}");
+        }
+        Ok(())
+    }
+}
