@@ -113,6 +113,11 @@ fn a_grasp_plan_respects_every_limit_and_follows_algorithm_1() {
     assert_eq!(first.positions, HOME.to_vec());
     assert!(first.velocities.iter().chain(&last.velocities).all(|v| *v == 0.0));
     assert!(last.positions.iter().zip(HOME).all(|(a, b)| (a - b).abs() < 1e-9));
+    // The fingertips go 2.5 cm past the seen surface point, along the approach.
+    let expected = grasp * ugrasp_robot::nalgebra::Translation3::new(0.0, 0.0, config.grasp_depth_offset_m);
+    assert!((plan.grasp.translation.vector - expected.translation.vector).norm() < 1e-12);
+    assert!((config.grasp_depth_offset_m - 0.025).abs() < 1e-12);
+    let grasp = plan.grasp;
     // Pre-grasp 10 cm back along the approach, grasp reached when the fingers close, lifted 10 cm.
     let at = |t: f64| plan.points.iter().find(|p| p.t >= t - 1e-9).unwrap();
     let approach_start = plan.phases[1].1;
