@@ -144,11 +144,17 @@ fn for_each_band(out: &mut [f32], band_len: usize, work: impl Fn(usize, &mut [f3
     });
 }
 
+/// Output widths up to this go through the direct 3×3 kernel: a matrix product with so few
+/// columns runs far below peak, and the im2col copy costs more than the arithmetic.
+const DIRECT_MAX_COUT: usize = 8;
+
 /// A k×k "same" convolution (k = 1 or 3) with its weights packed for channels-last input.
 #[derive(Debug, Clone)]
 pub struct FastConv {
     /// [k·k·cin, cout], rows ordered (ky, kx, ci).
     weight: Vec<f32>,
+    /// The same rows padded to [`DIRECT_MAX_COUT`] columns, for the direct kernel.
+    padded: Vec<f32>,
     bias: Vec<f32>,
     k: usize,
     cin: usize,
@@ -161,7 +167,15 @@ impl FastConv {
     pub fn new(weight: &Tensor, bias: &Tensor, relu: bool) -> Result<Self> {
         let (cout, cin, k, _) = weight.dims4()?;
         let packed = weight.permute((2, 3, 1, 0))?.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
-        Ok(Self { weight: packed, bias: bias.to_vec1::<f32>()?, k, cin, cout, relu })
+        let padded = if k == 3 && cout <= DIRECT_MAX_COUT {
+            packed
+                .chunks(cout)
+                .flat_map(|row| row.iter().copied().chain(std::iter::repeat_n(0.0, DIRECT_MAX_COUT - cout)))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        Ok(Self { weight: packed, padded, bias: bias.to_vec1::<f32>()?, k, cin, cout, relu })
     }
 
     /// Applies the convolution: bands of rows in parallel, each an im2col (for 3×3) and one
@@ -179,6 +193,8 @@ impl FastConv {
             let pixels = dst.len() / cout;
             if k == 1 {
                 matmul_acc(dst, &x.data[y0 * w * cin..(y0 * w + pixels) * cin], &self.weight, pixels, cout, cin);
+            } else if !self.padded.is_empty() {
+                self.direct3(x, y0, dst);
             } else {
                 let m = im2col3(x, y0, pixels / w);
                 matmul_acc(dst, &m, &self.weight, pixels, cout, cols);
@@ -188,6 +204,39 @@ impl FastConv {
             }
         });
         Ok(Nhwc { h, w, c: cout, data: out })
+    }
+}
+
+impl FastConv {
+    /// The 3×3 convolution of the band starting at row `y0` computed pixel by pixel, without
+    /// an im2col: for each tap and input channel, one fixed-width multiply-add over the
+    /// (padded) output channels, which the compiler vectorizes. `dst` holds the bias.
+    fn direct3(&self, x: &Nhwc, y0: usize, dst: &mut [f32]) {
+        const N: usize = DIRECT_MAX_COUT;
+        let (h, w, cin, cout) = (x.h, x.w, x.c, self.cout);
+        for (i, out) in dst.chunks_exact_mut(cout).enumerate() {
+            let (y, xx) = (y0 + i / w, i % w);
+            let mut acc = [0.0f32; N];
+            acc[..cout].copy_from_slice(out);
+            for (ty, sy) in [y.wrapping_sub(1), y, y + 1].into_iter().enumerate() {
+                if sy >= h {
+                    continue;
+                }
+                for (tx, sx) in [xx.wrapping_sub(1), xx, xx + 1].into_iter().enumerate() {
+                    if sx >= w {
+                        continue;
+                    }
+                    let src = &x.data[(sy * w + sx) * cin..(sy * w + sx + 1) * cin];
+                    let taps = &self.padded[(ty * 3 + tx) * cin * N..(ty * 3 + tx + 1) * cin * N];
+                    for (v, wrow) in src.iter().zip(taps.chunks_exact(N)) {
+                        for c in 0..N {
+                            acc[c] += v * wrow[c];
+                        }
+                    }
+                }
+            }
+            out.copy_from_slice(&acc[..cout]);
+        }
     }
 }
 
