@@ -567,8 +567,7 @@ impl WorldBench {
         use ugrasp_sim_world::{judge, render, DepthSensor, Gripper, Scene, SceneConfig};
         anyhow::ensure!(self.n >= 1, "--n must be at least 1");
         let camera = ugrasp_robot::Camera::shipped()?;
-        let arm = ugrasp_robot::Jaco::new(ugrasp_robot::IkConfig::default())?;
-        let pose = arm.forward(&ugrasp_robot::OBSERVATION)? * ugrasp_robot::CameraMount::shipped()?.ee_t_camera();
+        let pose = ugrasp_sim_world::observation_camera_pose()?;
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let scenes: Vec<Scene> =
             (0..self.n as u64).map(|i| Scene::random(&SceneConfig::default(), self.seed + i)).collect();

@@ -189,7 +189,7 @@ async fn cycle(
         match events.next(deadline, stop).await {
             Event::Stop => return Err(Cut::Stop),
             Event::Timeout => return Err(failed("timed out waiting for the arm to rest at the observation pose")),
-            Event::Execution(e) if Some(e.goal_id) == moving_to && is_end(e.state) => {
+            Event::Execution(e) if Some(e.goal_id) == moving_to && e.is_final() => {
                 if e.state != ExecutionStatus::SUCCEEDED {
                     tracing::warn!("the move to the observation pose ended: {}; trying again", e.message);
                 }
@@ -282,7 +282,7 @@ async fn cycle(
             Event::Timeout => {
                 return Err(Cut::Failed(match &ended {
                     Some(s) => {
-                        format!("execution ended ({}) without a grasp outcome: {}", state_name(s.state), s.message)
+                        format!("execution ended ({}) without a grasp outcome: {}", s.state_name(), s.message)
                     }
                     None => "timed out waiting for the execution to end".to_owned(),
                 }))
@@ -299,7 +299,7 @@ async fn cycle(
                 }
                 if e.state == ExecutionStatus::ACCEPTED {
                     accepted_at = Some(Instant::now());
-                } else if is_end(e.state) {
+                } else if e.is_final() {
                     stages[4] = accepted_at.map(|t| t.elapsed().as_secs_f64());
                     // The outcome comes at the lift, before the end; allow a little for it.
                     until = deadline.min(Instant::now() + Duration::from_secs(2));
@@ -311,10 +311,6 @@ async fn cycle(
             _ => {}
         }
     }
-}
-
-fn is_end(state: u8) -> bool {
-    matches!(state, ExecutionStatus::SUCCEEDED | ExecutionStatus::ABORTED | ExecutionStatus::REJECTED)
 }
 
 /// The reports so far; each printed as it is added.
@@ -336,16 +332,6 @@ fn seconds(t: f64) -> String {
         format!("{:.0} ms", t * 1e3)
     } else {
         format!("{t:.2} s")
-    }
-}
-
-fn state_name(state: u8) -> &'static str {
-    match state {
-        ExecutionStatus::ACCEPTED => "accepted",
-        ExecutionStatus::EXECUTING => "executing",
-        ExecutionStatus::SUCCEEDED => "succeeded",
-        ExecutionStatus::ABORTED => "aborted",
-        _ => "rejected",
     }
 }
 

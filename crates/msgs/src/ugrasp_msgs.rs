@@ -90,6 +90,24 @@ impl ExecutionStatus {
     pub const PATH_TOLERANCE_VIOLATED: i32 = -4;
     /// ros2_control: the arm missed the goal tolerance.
     pub const GOAL_TOLERANCE_VIOLATED: i32 = -5;
+
+    /// True for the states after which the trajectory does nothing more: succeeded, aborted,
+    /// rejected.
+    pub fn is_final(&self) -> bool {
+        matches!(self.state, Self::SUCCEEDED | Self::ABORTED | Self::REJECTED)
+    }
+
+    /// The state's name.
+    pub fn state_name(&self) -> &'static str {
+        match self.state {
+            Self::ACCEPTED => "accepted",
+            Self::EXECUTING => "executing",
+            Self::SUCCEEDED => "succeeded",
+            Self::ABORTED => "aborted",
+            Self::REJECTED => "rejected",
+            _ => "unknown",
+        }
+    }
 }
 
 /// The result of one grasp attempt, as the simulated world judged it.

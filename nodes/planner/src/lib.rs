@@ -139,8 +139,7 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
             }
             Some(i) = infos.recv() => info = Some(i.msg),
             Some(e) = executions.recv() => {
-                let done = matches!(e.msg.state, ExecutionStatus::SUCCEEDED | ExecutionStatus::ABORTED | ExecutionStatus::REJECTED);
-                if done && executing.is_some_and(|(id, _)| id == e.msg.goal_id) {
+                if e.msg.is_final() && executing.is_some_and(|(id, _)| id == e.msg.goal_id) {
                     executing = None;
                     ended_at = Some(Time::now());
                 } else if e.msg.state == ExecutionStatus::ACCEPTED && executing.is_none_or(|(id, _)| id != e.msg.goal_id) {

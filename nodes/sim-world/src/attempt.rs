@@ -169,16 +169,3 @@ impl AttemptTracker {
         Outcome { attempt: self.attempts, success, object, reason }
     }
 }
-
-impl Failure {
-    /// The object the failure names, if any.
-    pub fn object(&self) -> Option<&str> {
-        match self {
-            Failure::HitObject { object }
-            | Failure::TooWide { object, .. }
-            | Failure::OutsideFrictionCone { object, .. } => Some(object),
-            Failure::TwoObjects { first, .. } => Some(first),
-            Failure::HitTable { .. } | Failure::Missed => None,
-        }
-    }
-}

@@ -105,6 +105,19 @@ pub enum Failure {
     },
 }
 
+impl Failure {
+    /// The object the failure names, if any.
+    pub fn object(&self) -> Option<&str> {
+        match self {
+            Failure::HitObject { object }
+            | Failure::TooWide { object, .. }
+            | Failure::OutsideFrictionCone { object, .. } => Some(object),
+            Failure::TwoObjects { first, .. } => Some(first),
+            Failure::HitTable { .. } | Failure::Missed => None,
+        }
+    }
+}
+
 /// The judge's verdict on a grasp.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Judgement {

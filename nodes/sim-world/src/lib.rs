@@ -152,10 +152,15 @@ pub fn camera_frame(
     }
 }
 
+/// The camera's optical frame in the base frame at the observation pose (shipped arm and mount).
+pub fn observation_camera_pose() -> anyhow::Result<Isometry3<f64>> {
+    Ok(Jaco::new(IkConfig::default())?.forward(&OBSERVATION)? * CameraMount::shipped()?.ee_t_camera())
+}
+
 /// A frame of the random scene `seed` taken by `camera` from the observation pose through the
 /// SR300 model: the frame tests and benchmarks use.
 pub fn observation_frame(camera: &Camera, seed: u64, stamp: Time) -> anyhow::Result<Frame> {
-    let base_t_camera = Jaco::new(IkConfig::default())?.forward(&OBSERVATION)? * CameraMount::shipped()?.ee_t_camera();
+    let base_t_camera = observation_camera_pose()?;
     let scene = Scene::random(&SceneConfig::default(), seed);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     Ok(camera_frame(
