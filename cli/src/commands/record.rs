@@ -154,7 +154,7 @@ impl RecordArgs {
                     // A live line on a terminal; a line every ten seconds in a log.
                     if tty {
                         eprint!("\r{line}   ");
-                    } else if started.elapsed().as_secs() % 10 == 0 {
+                    } else if started.elapsed().as_secs().is_multiple_of(10) {
                         eprintln!("{line}");
                     }
                 }

@@ -52,6 +52,11 @@ impl Conv {
         self.fast.forward(x)
     }
 
+    /// The convolution of the channel concatenation of `parts`, without building it.
+    pub fn forward_nhwc_cat(&self, parts: &[&Nhwc]) -> Result<Nhwc> {
+        self.fast.forward_cat(parts)
+    }
+
     /// Its cost.
     pub fn cost(&self) -> LayerCost {
         self.cost
@@ -130,7 +135,12 @@ impl DoubleConv {
 
     /// The block on a channels-last map.
     pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Nhwc> {
-        let y = self.a.forward_nhwc(x)?;
+        self.forward_nhwc_cat(&[x])
+    }
+
+    /// The block on the channel concatenation of `parts`, without building it.
+    pub fn forward_nhwc_cat(&self, parts: &[&Nhwc]) -> Result<Nhwc> {
+        let y = self.a.forward_nhwc_cat(parts)?;
         match &self.b {
             Some(b) => b.forward_nhwc(&y),
             None => Ok(y),

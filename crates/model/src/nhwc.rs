@@ -1,7 +1,8 @@
 //! A CPU fast path for the network's layers: channels-last (NHWC) feature maps, 3×3
-//! convolutions as one matrix product per band of rows over a channels-last im2col, with the
-//! bias and ReLU applied while the band is still in cache, 2×2 up-convolutions as one product
-//! and a scatter. Same weights and same results as the candle layers (checked by
+//! convolutions as three matrix products per band of rows read straight from a zero-padded
+//! copy of the input (which is also where channel concatenations happen), with the bias and
+//! ReLU applied while the band is still in cache, 2×2 up-convolutions as one product and a
+//! scatter. Same weights and same results as the candle layers (checked by
 //! `tests/nhwc.rs`); candle still runs everything else, and every non-CPU device.
 
 use candle_core::{Device, Result, Tensor};
@@ -87,17 +88,25 @@ impl Nhwc {
     }
 }
 
-/// Pixels of the im2col matrix per matrix product: large enough for an efficient product,
-/// small enough that a band's im2col stays in cache.
+/// Output pixels per band: large enough for an efficient product, small enough that a band's
+/// rows stay in cache.
 const BAND_PIXELS: usize = 768;
 
-/// `dst (m×n) += lhs (m×k) · rhs (k×n)`, all row-major and dense, on this thread.
+/// `dst (m×n) = lhs (m×k) · rhs (k×n)`, or `+=` with `accumulate`, on this thread. Row `i`
+/// of `lhs` starts at `i * lhs_stride` (rows may overlap); `dst` and `rhs` are dense row-major.
 #[allow(unsafe_code)]
-fn matmul_acc(dst: &mut [f32], lhs: &[f32], rhs: &[f32], m: usize, n: usize, k: usize) {
-    assert!(dst.len() >= m * n && lhs.len() >= m * k && rhs.len() >= k * n, "matrix sizes");
+fn matmul(
+    dst: &mut [f32],
+    lhs: &[f32],
+    lhs_stride: usize,
+    rhs: &[f32],
+    (m, n, k): (usize, usize, usize),
+    accumulate: bool,
+) {
+    assert!(m > 0 && dst.len() >= m * n && lhs.len() >= (m - 1) * lhs_stride + k && rhs.len() >= k * n, "matrix sizes");
     // SAFETY: the assert bounds every element gemm touches: dst is m×n with row stride n, lhs
-    // m×k with row stride k, rhs k×n with row stride n, all with column stride 1; `dst` is a
-    // unique borrow, so it overlaps neither input.
+    // m rows of k with row stride `lhs_stride`, rhs k×n with row stride n, all with column
+    // stride 1; `dst` is a unique borrow, so it overlaps neither input.
     unsafe {
         gemm::gemm(
             m,
@@ -106,14 +115,14 @@ fn matmul_acc(dst: &mut [f32], lhs: &[f32], rhs: &[f32], m: usize, n: usize, k: 
             dst.as_mut_ptr(),
             1,
             n as isize,
-            true,
+            accumulate,
             lhs.as_ptr(),
             1,
-            k as isize,
+            lhs_stride as isize,
             rhs.as_ptr(),
             1,
             n as isize,
-            1.0,
+            if accumulate { 1.0 } else { 0.0 },
             1.0,
             false,
             false,
@@ -123,29 +132,84 @@ fn matmul_acc(dst: &mut [f32], lhs: &[f32], rhs: &[f32], m: usize, n: usize, k: 
     }
 }
 
-/// Splits `out` into bands of `band_len` values and runs `work(band_index, band)` on every
-/// core, each thread taking every n-th band.
-fn for_each_band(out: &mut [f32], band_len: usize, work: impl Fn(usize, &mut [f32]) + Sync) {
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let bands: Vec<(usize, &mut [f32])> = out.chunks_mut(band_len.max(1)).enumerate().collect();
-    if threads <= 1 || bands.len() <= 1 {
-        bands.into_iter().for_each(|(i, b)| work(i, b));
+/// The cores the fast path shares its bands over (asked once: the query reads cgroup files).
+fn threads() -> usize {
+    static THREADS: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *THREADS.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// Rows per band for an h×w output: at most [`BAND_PIXELS`] pixels, and a number of bands
+/// that the cores share evenly (two bands of 11 rows at 21×21, not one of 21).
+fn rows_per_band(h: usize, w: usize) -> usize {
+    let threads = threads();
+    let bands = h.div_ceil((BAND_PIXELS / w).max(1)).next_multiple_of(threads);
+    h.div_ceil(bands).max(1)
+}
+
+/// Splits `out` into bands of `band_len` values and runs `work(band_index, band, scratch)` on
+/// every core, each thread taking the next band not yet taken and keeping one scratch buffer
+/// for all of them (so that per-band temporaries are allocated and zeroed once per thread).
+fn for_each_band(out: &mut [f32], band_len: usize, work: impl Fn(usize, &mut [f32], &mut Vec<f32>) + Sync) {
+    let threads = threads();
+    let single = band_len >= out.len();
+    let bands = std::sync::Mutex::new(out.chunks_mut(band_len.max(1)).enumerate());
+    let run = || {
+        let mut scratch = Vec::new();
+        // The lock is held only to take a band: a poisoned one means another thread panicked,
+        // and its panic is what the scope reports.
+        while let Some((i, band)) = bands.lock().ok().and_then(|mut b| b.next()) {
+            work(i, band, &mut scratch);
+        }
+    };
+    if threads <= 1 || single {
+        run();
         return;
     }
-    let mut per_thread: Vec<Vec<(usize, &mut [f32])>> = (0..threads).map(|_| Vec::new()).collect();
-    for (n, band) in bands.into_iter().enumerate() {
-        per_thread[n % threads].push(band);
-    }
     std::thread::scope(|scope| {
-        for jobs in per_thread {
-            let work = &work;
-            scope.spawn(move || jobs.into_iter().for_each(|(i, b)| work(i, b)));
+        for _ in 1..threads {
+            scope.spawn(run);
         }
+        run();
     });
 }
 
-/// Output widths up to this go through the direct 3×3 kernel: a matrix product with so few
-/// columns runs far below peak, and the im2col copy costs more than the arithmetic.
+/// The channel concatenation of `parts` with a one-pixel zero border: (h+2)×(w+2) pixels.
+/// With it a 3×3 convolution needs no bounds checks, and the three taps of a kernel row are
+/// `3·c` contiguous values: output pixel (y, x) reads padded row y + ky from column x.
+fn padded_cat(parts: &[&Nhwc]) -> Nhwc {
+    let (h, w) = (parts[0].h, parts[0].w);
+    let c: usize = parts.iter().map(|p| p.c).sum();
+    let pw = w + 2;
+    let mut data = vec![0.0f32; (h + 2) * pw * c];
+    // Bands of padded rows in parallel; the border rows and columns stay zero.
+    let rows = 16;
+    for_each_band(&mut data, rows * pw * c, |band, dst, _| {
+        for (r, row) in dst.chunks_exact_mut(pw * c).enumerate() {
+            let y = (band * rows + r).wrapping_sub(1);
+            if y >= h {
+                continue;
+            }
+            let inner = &mut row[c..(w + 1) * c];
+            if let [p] = parts {
+                inner.copy_from_slice(&p.data[y * w * c..(y + 1) * w * c]);
+                continue;
+            }
+            let mut offset = 0;
+            for p in parts {
+                let src = p.data[y * w * p.c..(y + 1) * w * p.c].chunks_exact(p.c);
+                for (d, s) in inner.chunks_exact_mut(c).zip(src) {
+                    d[offset..offset + p.c].copy_from_slice(s);
+                }
+                offset += p.c;
+            }
+        }
+    });
+    Nhwc { h: h + 2, w: pw, c, data }
+}
+
+/// Output widths up to this (but above one, which has its own kernel) go through the direct
+/// 3×3 kernel: a matrix product with so few columns runs far below peak. At 16 the product is
+/// already faster, even from 1–3 input channels.
 const DIRECT_MAX_COUT: usize = 8;
 
 /// A k×k "same" convolution (k = 1 or 3) with its weights packed for channels-last input.
@@ -153,7 +217,8 @@ const DIRECT_MAX_COUT: usize = 8;
 pub struct FastConv {
     /// [k·k·cin, cout], rows ordered (ky, kx, ci).
     weight: Vec<f32>,
-    /// The same rows padded to [`DIRECT_MAX_COUT`] columns, for the direct kernel.
+    /// The same rows padded to [`DIRECT_MAX_COUT`] columns, for the direct kernel; empty for
+    /// the other kernels.
     padded: Vec<f32>,
     bias: Vec<f32>,
     k: usize,
@@ -167,7 +232,7 @@ impl FastConv {
     pub fn new(weight: &Tensor, bias: &Tensor, relu: bool) -> Result<Self> {
         let (cout, cin, k, _) = weight.dims4()?;
         let packed = weight.permute((2, 3, 1, 0))?.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
-        let padded = if k == 3 && cout <= DIRECT_MAX_COUT {
+        let padded = if k == 3 && (2..=DIRECT_MAX_COUT).contains(&cout) {
             packed
                 .chunks(cout)
                 .flat_map(|row| row.iter().copied().chain(std::iter::repeat_n(0.0, DIRECT_MAX_COUT - cout)))
@@ -178,98 +243,180 @@ impl FastConv {
         Ok(Self { weight: packed, padded, bias: bias.to_vec1::<f32>()?, k, cin, cout, relu })
     }
 
-    /// Applies the convolution: bands of rows in parallel, each an im2col (for 3×3) and one
-    /// product accumulated onto the bias, then ReLU while the band is in cache.
+    /// Applies the convolution to one map.
     pub fn forward(&self, x: &Nhwc) -> Result<Nhwc> {
-        if x.c != self.cin {
-            return Err(candle_core::Error::Msg(format!("conv expects {} channels, got {}", self.cin, x.c)));
+        self.forward_cat(&[x])
+    }
+
+    /// Applies the convolution to the channel concatenation of `parts` (same size, channels
+    /// adding up to the input width) without building the concatenation: bands of rows in
+    /// parallel, each one matrix product per kernel row straight from the zero-padded input
+    /// (gemm packs the overlapping rows itself, so no im2col), then bias and ReLU while the
+    /// band is in cache.
+    pub fn forward_cat(&self, parts: &[&Nhwc]) -> Result<Nhwc> {
+        let first = parts.first().ok_or_else(|| candle_core::Error::Msg("conv of no input".into()))?;
+        let (h, w) = (first.h, first.w);
+        let cin: usize = parts.iter().map(|p| p.c).sum();
+        if cin != self.cin || parts.iter().any(|p| (p.h, p.w) != (h, w) || p.data.len() != h * w * p.c) {
+            let shapes: Vec<String> = parts.iter().map(|p| format!("{}×{}×{}", p.h, p.w, p.c)).collect();
+            return Err(candle_core::Error::Msg(format!(
+                "conv expects {} channels of one size, got {}",
+                self.cin,
+                shapes.join(" + ")
+            )));
         }
-        let (h, w, cin, k, cout) = (x.h, x.w, x.c, self.k, self.cout);
-        let cols = k * k * cin;
-        let rows_per_band = (BAND_PIXELS / w).max(1);
-        let mut out: Vec<f32> = std::iter::repeat_n(&self.bias, h * w).flatten().copied().collect();
-        for_each_band(&mut out, rows_per_band * w * cout, |band, dst| {
+        let cout = self.cout;
+        let rows_per_band = rows_per_band(h, w);
+        let mut out = vec![0.0f32; h * w * cout];
+        if self.k == 1 {
+            let cat;
+            let x = match parts {
+                [x] => *x,
+                _ => {
+                    cat = Nhwc::cat(parts);
+                    &cat
+                }
+            };
+            for_each_band(&mut out, rows_per_band * w * cout, |band, dst, _| {
+                let p0 = band * rows_per_band * w;
+                let pixels = dst.len() / cout;
+                matmul(dst, &x.data[p0 * cin..(p0 + pixels) * cin], cin, &self.weight, (pixels, cout, cin), false);
+                self.finish(dst.chunks_exact_mut(cout));
+            });
+            return Ok(Nhwc { h, w, c: cout, data: out });
+        }
+        let p = padded_cat(parts);
+        for_each_band(&mut out, rows_per_band * w * cout, |band, dst, scratch| {
             let y0 = band * rows_per_band;
-            let pixels = dst.len() / cout;
-            if k == 1 {
-                matmul_acc(dst, &x.data[y0 * w * cin..(y0 * w + pixels) * cin], &self.weight, pixels, cout, cin);
+            let rows = dst.len() / (w * cout);
+            if self.cout == 1 {
+                self.direct3_single(&p, y0, dst);
             } else if !self.padded.is_empty() {
-                self.direct3(x, y0, dst);
+                self.direct3(&p, y0, dst);
             } else {
-                let m = im2col3(x, y0, pixels / w);
-                matmul_acc(dst, &m, &self.weight, pixels, cout, cols);
-            }
-            if self.relu {
-                dst.iter_mut().for_each(|v| *v = v.max(0.0));
+                self.gemm3(&p, y0, rows, dst, scratch);
             }
         });
         Ok(Nhwc { h, w, c: cout, data: out })
     }
-}
 
-impl FastConv {
-    /// The 3×3 convolution of the band starting at row `y0` computed pixel by pixel, without
-    /// an im2col: for each tap and input channel, one fixed-width multiply-add over the
-    /// (padded) output channels, which the compiler vectorizes. `dst` holds the bias.
-    fn direct3(&self, x: &Nhwc, y0: usize, dst: &mut [f32]) {
+    /// Adds the bias to each output pixel and applies ReLU where the layer has it.
+    fn finish<'a>(&self, pixels: impl Iterator<Item = &'a mut [f32]>) {
+        for px in pixels {
+            for (v, b) in px.iter_mut().zip(&self.bias) {
+                *v += b;
+                if self.relu {
+                    *v = v.max(0.0);
+                }
+            }
+        }
+    }
+
+    /// `rows` output rows from `y0` as three products, one per kernel row, over the padded
+    /// grid (w + 2 pixels a row, the two past the edge computed and dropped).
+    fn gemm3(&self, p: &Nhwc, y0: usize, rows: usize, dst: &mut [f32], grid: &mut Vec<f32>) {
+        let (pw, cin, cout) = (p.w, self.cin, self.cout);
+        let w = pw - 2;
+        let m = rows * pw - 2;
+        // Overwritten by the first product: only its size matters.
+        grid.resize(m * cout, 0.0);
+        for ky in 0..3 {
+            let lhs = &p.data[(y0 + ky) * pw * cin..];
+            let rhs = &self.weight[ky * 3 * cin * cout..(ky + 1) * 3 * cin * cout];
+            matmul(grid, lhs, cin, rhs, (m, cout, 3 * cin), ky > 0);
+        }
+        for (r, out_row) in dst.chunks_exact_mut(w * cout).enumerate() {
+            out_row.copy_from_slice(&grid[r * pw * cout..(r * pw + w) * cout]);
+            self.finish(out_row.chunks_exact_mut(cout));
+        }
+    }
+
+    /// The band from row `y0` pixel by pixel (see [`FastConv::direct3_body`]), compiled for
+    /// AVX2 where the CPU has it: the portable build's vectors are half as wide.
+    fn direct3(&self, p: &Nhwc, y0: usize, dst: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: `direct3_avx2` needs AVX2, which this CPU has.
+            #[allow(unsafe_code)]
+            return unsafe { self.direct3_avx2(p, y0, dst) };
+        }
+        self.direct3_body(p, y0, dst)
+    }
+
+    /// [`FastConv::direct3_body`] compiled with AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn direct3_avx2(&self, p: &Nhwc, y0: usize, dst: &mut [f32]) {
+        self.direct3_body(p, y0, dst)
+    }
+
+    /// Per input value one [`DIRECT_MAX_COUT`]-wide multiply-add over the (padded) output
+    /// channels, which the compiler vectorizes, into four accumulators taken in turn so that
+    /// the additions do not wait on each other.
+    #[inline(always)]
+    fn direct3_body(&self, p: &Nhwc, y0: usize, dst: &mut [f32]) {
         const N: usize = DIRECT_MAX_COUT;
-        let (h, w, cin, cout) = (x.h, x.w, x.c, self.cout);
+        const U: usize = 4;
+        let (pw, cin, cout) = (p.w, self.cin, self.cout);
+        let w = pw - 2;
+        let row = 3 * cin;
         for (i, out) in dst.chunks_exact_mut(cout).enumerate() {
-            let (y, xx) = (y0 + i / w, i % w);
-            let mut acc = [0.0f32; N];
-            acc[..cout].copy_from_slice(out);
-            for (ty, sy) in [y.wrapping_sub(1), y, y + 1].into_iter().enumerate() {
-                if sy >= h {
-                    continue;
-                }
-                for (tx, sx) in [xx.wrapping_sub(1), xx, xx + 1].into_iter().enumerate() {
-                    if sx >= w {
-                        continue;
-                    }
-                    let src = &x.data[(sy * w + sx) * cin..(sy * w + sx + 1) * cin];
-                    let taps = &self.padded[(ty * 3 + tx) * cin * N..(ty * 3 + tx + 1) * cin * N];
-                    for (v, wrow) in src.iter().zip(taps.chunks_exact(N)) {
+            let (y, x) = (y0 + i / w, i % w);
+            let mut acc = [[0.0f32; N]; U];
+            for ky in 0..3 {
+                let start = ((y + ky) * pw + x) * cin;
+                let src = &p.data[start..start + row];
+                let taps = &self.padded[ky * row * N..(ky + 1) * row * N];
+                let (taps, _) = taps.as_chunks::<N>();
+                let (groups, rest) = src.as_chunks::<U>();
+                for (g, v) in groups.iter().enumerate() {
+                    for u in 0..U {
+                        let t = &taps[g * U + u];
                         for c in 0..N {
-                            acc[c] += v * wrow[c];
+                            acc[u][c] += v[u] * t[c];
                         }
                     }
                 }
+                for (v, t) in rest.iter().zip(&taps[groups.len() * U..]) {
+                    for c in 0..N {
+                        acc[0][c] += v * t[c];
+                    }
+                }
             }
-            out.copy_from_slice(&acc[..cout]);
+            for (c, o) in out.iter_mut().enumerate() {
+                let v = self.bias[c] + (acc[0][c] + acc[1][c]) + (acc[2][c] + acc[3][c]);
+                *o = if self.relu { v.max(0.0) } else { v };
+            }
         }
     }
-}
 
-/// The 3×3 im2col rows of `rows` image rows from `y0`: per pixel its nine neighbours'
-/// channels, (ky, kx, ci) order, zeros beyond the border.
-fn im2col3(x: &Nhwc, y0: usize, rows: usize) -> Vec<f32> {
-    let (h, w, cin) = (x.h, x.w, x.c);
-    let mut m = Vec::with_capacity(rows * w * 9 * cin);
-    let zeros = vec![0.0f32; 3 * cin];
-    for y in y0..y0 + rows {
-        for xx in 0..w {
-            for sy in [y.wrapping_sub(1), y, y + 1] {
-                if sy >= h {
-                    // Above the first row (wrapped) or below the last: zero padding.
-                    m.extend_from_slice(&zeros);
-                } else if xx > 0 && xx + 1 < w {
-                    // Inside: the three neighbours of a row are contiguous in channels-last order.
-                    let src = (sy * w + xx - 1) * cin;
-                    m.extend_from_slice(&x.data[src..src + 3 * cin]);
-                } else {
-                    for sx in [xx.wrapping_sub(1), xx, xx + 1] {
-                        if sx >= w {
-                            m.extend_from_slice(&zeros[..cin]);
-                        } else {
-                            let src = (sy * w + sx) * cin;
-                            m.extend_from_slice(&x.data[src..src + cin]);
-                        }
+    /// The band from row `y0` for a single output channel: a dot product per kernel row,
+    /// summed in eight lanes so that it vectorizes.
+    fn direct3_single(&self, p: &Nhwc, y0: usize, dst: &mut [f32]) {
+        const L: usize = 8;
+        let (pw, cin) = (p.w, self.cin);
+        let w = pw - 2;
+        let row = 3 * cin;
+        for (i, out) in dst.iter_mut().enumerate() {
+            let (y, x) = (y0 + i / w, i % w);
+            let mut lanes = [0.0f32; L];
+            let mut tail = 0.0f32;
+            for ky in 0..3 {
+                let start = ((y + ky) * pw + x) * cin;
+                let src = &p.data[start..start + row];
+                let taps = &self.weight[ky * row..(ky + 1) * row];
+                let (s8, t8) = (src.chunks_exact(L), taps.chunks_exact(L));
+                tail += s8.remainder().iter().zip(t8.remainder()).map(|(a, b)| a * b).sum::<f32>();
+                for (s, t) in s8.zip(t8) {
+                    for l in 0..L {
+                        lanes[l] += s[l] * t[l];
                     }
                 }
             }
+            let v = lanes.iter().sum::<f32>() + tail + self.bias[0];
+            *out = if self.relu { v.max(0.0) } else { v };
         }
     }
-    m
 }
 
 /// A 2×2 stride-2 transposed convolution followed by ReLU.
@@ -299,9 +446,10 @@ impl FastUp {
         let ow = 2 * w;
         let mut out = vec![0.0f32; 2 * h * ow * co];
         // One band = one input row = two output rows.
-        for_each_band(&mut out, 2 * ow * co, |py, dst| {
-            let mut y = vec![0.0f32; w * 4 * co];
-            matmul_acc(&mut y, &x.data[py * w * x.c..(py + 1) * w * x.c], &self.weight, w, 4 * co, x.c);
+        for_each_band(&mut out, 2 * ow * co, |py, dst, y| {
+            // Overwritten by the product: only its size matters.
+            y.resize(w * 4 * co, 0.0);
+            matmul(y, &x.data[py * w * x.c..(py + 1) * w * x.c], x.c, &self.weight, (w, 4 * co, x.c), false);
             for px in 0..w {
                 let src = &y[px * 4 * co..(px + 1) * 4 * co];
                 for ky in 0..2 {

@@ -149,7 +149,7 @@ impl UNet {
         let mut outs: Vec<Nhwc> = Vec::with_capacity(4);
         for (i, (up, dec)) in self.up.iter().zip(&self.dec).enumerate() {
             let below = outs.last().unwrap_or(&skips[4]);
-            let h = dec.forward_nhwc(&Nhwc::cat(&[&skips[3 - i], &up.forward_nhwc(below)?]))?;
+            let h = dec.forward_nhwc_cat(&[&skips[3 - i], &up.forward_nhwc(below)?])?;
             outs.push(h);
         }
         Ok(outs)
@@ -273,12 +273,9 @@ impl Background {
             }
             Ok(h)
         };
-        let mut h = Nhwc::cat(&[&encode(&self.rgb, rgb)?, &encode(&self.depth, depth)?]);
-        for (i, l) in self.dec.iter().enumerate() {
-            if i > 0 {
-                h = h.upsample2();
-            }
-            h = l.forward_nhwc(&h)?;
+        let mut h = self.dec[0].forward_nhwc_cat(&[&encode(&self.rgb, rgb)?, &encode(&self.depth, depth)?])?;
+        for l in &self.dec[1..] {
+            h = l.forward_nhwc(&h.upsample2())?;
         }
         Ok((self.out.forward_nhwc(&h)?, h))
     }
@@ -349,7 +346,7 @@ impl Fusion {
             if let Some(u) = &up {
                 parts.push(u);
             }
-            h = Some(conv.forward_nhwc(&Nhwc::cat(&parts))?);
+            h = Some(conv.forward_nhwc_cat(&parts)?);
         }
         h.ok_or_else(|| candle_core::Error::Msg("fusion has no levels".into()))
     }
@@ -418,7 +415,7 @@ pub struct UgNet {
 impl UgNet {
     /// Builds the network; tensor names are those of `vb`'s prefixes (`rgb.down.0.0.weight`, …).
     pub fn new(config: &Config, vb: VarBuilder) -> Result<Self> {
-        if config.input_size % 16 != 0 || config.base_channels < 2 {
+        if !config.input_size.is_multiple_of(16) || config.base_channels < 2 {
             return Err(candle_core::Error::Msg(format!(
                 "input_size {} must be a multiple of 16 and base_channels {} at least 2",
                 config.input_size, config.base_channels
@@ -492,12 +489,12 @@ impl UgNet {
         let (top, mask) = match &self.background {
             Some(bem) => {
                 let (mask, features) = bem.forward_nhwc(rgb, depth)?;
-                (Nhwc::cat(&[&top, &features]), Some(mask.data))
+                (vec![top, features], Some(mask.data))
             }
-            None => (top, None),
+            None => (vec![top], None),
         };
-        let mut h = top;
-        for conv in &self.heads.trunk {
+        let mut h = self.heads.trunk[0].forward_nhwc_cat(&top.iter().collect::<Vec<_>>())?;
+        for conv in &self.heads.trunk[1..] {
             h = conv.forward_nhwc(&h)?;
         }
         let out = |c: &Conv| c.forward_nhwc(&h).map(|m| m.data);

@@ -63,3 +63,60 @@ fn layout_conversions_and_pooling_agree_with_candle() {
     let up = Nhwc::from_nchw(&t.upsample_nearest2d(8, 12).unwrap()).unwrap();
     assert_eq!(m.upsample2(), up);
 }
+
+#[test]
+fn every_convolution_kernel_matches_candle_on_concatenated_inputs() {
+    use candle_core::Module;
+    let d = Device::Cpu;
+    // (h, w, input parts, cout, k): the single-output, direct (≤ 8 outputs) and matrix-product
+    // kernels, a 1×1 convolution, one- and multi-part inputs, maps narrower than a band and
+    // taller than wide, so that bands, borders and the padded grid's extra columns all show.
+    let cases: [(usize, usize, &[usize], usize, usize); 7] = [
+        (7, 5, &[8], 1, 3),
+        (9, 4, &[3, 5], 8, 3),
+        (6, 11, &[2], 5, 3),
+        (21, 21, &[16, 16], 16, 3),
+        (13, 3, &[4, 4, 8], 32, 3),
+        (40, 40, &[32], 64, 3),
+        (5, 7, &[6, 10], 3, 1),
+    ];
+    for (case, &(h, w, parts, cout, k)) in cases.iter().enumerate() {
+        let cin: usize = parts.iter().sum();
+        let maps: Vec<Tensor> = parts
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| Tensor::from_vec(pseudo_random(c * h * w, 10 * case as u32 + i as u32), (1, c, h, w), &d))
+            .collect::<candle_core::Result<_>>()
+            .unwrap();
+        let weight =
+            (Tensor::from_vec(pseudo_random(cout * cin * k * k, 99), (cout, cin, k, k), &d).unwrap() - 0.5).unwrap();
+        let bias = (Tensor::from_vec(pseudo_random(cout, 7), cout, &d).unwrap() - 0.5).unwrap();
+        let conv = candle_nn::Conv2d::new(
+            weight.clone(),
+            Some(bias.clone()),
+            candle_nn::Conv2dConfig { padding: k / 2, ..Default::default() },
+        );
+        let reference = conv.forward(&Tensor::cat(&maps, 1).unwrap()).unwrap().relu().unwrap();
+        let fast = ugrasp_model::FastConv::new(&weight, &bias, true).unwrap();
+        let inputs: Vec<Nhwc> = maps.iter().map(|m| Nhwc::from_nchw(m).unwrap()).collect();
+        let out = fast.forward_cat(&inputs.iter().collect::<Vec<_>>()).unwrap();
+        assert_eq!((out.h, out.w, out.c), (h, w, cout), "case {case}");
+        let expected = Nhwc::from_nchw(&reference).unwrap();
+        let worst = expected.data.iter().zip(&out.data).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+        assert!(worst < 1e-4 * cin as f32, "case {case} ({h}×{w}, {parts:?} → {cout}, {k}×{k}): off by {worst}");
+    }
+}
+
+#[test]
+fn a_convolution_refuses_inputs_of_the_wrong_width_or_size() {
+    let d = Device::Cpu;
+    let weight = Tensor::zeros((4, 6, 3, 3), candle_core::DType::F32, &d).unwrap();
+    let bias = Tensor::zeros(4, candle_core::DType::F32, &d).unwrap();
+    let conv = ugrasp_model::FastConv::new(&weight, &bias, true).unwrap();
+    let map = |h, w, c| Nhwc { h, w, c, data: vec![0.0; h * w * c] };
+    let err = conv.forward(&map(4, 4, 5)).unwrap_err().to_string();
+    assert!(err.contains("expects 6 channels") && err.contains("4×4×5"), "{err}");
+    let err = conv.forward_cat(&[&map(4, 4, 3), &map(4, 5, 3)]).unwrap_err().to_string();
+    assert!(err.contains("4×4×3 + 4×5×3"), "{err}");
+    assert!(conv.forward_cat(&[&map(4, 4, 3), &map(4, 4, 3)]).is_ok());
+}

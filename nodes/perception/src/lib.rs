@@ -75,7 +75,7 @@ impl NodeParams for Params {
             self.pair_tolerance_s
         );
         anyhow::ensure!(
-            self.input_size >= 16 && self.input_size % 16 == 0,
+            self.input_size >= 16 && self.input_size.is_multiple_of(16),
             "input_size must be a positive multiple of 16, got {}",
             self.input_size
         );
