@@ -108,13 +108,28 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
 #[test]
 fn the_perception_benchmark_reports_json() {
     let out = ugrasp()
-        .args(["bench", "perception", "--variant", "depth-only", "--size", "64", "--n", "2", "--warmup", "0", "--json"])
+        .args([
+            "bench",
+            "perception",
+            "--variant",
+            "depth-only",
+            "--size",
+            "64",
+            "--n",
+            "2",
+            "--warmup",
+            "0",
+            "--device",
+            "cpu",
+            "--json",
+        ])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let row = &report["variants"][0];
     assert_eq!(row["variant"], "depth-only");
+    assert_eq!(report["device"], "cpu");
     assert!(
         row["network_ms"][0].as_f64().unwrap() > 0.0 && report["sgemm_peak_gflops"].as_f64().unwrap() > 0.0,
         "{report}"

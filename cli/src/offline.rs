@@ -155,7 +155,7 @@ fn perception(recording: &Recording, param_pairs: &[String]) -> anyhow::Result<O
     use ugrasp_bus::NodeParams;
     let params: ugrasp_perception::Params = ugrasp_bus::parse_params(param_pairs)?;
     params.validate()?;
-    let detector = ugrasp_perception::Detector::new(&params.weights(), params.post(), candle_core::Device::Cpu)?;
+    let detector = ugrasp_perception::Detector::new(&params.weights(), params.post(), params.open_device()?)?;
     let tolerance_ns = (params.pair_tolerance_s * 1e9) as u64;
     let mut report = OfflineReport::new(OfflineNode::Perception, param_pairs);
     let (mut colors, mut depths) = (ByStamp::<Image>::new(64), ByStamp::<Image>::new(64));

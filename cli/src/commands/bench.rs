@@ -362,6 +362,9 @@ pub struct PerceptionBench {
     /// Network input side (px).
     #[arg(long, default_value_t = 336)]
     pub size: usize,
+    /// Where the network runs: auto, cpu, cuda, cuda:N (a GPU needs `--features cuda`).
+    #[arg(long, default_value = "auto")]
+    pub device: String,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
@@ -391,6 +394,7 @@ struct PerceptionRow {
 struct PerceptionReport {
     bench: &'static str,
     machine: Machine,
+    device: String,
     threads: usize,
     input: String,
     frame: String,
@@ -399,18 +403,19 @@ struct PerceptionReport {
     variants: Vec<PerceptionRow>,
 }
 
-/// The best of ten 1536³ single-precision matrix products (candle, all threads), in GFLOP/s:
-/// the machine's peak for the network's main operation.
-pub fn sgemm_peak_gflops() -> anyhow::Result<f64> {
-    let n = 1536;
-    let dev = candle_core::Device::Cpu;
-    let a = candle_core::Tensor::randn(0f32, 1.0, (n, n), &dev)?;
-    let b = candle_core::Tensor::randn(0f32, 1.0, (n, n), &dev)?;
+/// The best of ten single-precision matrix products (candle; 1536³ on the CPU with all
+/// threads, 8192³ on a GPU), in GFLOP/s: the device's peak for the network's main operation.
+pub fn sgemm_peak_gflops(dev: &candle_core::Device) -> anyhow::Result<f64> {
+    let n = if dev.is_cpu() { 1536 } else { 8192 };
+    let a = candle_core::Tensor::randn(0f32, 1.0, (n, n), dev)?;
+    let b = candle_core::Tensor::randn(0f32, 1.0, (n, n), dev)?;
     let mut best = f64::INFINITY;
     // Warm-up (thread pool, caches, clocks), then the best of ten.
     for i in 0..15 {
+        dev.synchronize()?;
         let t = Instant::now();
         let c = a.matmul(&b)?;
+        dev.synchronize()?;
         let dt = t.elapsed().as_secs_f64();
         std::hint::black_box(c);
         if i >= 5 {
@@ -431,7 +436,8 @@ impl PerceptionBench {
     pub fn execute(self) -> anyhow::Result<()> {
         use ugrasp_perception::{Detector, Weights};
         anyhow::ensure!(self.n >= 1, "--n must be at least 1");
-        let peak = sgemm_peak_gflops()?;
+        let device = ugrasp_model::open_device(&self.device)?;
+        let peak = sgemm_peak_gflops(&device)?;
         let frame =
             ugrasp_sim_world::observation_frame(&ugrasp_robot::Camera::shipped()?, 1, Time { sec: 1, nanosec: 0 })?;
         let variants: Vec<ugrasp_model::Variant> =
@@ -445,8 +451,7 @@ impl PerceptionBench {
             )?
             .flops(self.size, self.size)
                 / 1e9;
-            let detector =
-                Detector::new(&Weights::Random { config, seed: 1 }, Default::default(), candle_core::Device::Cpu)?;
+            let detector = Detector::new(&Weights::Random { config, seed: 1 }, Default::default(), device.clone())?;
             for _ in 0..self.warmup {
                 detector.detect(&frame.color, &frame.depth, &frame.info).map_err(anyhow::Error::msg)?;
             }
@@ -478,6 +483,7 @@ impl PerceptionBench {
         let report = PerceptionReport {
             bench: "perception",
             machine: Machine::here(),
+            device: ugrasp_model::device_name(&device),
             threads: candle_core::utils::get_num_threads(),
             input: format!("{0}×{0}", self.size),
             frame: format!("{}×{} sim-world frame (scene 1, observation pose)", frame.color.width, frame.color.height),
@@ -490,8 +496,8 @@ impl PerceptionBench {
             return Ok(());
         }
         println!(
-            "perception at {} on {} ({} threads, {}); sgemm peak {:.0} GFLOP/s",
-            report.input, report.frame, report.threads, report.machine.cpu, peak
+            "perception at {} on {}, network on {} ({} threads, {}); sgemm peak {:.0} GFLOP/s",
+            report.input, report.frame, report.device, report.threads, report.machine.cpu, peak
         );
         println!(
             "{:<11} {:>6} {:>15} {:>17} {:>15} {:>17} {:>6} {:>9} {:>8} {:>7}",

@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+mod device;
 mod layers;
 mod nhwc;
 mod postprocess;
@@ -7,6 +8,7 @@ mod preprocess;
 mod ugnet;
 mod weights;
 
+pub use device::{device_name, open_device, DeviceChoice, DeviceError};
 pub use layers::{Conv, DoubleConv, LayerCost, Up};
 pub use nhwc::{FastConv, FastUp, Nhwc};
 pub use postprocess::{decode_angle, gaussian_blur, grasps, peaks, Grasp, Maps, PostParams};

@@ -20,7 +20,63 @@ pub struct Nhwc {
     pub data: Vec<f32>,
 }
 
+/// Feature-map buffers kept for reuse. A fresh multi-megabyte allocation is mapped from the
+/// OS and page-faulted in on its first write, which cost as much as the convolution itself at
+/// full resolution (half of a 16→16 layer's time went to the kernel's page faults); a map's
+/// buffer comes back here when the map is dropped.
+mod buffers {
+    use std::sync::Mutex;
+
+    /// Smaller buffers are left to the allocator, which reuses them well.
+    const SMALLEST: usize = 1 << 16;
+    /// At most this many values are kept idle (1 GiB), enough for a frame of the full model.
+    const KEEP: usize = 1 << 28;
+
+    static FREE: Mutex<Vec<Vec<f32>>> = Mutex::new(Vec::new());
+
+    /// `n` values, in a kept buffer when one is large enough: whatever that buffer held, or
+    /// zeros where it was shorter. For maps whose every value is about to be written.
+    pub(super) fn any(n: usize) -> Vec<f32> {
+        let kept = (n >= SMALLEST).then(|| FREE.lock().ok()).flatten().and_then(|mut free| {
+            let best = (0..free.len()).filter(|&i| free[i].capacity() >= n).min_by_key(|&i| free[i].capacity())?;
+            Some(free.swap_remove(best))
+        });
+        let mut v = kept.unwrap_or_default();
+        v.truncate(n);
+        v.resize(n, 0.0);
+        v
+    }
+
+    /// Keeps a buffer for a later [`any`], unless it is small or enough are kept.
+    pub(super) fn recycle(v: Vec<f32>) {
+        if v.capacity() < SMALLEST {
+            return;
+        }
+        if let Ok(mut free) = FREE.lock() {
+            if free.iter().map(Vec::capacity).sum::<usize>() + v.capacity() <= KEEP {
+                free.push(v);
+            }
+        }
+    }
+}
+
+impl Drop for Nhwc {
+    fn drop(&mut self) {
+        buffers::recycle(std::mem::take(&mut self.data));
+    }
+}
+
 impl Nhwc {
+    /// A map whose values are unspecified (a reused buffer's), for code that writes them all.
+    fn any(h: usize, w: usize, c: usize) -> Self {
+        Self { h, w, c, data: buffers::any(h * w * c) }
+    }
+
+    /// Its values, taken out of the map.
+    pub fn into_data(mut self) -> Vec<f32> {
+        std::mem::take(&mut self.data)
+    }
+
     /// A map from a 1×C×H×W tensor.
     pub fn from_nchw(t: &Tensor) -> Result<Self> {
         let (_, c, h, w) = t.dims4()?;
@@ -37,54 +93,55 @@ impl Nhwc {
     pub fn cat(parts: &[&Nhwc]) -> Nhwc {
         let (h, w) = (parts[0].h, parts[0].w);
         let c: usize = parts.iter().map(|p| p.c).sum();
-        let mut data = Vec::with_capacity(h * w * c);
-        for px in 0..h * w {
-            for p in parts {
-                data.extend_from_slice(&p.data[px * p.c..(px + 1) * p.c]);
+        let mut out = Nhwc::any(h, w, c);
+        let mut offset = 0;
+        for p in parts {
+            for (d, s) in out.data.chunks_exact_mut(c).zip(p.data.chunks_exact(p.c)) {
+                d[offset..offset + p.c].copy_from_slice(s);
             }
+            offset += p.c;
         }
-        Nhwc { h, w, c, data }
+        out
     }
 
     /// 2×2 max-pooling, stride 2.
     pub fn max_pool2(&self) -> Nhwc {
         let (h, w, c) = (self.h / 2, self.w / 2, self.c);
-        let mut data = vec![f32::NEG_INFINITY; h * w * c];
+        let mut out = Nhwc::any(h, w, c);
         for y in 0..h {
             for x in 0..w {
-                let out = &mut data[(y * w + x) * c..(y * w + x + 1) * c];
-                for (dy, dx) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                let o = &mut out.data[(y * w + x) * c..(y * w + x + 1) * c];
+                let i = (2 * y * self.w + 2 * x) * c;
+                o.copy_from_slice(&self.data[i..i + c]);
+                for (dy, dx) in [(0, 1), (1, 0), (1, 1)] {
                     let i = ((2 * y + dy) * self.w + 2 * x + dx) * c;
-                    for (o, v) in out.iter_mut().zip(&self.data[i..i + c]) {
+                    for (o, v) in o.iter_mut().zip(&self.data[i..i + c]) {
                         *o = o.max(*v);
                     }
                 }
             }
         }
-        Nhwc { h, w, c, data }
+        out
     }
 
     /// Nearest-neighbour 2× upsampling.
     pub fn upsample2(&self) -> Nhwc {
         let (h, w, c) = (self.h * 2, self.w * 2, self.c);
-        let mut data = Vec::with_capacity(h * w * c);
-        for y in 0..h {
-            for x in 0..w {
-                let i = ((y / 2) * self.w + x / 2) * c;
-                data.extend_from_slice(&self.data[i..i + c]);
-            }
+        let mut out = Nhwc::any(h, w, c);
+        for (px, o) in out.data.chunks_exact_mut(c).enumerate() {
+            let i = ((px / w / 2) * self.w + (px % w) / 2) * c;
+            o.copy_from_slice(&self.data[i..i + c]);
         }
-        Nhwc { h, w, c, data }
+        out
     }
 
     /// Element-wise product with a one-channel map of the same size.
     pub fn scale_by(&self, map: &Nhwc) -> Nhwc {
-        let mut data = self.data.clone();
-        for (px, chunk) in data.chunks_exact_mut(self.c).enumerate() {
-            let s = map.data[px];
-            chunk.iter_mut().for_each(|v| *v *= s);
+        let mut out = Nhwc::any(self.h, self.w, self.c);
+        for ((o, v), s) in out.data.chunks_exact_mut(self.c).zip(self.data.chunks_exact(self.c)).zip(&map.data) {
+            o.iter_mut().zip(v).for_each(|(o, v)| *o = v * s);
         }
-        Nhwc { h: self.h, w: self.w, c: self.c, data }
+        out
     }
 }
 
@@ -180,15 +237,18 @@ fn padded_cat(parts: &[&Nhwc]) -> Nhwc {
     let (h, w) = (parts[0].h, parts[0].w);
     let c: usize = parts.iter().map(|p| p.c).sum();
     let pw = w + 2;
-    let mut data = vec![0.0f32; (h + 2) * pw * c];
-    // Bands of padded rows in parallel; the border rows and columns stay zero.
+    let mut padded = Nhwc::any(h + 2, pw, c);
+    // Bands of padded rows in parallel, borders zeroed (the buffer is a reused one).
     let rows = 16;
-    for_each_band(&mut data, rows * pw * c, |band, dst, _| {
+    for_each_band(&mut padded.data, rows * pw * c, |band, dst, _| {
         for (r, row) in dst.chunks_exact_mut(pw * c).enumerate() {
             let y = (band * rows + r).wrapping_sub(1);
             if y >= h {
+                row.fill(0.0);
                 continue;
             }
+            row[..c].fill(0.0);
+            row[(w + 1) * c..].fill(0.0);
             let inner = &mut row[c..(w + 1) * c];
             if let [p] = parts {
                 inner.copy_from_slice(&p.data[y * w * c..(y + 1) * w * c]);
@@ -204,7 +264,7 @@ fn padded_cat(parts: &[&Nhwc]) -> Nhwc {
             }
         }
     });
-    Nhwc { h: h + 2, w: pw, c, data }
+    padded
 }
 
 /// Output widths up to this (but above one, which has its own kernel) go through the direct
@@ -267,7 +327,7 @@ impl FastConv {
         }
         let cout = self.cout;
         let rows_per_band = rows_per_band(h, w);
-        let mut out = vec![0.0f32; h * w * cout];
+        let mut out = Nhwc::any(h, w, cout);
         if self.k == 1 {
             let cat;
             let x = match parts {
@@ -277,27 +337,29 @@ impl FastConv {
                     &cat
                 }
             };
-            for_each_band(&mut out, rows_per_band * w * cout, |band, dst, _| {
+            for_each_band(&mut out.data, rows_per_band * w * cout, |band, dst, _| {
                 let p0 = band * rows_per_band * w;
                 let pixels = dst.len() / cout;
                 matmul(dst, &x.data[p0 * cin..(p0 + pixels) * cin], cin, &self.weight, (pixels, cout, cin), false);
                 self.finish(dst.chunks_exact_mut(cout));
             });
-            return Ok(Nhwc { h, w, c: cout, data: out });
+            return Ok(out);
         }
         let p = padded_cat(parts);
-        for_each_band(&mut out, rows_per_band * w * cout, |band, dst, scratch| {
+        for_each_band(&mut out.data, rows_per_band * w * cout, |band, dst, scratch| {
             let y0 = band * rows_per_band;
             let rows = dst.len() / (w * cout);
             if self.cout == 1 {
                 self.direct3_single(&p, y0, dst);
+            } else if self.blocked3(&p, y0, dst) {
+                // Done by the AVX-512 kernel.
             } else if !self.padded.is_empty() {
                 self.direct3(&p, y0, dst);
             } else {
                 self.gemm3(&p, y0, rows, dst, scratch);
             }
         });
-        Ok(Nhwc { h, w, c: cout, data: out })
+        Ok(out)
     }
 
     /// Adds the bias to each output pixel and applies ReLU where the layer has it.
@@ -341,6 +403,87 @@ impl FastConv {
             return unsafe { self.direct3_avx2(p, y0, dst) };
         }
         self.direct3_body(p, y0, dst)
+    }
+
+    /// The band from row `y0` by the AVX-512 kernel, for 16 or 32 outputs on a CPU that has
+    /// AVX-512; false (and nothing written) otherwise. There it runs at 1.5–2× the matrix
+    /// product's speed, whose packing costs as much as the arithmetic with so few columns.
+    fn blocked3(&self, p: &Nhwc, y0: usize, dst: &mut [f32]) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the kernel needs AVX-512F, which this CPU has.
+            #[allow(unsafe_code)]
+            match self.cout {
+                16 => unsafe { self.blocked3_avx512::<1, 8>(p, y0, dst) },
+                32 => unsafe { self.blocked3_avx512::<2, 6>(p, y0, dst) },
+                _ => return false,
+            }
+            return true;
+        }
+        let _ = (p, y0, dst);
+        false
+    }
+
+    /// P pixels of a row at a time, V·16 = cout outputs each, with AVX-512: per input value
+    /// one weight row in V registers, multiplied into the P pixels' accumulators (P chains,
+    /// enough to cover the multiply-add's latency on both of its ports).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    #[allow(unsafe_code)]
+    unsafe fn blocked3_avx512<const V: usize, const P: usize>(&self, p: &Nhwc, y0: usize, dst: &mut [f32]) {
+        use std::arch::x86_64::*;
+        let (pw, cin, n) = (p.w, self.cin, 16 * V);
+        let w = pw - 2;
+        let row = 3 * cin;
+        let rows = dst.len() / (w * n);
+        assert!(n == self.cout && self.weight.len() == 3 * row * n && p.data.len() >= (y0 + rows + 2) * pw * cin);
+        let bias: [__m512; V] = std::array::from_fn(|v| unsafe { _mm512_loadu_ps(self.bias.as_ptr().add(16 * v)) });
+        let zero = _mm512_setzero_ps();
+        for r in 0..rows {
+            let y = y0 + r;
+            let out_row = &mut dst[r * w * n..(r + 1) * w * n];
+            let mut x = 0;
+            while x < w {
+                let pix = if x + P <= w { P } else { 1 };
+                let mut acc = [[zero; V]; P];
+                for ky in 0..3 {
+                    // SAFETY: pixel (y, x + q) of kernel row ky reads padded values from
+                    // ((y + ky)·pw + x + q)·cin to that + 3·cin, inside the asserted length
+                    // since y < y0 + rows and x + q < w; the weights hold 3·row rows of n.
+                    let src = unsafe { p.data.as_ptr().add(((y + ky) * pw + x) * cin) };
+                    let taps = unsafe { self.weight.as_ptr().add(ky * row * n) };
+                    for k in 0..row {
+                        let wv: [__m512; V] =
+                            std::array::from_fn(|v| unsafe { _mm512_loadu_ps(taps.add(k * n + 16 * v)) });
+                        if pix == P {
+                            for (q, a) in acc.iter_mut().enumerate() {
+                                let b = _mm512_set1_ps(unsafe { *src.add(q * cin + k) });
+                                for v in 0..V {
+                                    a[v] = _mm512_fmadd_ps(b, wv[v], a[v]);
+                                }
+                            }
+                        } else {
+                            let b = _mm512_set1_ps(unsafe { *src.add(k) });
+                            for v in 0..V {
+                                acc[0][v] = _mm512_fmadd_ps(b, wv[v], acc[0][v]);
+                            }
+                        }
+                    }
+                }
+                for (q, a) in acc.iter().enumerate().take(pix) {
+                    let o = &mut out_row[(x + q) * n..(x + q + 1) * n];
+                    for v in 0..V {
+                        let mut val = _mm512_add_ps(a[v], bias[v]);
+                        if self.relu {
+                            val = _mm512_max_ps(val, zero);
+                        }
+                        // SAFETY: `o` holds n = 16·V values.
+                        unsafe { _mm512_storeu_ps(o.as_mut_ptr().add(16 * v), val) };
+                    }
+                }
+                x += pix;
+            }
+        }
     }
 
     /// [`FastConv::direct3_body`] compiled with AVX2.
@@ -444,9 +587,9 @@ impl FastUp {
         }
         let (h, w, co) = (x.h, x.w, self.cout);
         let ow = 2 * w;
-        let mut out = vec![0.0f32; 2 * h * ow * co];
+        let mut out = Nhwc::any(2 * h, ow, co);
         // One band = one input row = two output rows.
-        for_each_band(&mut out, 2 * ow * co, |py, dst, y| {
+        for_each_band(&mut out.data, 2 * ow * co, |py, dst, y| {
             // Overwritten by the product: only its size matters.
             y.resize(w * 4 * co, 0.0);
             matmul(y, &x.data[py * w * x.c..(py + 1) * w * x.c], x.c, &self.weight, (w, 4 * co, x.c), false);
@@ -462,6 +605,6 @@ impl FastUp {
                 }
             }
         });
-        Ok(Nhwc { h: 2 * h, w: ow, c: co, data: out })
+        Ok(out)
     }
 }

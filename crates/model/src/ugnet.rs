@@ -489,7 +489,7 @@ impl UgNet {
         let (top, mask) = match &self.background {
             Some(bem) => {
                 let (mask, features) = bem.forward_nhwc(rgb, depth)?;
-                (vec![top, features], Some(mask.data))
+                (vec![top, features], Some(mask.into_data()))
             }
             None => (vec![top], None),
         };
@@ -497,7 +497,7 @@ impl UgNet {
         for conv in &self.heads.trunk[1..] {
             h = conv.forward_nhwc(&h)?;
         }
-        let out = |c: &Conv| c.forward_nhwc(&h).map(|m| m.data);
+        let out = |c: &Conv| c.forward_nhwc(&h).map(Nhwc::into_data);
         Ok(Maps {
             size: h.h,
             q: out(&self.heads.q)?,

@@ -68,19 +68,25 @@ fn layout_conversions_and_pooling_agree_with_candle() {
 fn every_convolution_kernel_matches_candle_on_concatenated_inputs() {
     use candle_core::Module;
     let d = Device::Cpu;
-    // (h, w, input parts, cout, k): the single-output, direct (≤ 8 outputs) and matrix-product
-    // kernels, a 1×1 convolution, one- and multi-part inputs, maps narrower than a band and
-    // taller than wide, so that bands, borders and the padded grid's extra columns all show.
-    let cases: [(usize, usize, &[usize], usize, usize); 7] = [
+    // (h, w, input parts, cout, k): the single-output, direct (≤ 8 outputs), 16- and 32-output
+    // (AVX-512 where the CPU has it: whole blocks of pixels and the rest of a row) and
+    // matrix-product kernels, 1×1 convolutions, one- and multi-part inputs, maps narrower than
+    // a band and taller than wide, so that bands, borders and the padded grid's extra columns
+    // all show; the large ones use kept buffers, and the second round gets them back holding
+    // the first round's values.
+    let cases: [(usize, usize, &[usize], usize, usize); 10] = [
         (7, 5, &[8], 1, 3),
         (9, 4, &[3, 5], 8, 3),
         (6, 11, &[2], 5, 3),
         (21, 21, &[16, 16], 16, 3),
         (13, 3, &[4, 4, 8], 32, 3),
+        (20, 17, &[8, 24], 32, 3),
         (40, 40, &[32], 64, 3),
+        (72, 72, &[16, 16], 16, 3),
         (5, 7, &[6, 10], 3, 1),
+        (64, 64, &[16, 16], 20, 1),
     ];
-    for (case, &(h, w, parts, cout, k)) in cases.iter().enumerate() {
+    for (case, &(h, w, parts, cout, k)) in cases.iter().chain(&cases).enumerate() {
         let cin: usize = parts.iter().sum();
         let maps: Vec<Tensor> = parts
             .iter()

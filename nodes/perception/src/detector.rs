@@ -85,6 +85,11 @@ impl Detector {
         &self.net.config
     }
 
+    /// Where the network runs.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
     /// Detects grasps in a color/depth pair; an error says why the frame cannot be used.
     pub fn detect(&self, color: &Image, depth: &Image, info: &CameraInfo) -> Result<Detection, String> {
         let started = Instant::now();

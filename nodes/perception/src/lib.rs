@@ -48,6 +48,9 @@ pub struct Params {
     pub min_distance: usize,
     /// Also publish the Q heat map and the mask for viewing.
     pub publish_maps: bool,
+    /// Where the network runs: `auto` (the first GPU of a CUDA build, else the CPU), `cpu`,
+    /// `cuda` or `cuda:N`.
+    pub device: String,
 }
 
 impl Default for Params {
@@ -63,6 +66,7 @@ impl Default for Params {
             threshold: post.threshold,
             min_distance: post.min_distance,
             publish_maps: false,
+            device: "auto".into(),
         }
     }
 }
@@ -80,6 +84,7 @@ impl NodeParams for Params {
             self.input_size
         );
         anyhow::ensure!(self.top_k >= 1, "top_k must be at least 1");
+        ugrasp_model::DeviceChoice::parse(&self.device)?.check(&self.device)?;
         if !self.weights.is_empty() {
             anyhow::ensure!(
                 std::path::Path::new(&self.weights).is_file(),
@@ -102,6 +107,11 @@ impl Params {
         } else {
             Weights::File(PathBuf::from(&self.weights))
         }
+    }
+
+    /// Opens the device these parameters name.
+    pub fn open_device(&self) -> anyhow::Result<candle_core::Device> {
+        Ok(ugrasp_model::open_device(&self.device)?)
     }
 
     /// The post-processing these parameters give.
@@ -145,11 +155,12 @@ fn stamps_close(a: Time, b: Time, tolerance_s: f64) -> bool {
 
 /// Runs the node until shutdown.
 pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext> {
-    let detector = Arc::new(Detector::new(&params.weights(), params.post(), candle_core::Device::Cpu)?);
+    let detector = Arc::new(Detector::new(&params.weights(), params.post(), params.open_device()?)?);
+    let on = ugrasp_model::device_name(detector.device());
     if detector.untrained {
-        warn!("*** perception runs UNTRAINED random weights ({}): its grasps are meaningless. Pass --param weights=FILE. ***", detector.model);
+        warn!("*** perception runs UNTRAINED random weights ({}) on {on}: its grasps are meaningless. Pass --param weights=FILE. ***", detector.model);
     } else {
-        info!("perception runs {}", detector.model);
+        info!("perception runs {} on {on}", detector.model);
     }
     let colors = ctx.bus.subscriber(COLOR_IMAGE, Buffering::Latest).await?;
     let depths = ctx.bus.subscriber(DEPTH_IMAGE, Buffering::Latest).await?;
@@ -259,5 +270,23 @@ mod tests {
         let mut short = color;
         short.data.pop();
         assert!(check_pair(&short, &depth).unwrap_err().contains("11 bytes"));
+    }
+
+    #[test]
+    fn the_device_parameter_is_checked_before_the_node_starts() {
+        let with = |device: &str| -> anyhow::Result<Params> {
+            let p: Params = ugrasp_bus::parse_params(&[format!("device={device}")])?;
+            p.validate()?;
+            Ok(p)
+        };
+        assert_eq!(Params::default().device, "auto");
+        assert!(with("cpu").unwrap().open_device().unwrap().is_cpu());
+        assert!(with("auto").is_ok());
+        let unknown = with("tpu").unwrap_err().to_string();
+        assert!(unknown.contains("unknown device 'tpu'"), "{unknown}");
+        if !candle_core::utils::cuda_is_available() {
+            let gpu = with("cuda:0").unwrap_err().to_string();
+            assert!(gpu.contains("--features cuda"), "{gpu}");
+        }
     }
 }
