@@ -1,8 +1,10 @@
-//! A CPU fast path for the network's layers: channels-last (NHWC) feature maps, 3×3
-//! convolutions as three matrix products per band of rows read straight from a zero-padded
-//! copy of the input (which is also where channel concatenations happen), with the bias and
-//! ReLU applied while the band is still in cache, 2×2 up-convolutions as one product and a
-//! scatter. Same weights and same results as the candle layers (checked by
+//! A CPU fast path for the network's layers: channels-last (NHWC) feature maps; 3×3
+//! convolutions from a zero-padded copy of the input (which is also where channel
+//! concatenations happen), by an AVX-512 kernel for 16 and 32 outputs, a direct kernel for
+//! at most 8, and otherwise three matrix products per band of rows read straight from the
+//! padded copy, with the bias and ReLU applied while the band is still in cache; 2×2
+//! up-convolutions as one product and a scatter; buffers reused from map to map (see
+//! docs/model.md). Same weights and same results as the candle layers (checked by
 //! `tests/nhwc.rs`); candle still runs everything else, and every non-CPU device.
 
 use candle_core::{Device, Result, Tensor};
@@ -310,9 +312,7 @@ impl FastConv {
 
     /// Applies the convolution to the channel concatenation of `parts` (same size, channels
     /// adding up to the input width) without building the concatenation: bands of rows in
-    /// parallel, each one matrix product per kernel row straight from the zero-padded input
-    /// (gemm packs the overlapping rows itself, so no im2col), then bias and ReLU while the
-    /// band is in cache.
+    /// parallel, each by the kernel that suits the layer's width (see the module docs).
     pub fn forward_cat(&self, parts: &[&Nhwc]) -> Result<Nhwc> {
         let first = parts.first().ok_or_else(|| candle_core::Error::Msg("conv of no input".into()))?;
         let (h, w) = (first.h, first.w);
