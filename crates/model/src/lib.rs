@@ -22,25 +22,11 @@ pub fn run(net: &UgNet, prepared: &Prepared, device: &candle_core::Device) -> ca
     use candle_core::Tensor;
     let n = prepared.size;
     if device.is_cpu() {
-        let channels_last = |planes: &[&[f32]]| Nhwc {
-            h: n,
-            w: n,
-            c: planes.len(),
-            data: (0..n * n).flat_map(|i| planes.iter().map(move |p| p[i])).collect(),
-        };
-        let rgb = channels_last(&[&prepared.rgb[..n * n], &prepared.rgb[n * n..2 * n * n], &prepared.rgb[2 * n * n..]]);
-        let depth = Nhwc { h: n, w: n, c: 1, data: prepared.depth.clone() };
-        let conf = channels_last(&[&prepared.raw_depth, &prepared.valid]);
-        let out = net.forward_nhwc(&rgb, &depth, &conf)?;
-        return Ok(Maps {
-            size: n,
-            q: out.q,
-            cos: out.cos,
-            sin: out.sin,
-            width: out.width,
-            depth: out.depth,
-            mask: out.mask,
-        });
+        let plane = |i: usize| &prepared.rgb[i * n * n..(i + 1) * n * n];
+        let rgb = Nhwc::from_planes(n, n, &[plane(0), plane(1), plane(2)]);
+        let depth = Nhwc::from_planes(n, n, &[&prepared.depth]);
+        let conf = Nhwc::from_planes(n, n, &[&prepared.raw_depth, &prepared.valid]);
+        return net.forward_nhwc(&rgb, &depth, &conf);
     }
     let rgb = Tensor::from_slice(&prepared.rgb, (1, 3, n, n), device)?;
     let depth = Tensor::from_slice(&prepared.depth, (1, 1, n, n), device)?;

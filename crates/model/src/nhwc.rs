@@ -43,7 +43,8 @@ mod buffers {
             let best = (0..free.len()).filter(|&i| free[i].capacity() >= n).min_by_key(|&i| free[i].capacity())?;
             Some(free.swap_remove(best))
         });
-        let mut v = kept.unwrap_or_default();
+        // A fresh buffer is calloc's: its pages are zeroed lazily, where the kernels write.
+        let Some(mut v) = kept else { return vec![0.0; n] };
         v.truncate(n);
         v.resize(n, 0.0);
         v
@@ -74,9 +75,22 @@ impl Nhwc {
         Self { h, w, c, data: buffers::any(h * w * c) }
     }
 
-    /// Its values, taken out of the map.
-    pub fn into_data(mut self) -> Vec<f32> {
-        std::mem::take(&mut self.data)
+    /// The planes (each h×w, row-major) interleaved channels last.
+    pub fn from_planes(h: usize, w: usize, planes: &[&[f32]]) -> Self {
+        let mut map = Self::any(h, w, planes.len());
+        for (px, out) in map.data.chunks_exact_mut(planes.len()).enumerate() {
+            for (o, plane) in out.iter_mut().zip(planes) {
+                *o = plane[px];
+            }
+        }
+        map
+    }
+
+    /// A copy of its values: the map's own buffer goes back to be reused, so that what the
+    /// network hands out never drains the kept buffers (which would page-fault fresh ones in
+    /// on every frame).
+    pub fn into_data(self) -> Vec<f32> {
+        self.data.clone()
     }
 
     /// A map from a 1×C×H×W tensor.

@@ -194,8 +194,8 @@ impl ConfidenceNet {
 
     /// [`ConfidenceNet::forward`] on channels-last maps.
     pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Vec<Nhwc>> {
-        let mut h = x.clone();
-        for conv in &self.convs {
+        let mut h = self.convs[0].forward_nhwc(x)?;
+        for conv in &self.convs[1..] {
             h = conv.forward_nhwc(&h)?;
         }
         h.data.iter_mut().for_each(|v| *v = 1.0 / (1.0 + (-*v).exp()));
@@ -264,12 +264,9 @@ impl Background {
     /// [`Background::forward`] on channels-last maps.
     pub fn forward_nhwc(&self, rgb: &Nhwc, depth: &Nhwc) -> Result<(Nhwc, Nhwc)> {
         let encode = |layers: &[Conv], x: &Nhwc| -> Result<Nhwc> {
-            let mut h = x.clone();
-            for (i, l) in layers.iter().enumerate() {
-                if i > 0 {
-                    h = h.max_pool2();
-                }
-                h = l.forward_nhwc(&h)?;
+            let mut h = layers[0].forward_nhwc(x)?;
+            for l in &layers[1..] {
+                h = l.forward_nhwc(&h.max_pool2())?;
             }
             Ok(h)
         };
@@ -334,15 +331,12 @@ impl Fusion {
     fn forward_nhwc(&self, rgb: &[Nhwc], depth: &[Nhwc], confidence: Option<&[Nhwc]>) -> Result<Nhwc> {
         let mut h: Option<Nhwc> = None;
         for (i, conv) in self.convs.iter().enumerate() {
-            let d = match confidence {
-                Some(c) => depth[i].scale_by(&c[i]),
-                None => depth[i].clone(),
-            };
+            let scaled = confidence.map(|c| depth[i].scale_by(&c[i]));
             let up = match &h {
                 Some(prev) => Some(self.ups[i - 1].forward_nhwc(prev)?),
                 None => None,
             };
-            let mut parts = vec![&rgb[i], &d];
+            let mut parts = vec![&rgb[i], scaled.as_ref().unwrap_or(&depth[i])];
             if let Some(u) = &up {
                 parts.push(u);
             }
@@ -474,7 +468,7 @@ impl UgNet {
 
     /// [`UgNet::forward`] on the CPU's channels-last fast path; same weights, same outputs.
     pub fn forward_nhwc(&self, rgb: &Nhwc, depth: &Nhwc, confidence_input: &Nhwc) -> Result<Maps> {
-        let depth_features = self.depth.forward_nhwc(depth)?;
+        let mut depth_features = self.depth.forward_nhwc(depth)?;
         let top = match (&self.rgb, &self.fusion) {
             (Some(rgb_net), Some(fusion)) => {
                 let rgb_features = rgb_net.forward_nhwc(rgb)?;
@@ -484,7 +478,8 @@ impl UgNet {
                 };
                 fusion.forward_nhwc(&rgb_features, &depth_features, confidence.as_deref())?
             }
-            _ => depth_features[3].clone(),
+            // Depth only: the full-resolution decoder features themselves, not a copy.
+            _ => depth_features.swap_remove(3),
         };
         let (top, mask) = match &self.background {
             Some(bem) => {
