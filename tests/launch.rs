@@ -3,19 +3,13 @@
 mod common;
 
 use std::io::Read;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Duration;
 
 use common::*;
 use nix::sys::signal::Signal;
 
 const T: Duration = Duration::from_secs(30);
-
-fn write_launch(dir: &Path, text: &str) -> PathBuf {
-    let path = dir.join("graph.toml");
-    std::fs::write(&path, text).unwrap();
-    path
-}
 
 fn output_of(proc: &mut Proc) -> (String, String) {
     let (mut out, mut err) = (String::new(), String::new());

@@ -13,11 +13,10 @@ use common::*;
 fn a_short_closed_loop_of_grasp_attempts_completes() {
     let (port, ns) = (free_port(), unique_namespace("loop"));
     let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("loop.toml");
     // The shipped graph with a small network, so a test build keeps up.
-    std::fs::write(
-        &file,
-        format!(
+    let file = write_launch(
+        dir.path(),
+        &format!(
             r#"
 namespace = "{ns}"
 [zenoh]
@@ -53,8 +52,7 @@ kind = "planner"
 params = {{ speed_scale = 1.0 }}
 "#
         ),
-    )
-    .unwrap();
+    );
     let mut cmd = ugrasp();
     cmd.arg("launch").arg(&file).args(["--attempts", "2", "--attempt-timeout", "60"]);
     let mut launcher = spawn(cmd, "launch");

@@ -143,6 +143,23 @@ fn decoded<M: Message>(path: &str, data: &[u8]) -> Result<M, String> {
     decode::<M>(data).map_err(|e| format!("'{path}': not a {}: {e}", M::DEFINITION.name))
 }
 
+/// Feeds each message of `recording` (its key's path and its CDR bytes) to `handle`: what
+/// `handle` cannot use becomes a listed difference, and damage that ended the reading is noted.
+fn each_message(
+    recording: &Recording,
+    report: &mut OfflineReport,
+    mut handle: impl FnMut(&mut OfflineReport, &str, &[u8]) -> Result<(), String>,
+) -> anyhow::Result<()> {
+    let mut messages = recording.messages()?;
+    for m in messages.by_ref() {
+        if let Err(reason) = handle(report, m.path(), &m.data) {
+            report.differ(reason);
+        }
+    }
+    report.damage = messages.damage().map(str::to_owned);
+    Ok(())
+}
+
 /// Replays `recording` through `node` with these parameters (as `ugrasp node` takes them).
 pub fn replay_offline(recording: &Recording, node: OfflineNode, params: &[String]) -> anyhow::Result<OfflineReport> {
     match node {
@@ -161,65 +178,56 @@ fn perception(recording: &Recording, param_pairs: &[String]) -> anyhow::Result<O
     let (mut colors, mut depths) = (ByStamp::<Image>::new(64), ByStamp::<Image>::new(64));
     let mut info: Option<CameraInfo> = None;
     let mut color_frames = 0u64;
-    let mut messages = recording.messages()?;
-    for m in messages.by_ref() {
-        let path = m.path().to_owned();
-        let result: Result<(), String> = (|| {
-            if path == COLOR_IMAGE.path {
-                let image: Image = decoded(&path, &m.data)?;
-                report.inputs += 1;
-                color_frames += 1;
-                colors.push(image.header.stamp.as_nanos(), image);
-            } else if path == DEPTH_IMAGE.path {
-                let image: Image = decoded(&path, &m.data)?;
-                report.inputs += 1;
-                depths.push(image.header.stamp.as_nanos(), image);
-            } else if path == CAMERA_INFO.path {
-                report.inputs += 1;
-                info = Some(decoded(&path, &m.data)?);
-            } else if path == GRASP_CANDIDATES.path {
-                let recorded: GraspCandidates = decoded(&path, &m.data)?;
-                report.recorded_outputs += 1;
-                let stamp = recorded.header.stamp.as_nanos();
-                let (Some(color), Some(depth), Some(info)) =
-                    (colors.take_near(stamp, 0), depths.take_near(stamp, tolerance_ns), info.as_ref())
-                else {
-                    report.missing_inputs += 1;
-                    return Ok(());
-                };
-                report.compared += 1;
-                let at = format!("frame {:.3}", recorded.header.stamp.as_secs_f64());
-                match detector.detect(&color, &depth, info) {
-                    Ok(detection) => {
-                        let ours: Vec<GraspCandidate> =
-                            detection.grasps.iter().map(ugrasp_perception::to_candidate).collect();
-                        let before = report.differences.len();
-                        if recorded.model != detector.model {
-                            report
-                                .differ(format!("{at}: model '{}' recorded, '{}' now", recorded.model, detector.model));
-                        }
-                        compare_candidates(&mut report, &at, &recorded.candidates, &ours);
-                        if report.differences.len() > before {
-                            report.differing_outputs += 1;
-                        }
+    each_message(recording, &mut report, |report, path, data| {
+        if path == COLOR_IMAGE.path {
+            let image: Image = decoded(path, data)?;
+            report.inputs += 1;
+            color_frames += 1;
+            colors.push(image.header.stamp.as_nanos(), image);
+        } else if path == DEPTH_IMAGE.path {
+            let image: Image = decoded(path, data)?;
+            report.inputs += 1;
+            depths.push(image.header.stamp.as_nanos(), image);
+        } else if path == CAMERA_INFO.path {
+            report.inputs += 1;
+            info = Some(decoded(path, data)?);
+        } else if path == GRASP_CANDIDATES.path {
+            let recorded: GraspCandidates = decoded(path, data)?;
+            report.recorded_outputs += 1;
+            let stamp = recorded.header.stamp.as_nanos();
+            let (Some(color), Some(depth), Some(info)) =
+                (colors.take_near(stamp, 0), depths.take_near(stamp, tolerance_ns), info.as_ref())
+            else {
+                report.missing_inputs += 1;
+                return Ok(());
+            };
+            report.compared += 1;
+            let at = format!("frame {:.3}", recorded.header.stamp.as_secs_f64());
+            match detector.detect(&color, &depth, info) {
+                Ok(detection) => {
+                    let ours: Vec<GraspCandidate> =
+                        detection.grasps.iter().map(ugrasp_perception::to_candidate).collect();
+                    let before = report.differences.len();
+                    if recorded.model != detector.model {
+                        report.differ(format!("{at}: model '{}' recorded, '{}' now", recorded.model, detector.model));
                     }
-                    Err(reason) => {
+                    compare_candidates(report, &at, &recorded.candidates, &ours);
+                    if report.differences.len() > before {
                         report.differing_outputs += 1;
-                        report.differ(format!(
-                            "{at}: recorded {} candidates, now refused: {reason}",
-                            recorded.candidates.len()
-                        ));
                     }
                 }
+                Err(reason) => {
+                    report.differing_outputs += 1;
+                    report.differ(format!(
+                        "{at}: recorded {} candidates, now refused: {reason}",
+                        recorded.candidates.len()
+                    ));
+                }
             }
-            Ok(())
-        })();
-        if let Err(reason) = result {
-            report.differ(reason);
         }
-    }
+        Ok(())
+    })?;
     report.skipped_live = color_frames.saturating_sub(report.compared + report.missing_inputs);
-    report.damage = messages.damage().map(str::to_owned);
     Ok(report)
 }
 
@@ -274,79 +282,71 @@ fn planner(recording: &Recording, param_pairs: &[String]) -> anyhow::Result<Offl
     // planner's plan started).
     let mut pending: BTreeMap<u64, (GraspCandidates, Option<Vec<f64>>)> = BTreeMap::new();
     let mut candidate_sets = 0u64;
-    let mut messages = recording.messages()?;
-    for m in messages.by_ref() {
-        let path = m.path().to_owned();
-        let result: Result<(), String> = (|| {
-            if path == JOINT_STATES.path {
-                report.inputs += 1;
-                let js = decoded(&path, &m.data)?;
-                history.push(&planner.arm, &js)?;
-            } else if path == CAMERA_INFO.path {
-                report.inputs += 1;
-                info = Some(decoded(&path, &m.data)?);
-            } else if path == GRASP_CANDIDATES.path {
-                report.inputs += 1;
-                candidate_sets += 1;
-                let c: GraspCandidates = decoded(&path, &m.data)?;
-                if pending.len() >= 256 {
-                    pending.pop_first();
-                }
-                pending.insert(c.header.stamp.as_nanos(), (c, history.latest().map(<[f64]>::to_vec)));
-            } else if path == PLAN_STATUS.path {
-                let recorded: PlanStatus = decoded(&path, &m.data)?;
-                report.recorded_outputs += 1;
-                let stamp = recorded.header.stamp;
-                let (Some((candidates, Some(q_now))), Some(info)) = (pending.remove(&stamp.as_nanos()), info.as_ref())
-                else {
-                    report.missing_inputs += 1;
-                    return Ok(());
-                };
-                let Some(q_frame) = history.at(stamp, params.joint_state_tolerance_s).map(<[f64]>::to_vec) else {
-                    report.missing_inputs += 1;
-                    return Ok(());
-                };
-                report.compared += 1;
-                let camera = ugrasp_planner::camera_from_info(info, (shipped.min_depth_m, shipped.max_depth_m))?;
-                let outcome = planner.plan(&ugrasp_planner::PlanRequest {
-                    candidates: &candidates,
-                    camera: &camera,
-                    q_at_frame: &q_frame,
-                    q_now: &q_now,
-                    normals: None,
-                });
-                let ours = outcome.status;
-                let at = format!("frame {:.3}", stamp.as_secs_f64());
-                let mut fields = Vec::new();
-                if recorded.success != ours.success || recorded.chosen != ours.chosen {
-                    fields.push(format!(
-                        "chose #{} (success {}) → #{} (success {})",
-                        recorded.chosen, recorded.success, ours.chosen, ours.success
-                    ));
-                }
-                let gap = (recorded.plan_duration.as_secs_f64() - ours.plan_duration.as_secs_f64()).abs();
-                if gap > f64::from(report.tolerance.value) {
-                    fields.push(format!(
-                        "plan duration {:.4} s → {:.4} s",
-                        recorded.plan_duration.as_secs_f64(),
-                        ours.plan_duration.as_secs_f64()
-                    ));
-                }
-                if recorded.rejections != ours.rejections {
-                    fields.push(format!("rejections {:?} → {:?}", recorded.rejections, ours.rejections));
-                }
-                if !fields.is_empty() {
-                    report.differing_outputs += 1;
-                    report.differ(format!("{at}: {}", fields.join("; ")));
-                }
+    each_message(recording, &mut report, |report, path, data| {
+        if path == JOINT_STATES.path {
+            report.inputs += 1;
+            let js = decoded(path, data)?;
+            history.push(&planner.arm, &js)?;
+        } else if path == CAMERA_INFO.path {
+            report.inputs += 1;
+            info = Some(decoded(path, data)?);
+        } else if path == GRASP_CANDIDATES.path {
+            report.inputs += 1;
+            candidate_sets += 1;
+            let c: GraspCandidates = decoded(path, data)?;
+            if pending.len() >= 256 {
+                pending.pop_first();
             }
-            Ok(())
-        })();
-        if let Err(reason) = result {
-            report.differ(reason);
+            pending.insert(c.header.stamp.as_nanos(), (c, history.latest().map(<[f64]>::to_vec)));
+        } else if path == PLAN_STATUS.path {
+            let recorded: PlanStatus = decoded(path, data)?;
+            report.recorded_outputs += 1;
+            let stamp = recorded.header.stamp;
+            let (Some((candidates, Some(q_now))), Some(info)) = (pending.remove(&stamp.as_nanos()), info.as_ref())
+            else {
+                report.missing_inputs += 1;
+                return Ok(());
+            };
+            let Some(q_frame) = history.at(stamp, params.joint_state_tolerance_s).map(<[f64]>::to_vec) else {
+                report.missing_inputs += 1;
+                return Ok(());
+            };
+            report.compared += 1;
+            let camera = ugrasp_planner::camera_from_info(info, (shipped.min_depth_m, shipped.max_depth_m))?;
+            let outcome = planner.plan(&ugrasp_planner::PlanRequest {
+                candidates: &candidates,
+                camera: &camera,
+                q_at_frame: &q_frame,
+                q_now: &q_now,
+                normals: None,
+            });
+            let ours = outcome.status;
+            let at = format!("frame {:.3}", stamp.as_secs_f64());
+            let mut fields = Vec::new();
+            if recorded.success != ours.success || recorded.chosen != ours.chosen {
+                fields.push(format!(
+                    "chose #{} (success {}) → #{} (success {})",
+                    recorded.chosen, recorded.success, ours.chosen, ours.success
+                ));
+            }
+            let gap = (recorded.plan_duration.as_secs_f64() - ours.plan_duration.as_secs_f64()).abs();
+            if gap > f64::from(report.tolerance.value) {
+                fields.push(format!(
+                    "plan duration {:.4} s → {:.4} s",
+                    recorded.plan_duration.as_secs_f64(),
+                    ours.plan_duration.as_secs_f64()
+                ));
+            }
+            if recorded.rejections != ours.rejections {
+                fields.push(format!("rejections {:?} → {:?}", recorded.rejections, ours.rejections));
+            }
+            if !fields.is_empty() {
+                report.differing_outputs += 1;
+                report.differ(format!("{at}: {}", fields.join("; ")));
+            }
         }
-    }
+        Ok(())
+    })?;
     report.skipped_live = candidate_sets.saturating_sub(report.compared + report.missing_inputs);
-    report.damage = messages.damage().map(str::to_owned);
     Ok(report)
 }

@@ -8,6 +8,13 @@ use std::time::{Duration, Instant};
 
 use ugrasp_bus::{Bus, Namespace};
 
+/// Writes a launch file `graph.toml` into `dir` and returns its path.
+pub fn write_launch(dir: &std::path::Path, text: &str) -> std::path::PathBuf {
+    let path = dir.join("graph.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
 /// The `ugrasp` binary under test.
 pub fn ugrasp() -> Command {
     Command::new(env!("CARGO_BIN_EXE_ugrasp"))
