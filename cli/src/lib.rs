@@ -9,6 +9,7 @@ pub mod offline;
 use clap::{Parser, Subcommand};
 
 use commands::bench::BenchArgs;
+use commands::data::{LabelArgs, SynthArgs};
 use commands::introspect::{EchoArgs, HzArgs, NodesArgs, TopicsArgs};
 use commands::launch::LaunchArgs;
 use commands::model::ModelArgs;
@@ -47,7 +48,11 @@ pub enum Command {
     Replay(ReplayArgs),
     /// Print what a recording holds: channels, types, counts, rates, duration.
     Info(InfoArgs),
-    /// Measure speed: `ugrasp bench normals|ik|perception|world [--json]`.
+    /// Render a synthetic dataset from the simulated world (labels, judged rectangles).
+    Synth(SynthArgs),
+    /// Label a dataset with the paper's rule and draw the labels over each image.
+    Label(LabelArgs),
+    /// Measure speed: `ugrasp bench normals|ik|perception|world|synth [--json]`.
     Bench(BenchArgs),
     /// Inspect the networks: `ugrasp model info`.
     Model(ModelArgs),
@@ -67,6 +72,8 @@ impl Command {
             Command::Record(c) => c.execute().await,
             Command::Replay(c) => c.execute().await,
             Command::Info(c) => c.execute(),
+            Command::Synth(c) => c.execute(),
+            Command::Label(c) => c.execute(),
             Command::Bench(c) => c.execute().await,
             Command::Model(c) => c.execute(),
         }

@@ -1,6 +1,7 @@
 //! One file per subcommand group.
 
 pub mod bench;
+pub mod data;
 pub mod introspect;
 pub mod launch;
 pub mod model;

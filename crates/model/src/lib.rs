@@ -12,7 +12,10 @@ pub use device::{device_name, open_device, DeviceChoice, DeviceError};
 pub use layers::{Conv, DoubleConv, LayerCost, Up};
 pub use nhwc::{FastConv, FastUp, Nhwc};
 pub use postprocess::{decode_angle, gaussian_blur, grasps, peaks, Grasp, Maps, PostParams};
-pub use preprocess::{inpaint, is_missing, prepare, resize_bilinear, CropResize, Frame, PrepareError, Prepared};
+pub use preprocess::{
+    inpaint, is_missing, on_image, prepare, prepare_with, resize_bilinear, resize_nearest, CropResize, Frame,
+    PrepareError, Prepared,
+};
 pub use ugnet::{Background, ConfidenceNet, Config, Fusion, Heads, Outputs, UNet, UgNet, Variant};
 pub use weights::{build, config_path, expected_shapes, load, random_weights, save, WeightsError};
 

@@ -144,6 +144,15 @@ pub fn peaks(map: &[f32], size: usize, min_distance: usize, threshold: f32, top_
     kept
 }
 
+/// An input angle in the original image: a turned crop turns it back.
+fn original_angle(input: f32, crop_angle: f64) -> f32 {
+    if crop_angle == 0.0 {
+        return input;
+    }
+    let half_turn = std::f64::consts::FRAC_PI_2;
+    ((f64::from(input) - crop_angle + half_turn).rem_euclid(std::f64::consts::PI) - half_turn) as f32
+}
+
 /// Ranked grasps from the maps. Q is zeroed where the raw depth was missing; a grasp's depth
 /// is the raw depth at its original pixel, or the network's estimate where there is none
 /// (flagged); its width is converted to original pixels and, with `fx` and the depth, to metres.
@@ -181,7 +190,7 @@ pub fn grasps(
                 y,
                 u: u as f32,
                 v: v as f32,
-                angle: decode_angle(cos[i], sin[i]),
+                angle: original_angle(decode_angle(cos[i], sin[i]), prepared.crop.angle),
                 width_px,
                 width_m: width_px * depth_m / fx,
                 quality,

@@ -37,24 +37,34 @@ pub enum PrepareError {
     },
 }
 
-/// A square crop of the original image resized to the network's input, and the way back.
+/// A square crop of the original image, turned about its centre and resized to the network's
+/// input, and the way back. Perception uses the centred, unturned crop; training's augmentation
+/// turns and zooms it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CropResize {
-    /// Left edge of the crop in original pixels.
+    /// Left edge of the unturned crop in original pixels.
     pub x0: f64,
-    /// Top edge of the crop in original pixels.
+    /// Top edge of the unturned crop in original pixels.
     pub y0: f64,
     /// Side of the crop in original pixels.
     pub side: f64,
     /// Side of the network input in pixels.
     pub size: usize,
+    /// How far the content appears turned in the input, anticlockwise as seen (rad).
+    pub angle: f64,
 }
 
 impl CropResize {
     /// The largest square centred in a `width`×`height` image, resized to `size`.
     pub fn centered(width: usize, height: usize, size: usize) -> Self {
         let side = width.min(height) as f64;
-        Self { x0: (width as f64 - side) / 2.0, y0: (height as f64 - side) / 2.0, side, size }
+        Self { x0: (width as f64 - side) / 2.0, y0: (height as f64 - side) / 2.0, side, size, angle: 0.0 }
+    }
+
+    /// A square of `side` original pixels centred at pixel (u, v), its content turned by `angle`
+    /// (anticlockwise as seen) in the `size`×`size` input.
+    pub fn around(u: f64, v: f64, side: f64, angle: f64, size: usize) -> Self {
+        Self { x0: u + 0.5 - side / 2.0, y0: v + 0.5 - side / 2.0, side, size, angle }
     }
 
     /// Network-input pixels per original pixel.
@@ -65,13 +75,30 @@ impl CropResize {
     /// The original pixel of input pixel (x, y) (pixel centres map to pixel centres).
     pub fn to_original(&self, x: f64, y: f64) -> (f64, f64) {
         let s = self.scale();
-        (self.x0 + (x + 0.5) / s - 0.5, self.y0 + (y + 0.5) / s - 0.5)
+        let half = self.side / 2.0;
+        let (dx, dy) = ((x + 0.5) / s - half, (y + 0.5) / s - half);
+        let (c, sn) = (self.angle.cos(), self.angle.sin());
+        // Input offsets turn back by −angle into the original (image y points down).
+        let (ox, oy) = (c * dx - sn * dy, sn * dx + c * dy);
+        (self.x0 + half + ox - 0.5, self.y0 + half + oy - 0.5)
+    }
+
+    /// The affine map of `to_original`, for loops over every input pixel: the original pixel of
+    /// input (0, 0), and its steps per input column and per input row.
+    pub fn steps(&self) -> [(f64, f64); 3] {
+        let o = self.to_original(0.0, 0.0);
+        let (a, b) = (self.to_original(1.0, 0.0), self.to_original(0.0, 1.0));
+        [o, (a.0 - o.0, a.1 - o.1), (b.0 - o.0, b.1 - o.1)]
     }
 
     /// The input pixel of original pixel (u, v).
     pub fn to_input(&self, u: f64, v: f64) -> (f64, f64) {
         let s = self.scale();
-        ((u - self.x0 + 0.5) * s - 0.5, (v - self.y0 + 0.5) * s - 0.5)
+        let half = self.side / 2.0;
+        let (ox, oy) = (u + 0.5 - self.x0 - half, v + 0.5 - self.y0 - half);
+        let (c, sn) = (self.angle.cos(), self.angle.sin());
+        let (dx, dy) = (c * ox + sn * oy, -sn * ox + c * oy);
+        ((dx + half) * s - 0.5, (dy + half) * s - 0.5)
     }
 }
 
@@ -187,17 +214,17 @@ pub fn inpaint(depth: &[f32], width: usize, height: usize) -> Option<Vec<f32>> {
 }
 
 /// Bilinear samples of a `channels`-channel interleaved image over the crop, size × size per
-/// channel, channel-major.
+/// channel, channel-major. Samples beyond the image take the nearest edge pixel.
 pub fn resize_bilinear(src: &[f32], width: usize, height: usize, channels: usize, crop: &CropResize) -> Vec<f32> {
     let n = crop.size;
     let mut out = vec![0.0f32; channels * n * n];
+    let [o, ex, ey] = crop.steps();
     for y in 0..n {
-        let (_, sv) = crop.to_original(0.0, y as f64);
-        let v0 = sv.floor().clamp(0.0, (height - 1) as f64);
-        let fv = (sv - v0).clamp(0.0, 1.0) as f32;
-        let (r0, r1) = (v0 as usize, (v0 as usize + 1).min(height - 1));
         for x in 0..n {
-            let (su, _) = crop.to_original(x as f64, 0.0);
+            let (su, sv) = (o.0 + ex.0 * x as f64 + ey.0 * y as f64, o.1 + ex.1 * x as f64 + ey.1 * y as f64);
+            let v0 = sv.floor().clamp(0.0, (height - 1) as f64);
+            let fv = (sv - v0).clamp(0.0, 1.0) as f32;
+            let (r0, r1) = (v0 as usize, (v0 as usize + 1).min(height - 1));
             let u0 = su.floor().clamp(0.0, (width - 1) as f64);
             let fu = (su - u0).clamp(0.0, 1.0) as f32;
             let (c0, c1) = (u0 as usize, (u0 as usize + 1).min(width - 1));
@@ -206,6 +233,24 @@ pub fn resize_bilinear(src: &[f32], width: usize, height: usize, channels: usize
                 let top = at(r0, c0) * (1.0 - fu) + at(r0, c1) * fu;
                 let bottom = at(r1, c0) * (1.0 - fu) + at(r1, c1) * fu;
                 out[c * n * n + y * n + x] = top * (1.0 - fv) + bottom * fv;
+            }
+        }
+    }
+    out
+}
+
+/// Nearest-pixel samples of a one-channel image over the crop (labels and masks, which must
+/// not be blended); `outside` where the sample falls off the image.
+pub fn resize_nearest<T: Copy>(src: &[T], width: usize, height: usize, crop: &CropResize, outside: T) -> Vec<T> {
+    let n = crop.size;
+    let mut out = vec![outside; n * n];
+    let [o, ex, ey] = crop.steps();
+    for y in 0..n {
+        for x in 0..n {
+            let (su, sv) = (o.0 + ex.0 * x as f64 + ey.0 * y as f64, o.1 + ex.1 * x as f64 + ey.1 * y as f64);
+            let (u, v) = (su.round(), sv.round());
+            if u >= 0.0 && v >= 0.0 && (u as usize) < width && (v as usize) < height {
+                out[y * n + x] = src[v as usize * width + u as usize];
             }
         }
     }
@@ -223,10 +268,34 @@ fn scale_into(values: &mut [f32], (lo, hi): (f32, f32)) {
     }
 }
 
+/// For each input pixel, whether the crop takes it from within a `width`×`height` image.
+pub fn on_image(width: usize, height: usize, crop: &CropResize) -> Vec<bool> {
+    let n = crop.size;
+    let [o, ex, ey] = crop.steps();
+    let (w, h) = (width as f64 - 0.5, height as f64 - 0.5);
+    let mut out = Vec::with_capacity(n * n);
+    for y in 0..n {
+        for x in 0..n {
+            let (u, v) = (o.0 + ex.0 * x as f64 + ey.0 * y as f64, o.1 + ex.1 * x as f64 + ey.1 * y as f64);
+            out.push(u >= -0.5 && v >= -0.5 && u < w && v < h);
+        }
+    }
+    out
+}
+
 /// Prepares a frame for a `size`×`size` network: inpaint, crop the centred square, resize,
-/// scale. The valid mask is resized too; a pixel is valid if all four of its bilinear
-/// neighbours were.
+/// scale (what perception does to every frame).
 pub fn prepare(frame: &Frame<'_>, size: usize) -> Result<Prepared, PrepareError> {
+    if frame.width.min(frame.height) < size {
+        return Err(PrepareError::TooSmall { width: frame.width, height: frame.height, size });
+    }
+    prepare_with(frame, &CropResize::centered(frame.width, frame.height, size))
+}
+
+/// Prepares a frame through any crop (training's augmentation turns and zooms it): inpaint,
+/// resample, scale. The valid mask is resampled too; a pixel is valid if all four of its
+/// bilinear neighbours were and it falls on the image.
+pub fn prepare_with(frame: &Frame<'_>, crop: &CropResize) -> Result<Prepared, PrepareError> {
     let (w, h) = (frame.width, frame.height);
     let size_err = |what, got, per| PrepareError::Size { what, got, needed: w * h * per, width: w, height: h };
     if frame.rgb.len() != w * h * 3 {
@@ -235,21 +304,24 @@ pub fn prepare(frame: &Frame<'_>, size: usize) -> Result<Prepared, PrepareError>
     if frame.depth.len() != w * h {
         return Err(size_err("depth", frame.depth.len(), 1));
     }
-    if w.min(h) < size {
-        return Err(PrepareError::TooSmall { width: w, height: h, size });
+    if w == 0 || h == 0 {
+        return Err(PrepareError::TooSmall { width: w, height: h, size: crop.size });
     }
     let inpainted = inpaint(frame.depth, w, h).ok_or(PrepareError::NoDepth)?;
-    let crop = CropResize::centered(w, h, size);
     let rgb_f: Vec<f32> = frame.rgb.iter().map(|&b| f32::from(b)).collect();
-    let mut rgb = resize_bilinear(&rgb_f, w, h, 3, &crop);
-    let mut depth = resize_bilinear(&inpainted, w, h, 1, &crop);
+    let mut rgb = resize_bilinear(&rgb_f, w, h, 3, crop);
+    let mut depth = resize_bilinear(&inpainted, w, h, 1, crop);
     let valid_src: Vec<f32> = frame.depth.iter().map(|&d| if is_missing(d) { 0.0 } else { 1.0 }).collect();
-    let valid: Vec<f32> =
-        resize_bilinear(&valid_src, w, h, 1, &crop).iter().map(|&v| if v > 0.999 { 1.0 } else { 0.0 }).collect();
+    let on_image = on_image(w, h, crop);
+    let valid: Vec<f32> = resize_bilinear(&valid_src, w, h, 1, crop)
+        .iter()
+        .zip(&on_image)
+        .map(|(&v, &on)| if v > 0.999 && on { 1.0 } else { 0.0 })
+        .collect();
     let rgb_range = min_max(&rgb);
     scale_into(&mut rgb, rgb_range);
     let depth_range = min_max(&depth);
     scale_into(&mut depth, depth_range);
     let raw_depth = depth.iter().zip(&valid).map(|(d, v)| d * v).collect();
-    Ok(Prepared { size, rgb, depth, raw_depth, valid, depth_range, crop })
+    Ok(Prepared { size: crop.size, rgb, depth, raw_depth, valid, depth_range, crop: *crop })
 }

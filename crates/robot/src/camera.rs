@@ -43,7 +43,7 @@ impl CameraMount {
 }
 
 /// A pinhole camera with its image size and depth range.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Camera {
     /// Image width (px).

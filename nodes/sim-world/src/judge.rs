@@ -6,7 +6,8 @@
 //! crosses one object; that object's width along it fits the opening; and both contacts lie
 //! inside the friction cone (the antipodal condition).
 
-use ugrasp_robot::nalgebra::{Isometry3, Point3, Vector3};
+use ugrasp_robot::nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use ugrasp_robot::{grasp_in_camera, Camera, ImageGrasp, PlanConfig};
 
 use crate::raycast::{CastScene, Ray};
 use crate::scene::{Scene, Shape};
@@ -218,6 +219,36 @@ pub fn judge(
             angle_minus.to_degrees()
         ),
     }
+}
+
+/// Judges an image grasp the way the loop would execute it: the pose the planner makes of it
+/// (viewpoint orientation, the fingertips `grasp_depth_offset_m` past the seen point), the
+/// straight approach from the pre-grasp in 5 mm steps, and the planner's opening (the width
+/// plus its margin, clamped to the gripper). `base_t_camera` is the camera's optical frame.
+pub fn judge_image_grasp(
+    scene: &Scene,
+    gripper: &Gripper,
+    camera: &Camera,
+    base_t_camera: &Isometry3<f64>,
+    grasp: &ImageGrasp,
+    plan: &PlanConfig,
+) -> Judgement {
+    let camera_grasp = match grasp_in_camera(camera, grasp) {
+        Ok(g) => g,
+        Err(e) => {
+            return Judgement { held: None, failure: Some(Failure::Missed), reason: format!("no grasp pose: {e}") }
+        }
+    };
+    let at = base_t_camera * camera_grasp * Translation3::new(0.0, 0.0, plan.grasp_depth_offset_m);
+    let opening = plan.clamp_opening(grasp.width_m + plan.open_margin_m);
+    let steps = ((plan.approach_distance_m / 0.005).ceil() as usize).max(1);
+    let approach: Vec<(Isometry3<f64>, f64)> = (0..steps)
+        .map(|k| {
+            let back = plan.approach_distance_m * (1.0 - k as f64 / steps as f64);
+            (at * Translation3::new(0.0, 0.0, -back), opening)
+        })
+        .collect();
+    judge(scene, gripper, &approach, &at, opening)
 }
 
 enum Collision {

@@ -13,6 +13,7 @@ pub mod judge;
 pub mod raycast;
 pub mod render;
 pub mod scene;
+pub mod synth;
 
 use std::time::{Duration, Instant};
 
@@ -30,8 +31,8 @@ use ugrasp_robot::nalgebra::{Isometry3, Vector3 as V3};
 use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, BASE_LINK, GRIPPER_JOINT, OBSERVATION};
 
 pub use attempt::{AttemptTracker, FingerCommand, Outcome};
-pub use judge::{judge, Failure, Gripper, Judgement};
-pub use render::{looking_down, render, DepthSensor, View};
+pub use judge::{judge, judge_image_grasp, Failure, Gripper, Judgement};
+pub use render::{look_at, looking_down, render, render_lit, DepthSensor, Lighting, View};
 pub use scene::{Material, Object, ObjectKind, Part, Scene, SceneConfig, Shape, Texture};
 
 /// The node kind.

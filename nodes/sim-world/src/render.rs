@@ -37,14 +37,53 @@ pub fn looking_down(x: f64, y: f64, height: f64) -> Isometry3<f64> {
     )
 }
 
-/// Direction of the light (base frame, towards the light): above, a little to the side.
-fn light() -> Vector3<f64> {
-    Vector3::new(0.3, 0.2, 1.0).normalize()
+/// The optical frame at `eye` looking at `target`, its x axis as close to `x_hint` as the view
+/// allows (y down in the image follows).
+pub fn look_at(eye: &Vector3<f64>, target: &Vector3<f64>, x_hint: &Vector3<f64>) -> Isometry3<f64> {
+    use ugrasp_robot::nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion};
+    let z = (target - eye).normalize();
+    let mut x = x_hint - z * x_hint.dot(&z);
+    if x.norm() < 1e-9 {
+        x = z.cross(&Vector3::y());
+    }
+    let x = x.normalize();
+    let y = z.cross(&x);
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    Isometry3::from_parts(Translation3::from(*eye), UnitQuaternion::from_rotation_matrix(&rotation))
+}
+
+/// How the scene is lit: one distant light and an ambient term.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lighting {
+    /// Direction towards the light (base frame, unit).
+    pub direction: Vector3<f64>,
+    /// Share of the albedo seen without direct light.
+    pub ambient: f64,
+    /// Strength of the direct light.
+    pub diffuse: f64,
+}
+
+impl Default for Lighting {
+    /// Above, a little to the side.
+    fn default() -> Self {
+        Self { direction: Vector3::new(0.3, 0.2, 1.0).normalize(), ambient: 0.35, diffuse: 0.65 }
+    }
 }
 
 /// Renders `scene` as seen by `camera` at `base_t_camera` (optical frame: x right, y down, z
-/// forward), splitting rows over `threads` threads.
+/// forward) under the default light, splitting rows over `threads` threads.
 pub fn render(scene: &Scene, camera: &Camera, base_t_camera: &Isometry3<f64>, threads: usize) -> View {
+    render_lit(scene, camera, base_t_camera, &Lighting::default(), threads)
+}
+
+/// Renders `scene` as `render` does, under `lighting`.
+pub fn render_lit(
+    scene: &Scene,
+    camera: &Camera,
+    base_t_camera: &Isometry3<f64>,
+    lighting: &Lighting,
+    threads: usize,
+) -> View {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let cast = CastScene::new(scene, |_| true);
     let mut view = View {
@@ -59,7 +98,8 @@ pub fn render(scene: &Scene, camera: &Camera, base_t_camera: &Isometry3<f64>, th
     };
     let threads = threads.clamp(1, h.max(1));
     let rows_per_band = h.div_ceil(threads);
-    let light = light();
+    let light = lighting.direction;
+    let (ambient, diffuse_share) = (lighting.ambient, lighting.diffuse);
     let origin = base_t_camera.translation.vector;
     std::thread::scope(|s| {
         let bands = view
@@ -94,7 +134,7 @@ pub fn render(scene: &Scene, camera: &Camera, base_t_camera: &Isometry3<f64>, th
                         0.0
                     };
                     for c in 0..3 {
-                        let value = f64::from(base[c]) * (0.35 + 0.65 * diffuse) + specular;
+                        let value = f64::from(base[c]) * (ambient + diffuse_share * diffuse) + specular;
                         color[i * 3 + c] = (value.clamp(0.0, 1.0) * 255.0).round() as u8;
                     }
                     *d = (hit.t * dir_cam.z) as f32;

@@ -146,6 +146,10 @@ pub enum ObjectKind {
 }
 
 impl ObjectKind {
+    /// Every kind.
+    pub const ALL: [ObjectKind; 5] =
+        [ObjectKind::Box, ObjectKind::Cylinder, ObjectKind::Sphere, ObjectKind::Bottle, ObjectKind::Adversarial];
+
     /// The kind's name.
     pub fn name(self) -> &'static str {
         match self {
@@ -244,6 +248,8 @@ pub struct SceneConfig {
     pub spacing_m: f64,
     /// Height of the table top (m).
     pub table_height_m: f64,
+    /// The kinds objects are drawn from, uniformly.
+    pub kinds: Vec<ObjectKind>,
 }
 
 impl Default for SceneConfig {
@@ -255,6 +261,7 @@ impl Default for SceneConfig {
             objects: [1, 4],
             spacing_m: 0.03,
             table_height_m: 0.0,
+            kinds: ObjectKind::ALL.to_vec(),
         }
     }
 }
@@ -350,8 +357,7 @@ impl Scene {
         let mut scene = Self::empty(config.table_height_m, seed);
         let span = config.objects[1].saturating_sub(config.objects[0]) as u64 + 1;
         let count = config.objects[0] + (rng.next_u64() % span) as usize;
-        let kinds =
-            [ObjectKind::Box, ObjectKind::Cylinder, ObjectKind::Sphere, ObjectKind::Bottle, ObjectKind::Adversarial];
+        let kinds = if config.kinds.is_empty() { &ObjectKind::ALL[..] } else { &config.kinds[..] };
         let mut tries = 0;
         while scene.objects.len() < count && tries < 200 {
             tries += 1;

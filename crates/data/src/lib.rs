@@ -1,0 +1,23 @@
+//! Grasp data for UG-Net V3: the paper's labels from object masks (`labels`), grasp rectangles
+//! and the rectangle metric (`rect`), datasets read through one interface (`Dataset`: our own
+//! folder format, Cornell, Jacquard), overlays for people (`overlay`), and the training loader
+//! with perception's preprocessing, augmentation, the seeded split and prefetch (`training`).
+//!
+//! Conventions: pixel centres at integer coordinates, x right, y down; grasp angles
+//! anticlockwise as seen in [−π/2, π/2), the closing line along (cos φ, −sin φ).
+
+pub mod codec;
+pub mod cornell;
+pub mod folder;
+pub mod jacquard;
+pub mod labels;
+pub mod overlay;
+pub mod rect;
+mod sample;
+pub mod training;
+
+pub use folder::{DatasetIndex, FolderDataset, SampleInfo};
+pub use labels::{grasp_maps, label_object, label_objects, GraspMaps, ObjectField, ObjectLabel, Window};
+pub use rect::{angle_difference, wrap_angle, GraspRect, RectMetric};
+pub use sample::{open, Dataset, DatasetError, LoadSummary, ObjectInfo, Sample, SampleError};
+pub use training::{Augment, Batch, LoaderConfig, Split, SplitBy, Targets, TrainingSample};

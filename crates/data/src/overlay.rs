@@ -1,0 +1,105 @@
+//! Pictures of labels for people: the image, each object's mask outline, the elliptical window,
+//! the minimum-area rectangle and the grasp line; ground-truth rectangles if the sample has them.
+
+use crate::labels::ObjectLabel;
+use crate::rect::GraspRect;
+use crate::sample::Sample;
+
+/// An rgb8 canvas.
+struct Canvas {
+    w: usize,
+    h: usize,
+    px: Vec<u8>,
+}
+
+impl Canvas {
+    fn put(&mut self, x: f64, y: f64, c: [u8; 3]) {
+        let (x, y) = (x.round(), y.round());
+        if x >= 0.0 && y >= 0.0 && (x as usize) < self.w && (y as usize) < self.h {
+            let i = (y as usize * self.w + x as usize) * 3;
+            self.px[i..i + 3].copy_from_slice(&c);
+        }
+    }
+
+    fn blend(&mut self, i: usize, c: [u8; 3], alpha: f32) {
+        for (p, &c) in self.px[i * 3..i * 3 + 3].iter_mut().zip(&c) {
+            *p = (f32::from(*p) * (1.0 - alpha) + f32::from(c) * alpha).round() as u8;
+        }
+    }
+
+    fn line(&mut self, a: [f64; 2], b: [f64; 2], c: [u8; 3], thick: bool) {
+        let steps = ((b[0] - a[0]).hypot(b[1] - a[1]) * 2.0).ceil().max(1.0) as usize;
+        for s in 0..=steps {
+            let t = s as f64 / steps as f64;
+            let (x, y) = (a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t);
+            self.put(x, y, c);
+            if thick {
+                self.put(x + 1.0, y, c);
+                self.put(x, y + 1.0, c);
+            }
+        }
+    }
+
+    fn polygon(&mut self, p: &[[f64; 2]], c: [u8; 3]) {
+        for k in 0..p.len() {
+            self.line(p[k], p[(k + 1) % p.len()], c, false);
+        }
+    }
+}
+
+const OUTLINE: [u8; 3] = [255, 220, 0];
+const WINDOW: [u8; 3] = [40, 220, 90];
+const RECT: [u8; 3] = [70, 140, 255];
+const LINE: [u8; 3] = [255, 40, 40];
+const TRUTH: [u8; 3] = [0, 230, 230];
+
+/// The overlay of `labels` on `sample` (rgb8, the sample's size).
+pub fn draw(sample: &Sample, labels: &[ObjectLabel], truth: &[GraspRect]) -> Vec<u8> {
+    let (w, h) = (sample.width, sample.height);
+    let mut canvas = Canvas { w, h, px: sample.color.clone() };
+    for l in labels {
+        let window = l.window();
+        let reach = window.length / 2.0 + 1.0;
+        let (x0, x1) = ((window.x - reach).max(0.0) as usize, ((window.x + reach).max(0.0) as usize).min(w));
+        let (y0, y1) = ((window.y - reach).max(0.0) as usize, ((window.y + reach).max(0.0) as usize).min(h));
+        for y in y0..y1 {
+            for x in x0..x1 {
+                if window.radius2(x as f64, y as f64) <= 1.0 {
+                    canvas.blend(y * w + x, WINDOW, 0.45);
+                }
+            }
+        }
+    }
+    if let Some(mask) = &sample.mask {
+        for y in 0..h {
+            for x in 0..w {
+                let m = mask[y * w + x];
+                if m == 0 {
+                    continue;
+                }
+                let edge = (x == 0 || mask[y * w + x - 1] != m)
+                    || (x + 1 == w || mask[y * w + x + 1] != m)
+                    || (y == 0 || mask[(y - 1) * w + x] != m)
+                    || (y + 1 == h || mask[(y + 1) * w + x] != m);
+                if edge {
+                    canvas.put(x as f64, y as f64, OUTLINE);
+                }
+            }
+        }
+    }
+    for r in truth {
+        canvas.polygon(&r.corners(), TRUTH);
+    }
+    for l in labels {
+        canvas.polygon(&l.min_rect, RECT);
+        canvas.line(l.ends[0], l.ends[1], LINE, true);
+        // The jaws: short ticks across the line at each end.
+        let (nx, ny) = (l.angle.sin(), l.angle.cos());
+        let jaw = (l.width_px / 4.0).max(3.0);
+        for e in l.ends {
+            canvas.line([e[0] - nx * jaw, e[1] - ny * jaw], [e[0] + nx * jaw, e[1] + ny * jaw], LINE, true);
+        }
+        canvas.put(l.centre[0], l.centre[1], [255, 255, 255]);
+    }
+    canvas.px
+}

@@ -1,0 +1,198 @@
+//! Feeding training: perception's preprocessing, augmentation that keeps the labels on their
+//! objects, the seeded split, and the prefetching loader that skips bad samples.
+
+use std::sync::Arc;
+
+use ugrasp_data::folder::{write_index, write_sample, DatasetIndex};
+use ugrasp_data::training::{batches, split, training_sample};
+use ugrasp_data::{angle_difference, label_objects, open, Augment, LoaderConfig, Sample, SplitBy};
+use ugrasp_model::{prepare, resize_nearest, CropResize, Frame};
+use ugrasp_robot::SplitMix;
+
+const W: usize = 200;
+const H: usize = 150;
+
+/// A bar (70 × 24 px, turned 25°) and a disc on a table, with a depth hole.
+fn scene_sample(name: &str) -> Sample {
+    let turn = 25f64.to_radians();
+    let (ux, uy) = (turn.cos(), -turn.sin());
+    let mut color = Vec::new();
+    let mut depth = Vec::new();
+    let mut mask = Vec::new();
+    for y in 0..H {
+        for x in 0..W {
+            let (dx, dy) = (x as f64 - 80.0, y as f64 - 70.0);
+            let bar = (dx * ux + dy * uy).abs() <= 35.0 && (-dx * uy + dy * ux).abs() <= 12.0;
+            let disc = (x as f64 - 150.0).hypot(y as f64 - 90.0) <= 15.0;
+            let m = if bar {
+                1
+            } else if disc {
+                2
+            } else {
+                0
+            };
+            mask.push(m);
+            color.extend_from_slice(match m {
+                1 => &[200, 40, 40],
+                2 => &[40, 40, 200],
+                _ => &[120, 110, 100],
+            });
+            let hole = (10..20).contains(&x) && (10..20).contains(&y);
+            depth.push(if hole {
+                0.0
+            } else if m > 0 {
+                0.52
+            } else {
+                0.55 + 0.0002 * y as f32
+            });
+        }
+    }
+    Sample {
+        name: name.into(),
+        width: W,
+        height: H,
+        color,
+        depth: depth.clone(),
+        mask: Some(mask),
+        camera: None,
+        rects: Vec::new(),
+        ideal_depth: None,
+        objects: Vec::new(),
+        group: None,
+    }
+}
+
+#[test]
+fn without_augmentation_the_input_is_perceptions_own() {
+    let s = scene_sample("a");
+    let crop = CropResize::centered(W, H, 96);
+    let t = training_sample(&s, &crop, 150.0, 10).unwrap();
+    let p = prepare(&Frame { width: W, height: H, rgb: &s.color, depth: &s.depth }, 96).unwrap();
+    assert_eq!(t.input.rgb, p.rgb);
+    assert_eq!(t.input.depth, p.depth);
+    assert_eq!(t.input.valid, p.valid);
+    // The depth target: raw depth scaled like the input, known where the raw depth was.
+    let (lo, hi) = p.depth_range;
+    let i = 48 * 96 + 60;
+    assert_eq!(t.targets.depth_valid[i], 1.0);
+    assert!((t.targets.depth[i] - p.depth[i]).abs() < 1e-3, "{} vs {}", t.targets.depth[i], p.depth[i]);
+    assert!(hi > lo);
+    assert_eq!(t.targets.windows.len(), 2);
+}
+
+#[test]
+fn rotation_and_zoom_keep_each_label_on_its_object_and_turn_its_angle() {
+    let s = scene_sample("a");
+    let mask = s.mask.as_ref().unwrap();
+    let augment = Augment::default();
+    let mut rng = SplitMix(7);
+    let mut seen = 0;
+    for _ in 0..12 {
+        let crop = augment.crop(W, H, 128, &mut rng);
+        let t = training_sample(&s, &crop, 150.0, 10).unwrap();
+        // The labels of the warped mask itself, to compare with the mapped ones.
+        let warped = resize_nearest(mask, W, H, &crop, 0);
+        let relabelled = label_objects(&warped, 128, 128, 10);
+        for w in &t.targets.windows {
+            let (x, y) = (w.x.round(), w.y.round());
+            if !(0.0..128.0).contains(&x) || !(0.0..128.0).contains(&y) {
+                continue; // turned out of the crop
+            }
+            let i = y as usize * 128 + x as usize;
+            assert_eq!(t.targets.mask[i], 1.0, "window centre ({x}, {y}) off the object, crop {crop:?}");
+            assert_eq!(t.targets.q[i], 1.0);
+            seen += 1;
+            // The bar's mapped label agrees with labelling the turned image (its angle is
+            // well-defined; a disc's is not).
+            if let Some(bar) = relabelled.iter().find(|l| l.index == warped[i] && l.index == 1) {
+                // Across the bar: its long side at 25°, turned with the crop.
+                let truth = (25f64 + 90.0).to_radians() + crop.angle;
+                let mapped = angle_difference(w.angle, truth).to_degrees();
+                assert!(
+                    mapped < 1.5,
+                    "mapped angle {:.1}°, the bar's {:.1}°",
+                    w.angle.to_degrees(),
+                    truth.to_degrees()
+                );
+                assert!(
+                    (w.length - 24.0 * crop.scale()).abs() < 1.5,
+                    "mapped width {} at scale {}",
+                    w.length,
+                    crop.scale()
+                );
+                // Labelling the turned (jaggier, smaller) mask agrees to a few degrees: a wrong
+                // sense of turn would be off by twice the crop's angle.
+                let da = angle_difference(bar.angle, w.angle).to_degrees();
+                assert!(da < 8.0, "bar angle {:.1}° vs mapped {:.1}°", bar.angle.to_degrees(), w.angle.to_degrees());
+                assert!((bar.width_px - w.length).abs() < 2.0, "bar width {} vs mapped {}", bar.width_px, w.length);
+            }
+        }
+    }
+    assert!(seen >= 20, "only {seen} windows stayed in the crops");
+}
+
+fn write_dataset(root: &std::path::Path, n: usize, broken: usize) {
+    for k in 0..n {
+        let mut s = scene_sample(&format!("{k:06}"));
+        s.group = Some(format!("object-{}", k % 5));
+        write_sample(root, &s, 0.0001, serde_json::Value::Null).unwrap();
+    }
+    std::fs::write(root.join(format!("{broken:06}_depth.png")), b"broken").unwrap();
+    let index = DatasetIndex {
+        format: "ugrasp".into(),
+        samples: n,
+        depth_png_unit_m: 0.0001,
+        seed: None,
+        generator: serde_json::Value::Null,
+    };
+    write_index(root, &index).unwrap();
+}
+
+#[test]
+fn the_split_is_seeded_and_object_wise_keeps_objects_apart() {
+    let dir = tempfile::tempdir().unwrap();
+    write_dataset(dir.path(), 20, 3);
+    let dataset = open(dir.path()).unwrap();
+    let a = split(dataset.as_ref(), 0.8, SplitBy::Image, 1);
+    assert_eq!((a.train.len(), a.val.len()), (16, 4));
+    assert_eq!(a, split(dataset.as_ref(), 0.8, SplitBy::Image, 1));
+    assert_ne!(a.val, split(dataset.as_ref(), 0.8, SplitBy::Image, 2).val);
+    let o = split(dataset.as_ref(), 0.8, SplitBy::Object, 1);
+    assert_eq!(o.by, SplitBy::Object);
+    let group = |i: &usize| dataset.group(*i).unwrap();
+    let train_groups: std::collections::BTreeSet<String> = o.train.iter().map(group).collect();
+    assert!(o.val.iter().all(|i| !train_groups.contains(&group(i))), "an object in both parts");
+    assert_eq!((train_groups.len(), o.train.len() + o.val.len()), (4, 20));
+}
+
+#[test]
+fn the_loader_prefetches_every_sample_once_per_epoch_and_skips_bad_ones_with_their_file() {
+    let dir = tempfile::tempdir().unwrap();
+    write_dataset(dir.path(), 7, 3);
+    let dataset: Arc<dyn ugrasp_data::Dataset> = Arc::from(open(dir.path()).unwrap());
+    let config = LoaderConfig { batch: 3, size: 64, workers: 2, seed: 5, ..LoaderConfig::default() };
+    let indices: Vec<usize> = (0..7).collect();
+    let collect = |epoch: u64| {
+        let mut names = Vec::new();
+        let mut skipped = Vec::new();
+        let mut sizes = Vec::new();
+        for b in batches(dataset.clone(), &indices, config, epoch) {
+            sizes.push(b.samples.len() + b.skipped.len());
+            names.extend(b.samples.iter().map(|s| s.name.clone()));
+            skipped.extend(b.skipped);
+        }
+        (names, skipped, sizes)
+    };
+    let (names, skipped, sizes) = collect(0);
+    assert_eq!(sizes, vec![3, 3, 1]);
+    assert_eq!(names.len(), 6);
+    assert_eq!(skipped.len(), 1);
+    assert!(skipped[0].to_string().contains("000003_depth.png"), "{}", skipped[0]);
+    let mut sorted = names.clone();
+    sorted.sort();
+    sorted.dedup();
+    assert_eq!(sorted.len(), 6, "each sample once");
+    // Shuffled per epoch, the same way for the same seed and epoch.
+    assert_eq!(collect(0).0, names);
+    assert_ne!(collect(1).0, names);
+}

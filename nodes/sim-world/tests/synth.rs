@@ -1,0 +1,81 @@
+//! The synthetic data generator: deterministic files for a seed, the families and views it is
+//! asked for, labels on the true masks, and the judge's verdict on them.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use ugrasp_sim_world::synth::{generate, synthesize, Family, SynthConfig};
+
+fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
+        .collect()
+}
+
+#[test]
+fn the_same_seed_gives_byte_identical_files_whatever_the_threads() {
+    let camera = ugrasp_robot::Camera::shipped().unwrap();
+    let config = SynthConfig::default();
+    let (a, b, c) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (report, _) = generate(&config, &camera, 4, 11, a.path(), 2, &|_| {}).unwrap();
+    generate(&config, &camera, 4, 11, b.path(), 1, &|_| {}).unwrap();
+    generate(&config, &camera, 4, 12, c.path(), 2, &|_| {}).unwrap();
+    let (fa, fb, fc) = (files(a.path()), files(b.path()), files(c.path()));
+    assert_eq!(fa.len(), 4 * 5 + 1, "color, depth, mask, ideal depth, info per sample; dataset.json");
+    assert!(fa == fb, "two runs of seed 11 differ");
+    assert!(fa["000000_color.png"] != fc["000000_color.png"], "seeds 11 and 12 gave the same picture");
+    assert_eq!(report.samples, 4);
+    // What it wrote reads back through the dataset interface, with labels and rectangles.
+    let dataset = ugrasp_data::open(a.path()).unwrap();
+    assert_eq!(dataset.len(), 4);
+    let s = dataset.load(0).unwrap();
+    assert!(s.ideal_depth.is_some() && s.camera.is_some() && !s.rects.is_empty());
+    let index: serde_json::Value = serde_json::from_slice(&fa["dataset.json"]).unwrap();
+    assert_eq!(index["seed"], 11);
+    assert!(index["generator"]["report"]["families"].as_object().is_some_and(|f| !f.is_empty()));
+}
+
+#[test]
+fn families_and_views_are_what_was_asked_and_labels_sit_on_the_objects() {
+    let camera = ugrasp_robot::Camera::shipped().unwrap();
+    let config = SynthConfig {
+        families: vec![Family::Bottles],
+        side_share: 1.0,
+        side_elevations_deg: vec![22.5],
+        ..SynthConfig::default()
+    };
+    for i in 0..3 {
+        let made = synthesize(&config, &camera, 5, i);
+        assert_eq!(made.family, Family::Bottles);
+        assert_eq!(made.elevation_deg, 22.5);
+        let s = &made.sample;
+        assert!(s.objects.iter().all(|o| o.kind == "bottle"));
+        let mask = s.mask.as_ref().unwrap();
+        assert!(mask.iter().any(|&m| m > 0), "sample {i} sees no bottle");
+        // The label rectangle of each object is centred on it.
+        for r in s.rects.iter() {
+            let p = r.y.round() as usize * s.width + r.x.round() as usize;
+            assert!(mask[p] > 0, "rectangle {r:?} off the objects");
+        }
+        // A side view sees the far background: no depth there, and none in the ideal depth.
+        let ideal = s.ideal_depth.as_ref().unwrap();
+        assert!(ideal.contains(&0.0) && ideal.iter().any(|&d| d > 0.0));
+    }
+}
+
+#[test]
+fn the_judge_holds_most_household_labels_seen_from_above() {
+    // A check of the labelling rule, not of the network: boxes, cylinders and balls grasped at
+    // the centre across the shortest line mostly hold.
+    let camera = ugrasp_robot::Camera::shipped().unwrap();
+    let config = SynthConfig { families: vec![Family::Household], side_share: 0.0, ..SynthConfig::default() };
+    let made: Vec<_> = (0..12).map(|i| synthesize(&config, &camera, 3, i)).collect();
+    let checks: Vec<_> = made.iter().flat_map(|m| m.checks.iter()).collect();
+    let held = checks.iter().filter(|c| c.holds).count();
+    assert!(checks.len() >= 12, "{} labels", checks.len());
+    assert!(held * 2 > checks.len(), "only {held} of {} household labels hold", checks.len());
+    // A failure says why.
+    assert!(checks.iter().filter(|c| !c.holds).all(|c| !c.reason.is_empty()));
+}

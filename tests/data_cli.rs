@@ -1,0 +1,49 @@
+//! `ugrasp synth` and `ugrasp label` as a user runs them: a dataset made, a sample damaged, the
+//! labels and overlays written, the damaged sample skipped with its file and reason.
+
+use std::process::Command;
+
+#[test]
+fn synth_then_label_skips_a_damaged_sample_and_draws_the_others() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("synth");
+    let out = Command::new(env!("CARGO_BIN_EXE_ugrasp"))
+        .args(["synth", "--n", "3", "--seed", "4", "--out"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "synth failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("3 samples") && stdout.contains("label grasps the judge says hold"), "{stdout}");
+    std::fs::write(data.join("000001_mask.png"), b"not a png").unwrap();
+
+    let labels = dir.path().join("labels");
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_ugrasp")).arg("label").arg(&data).arg("--out").arg(&labels).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "label failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("2 samples read, 1 skipped"), "{stdout}");
+    assert!(stdout.contains("000001_mask.png"), "the skipped file is named: {stdout}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(labels.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["read"], 2);
+    assert_eq!(summary["skipped"].as_array().unwrap().len(), 1);
+    for name in ["000000", "000002"] {
+        let overlay = labels.join(format!("{name}_overlay.png"));
+        let img = ugrasp_data::codec::read_rgb8(&overlay).unwrap();
+        let plain = ugrasp_data::codec::read_rgb8(&data.join(format!("{name}_color.png"))).unwrap();
+        assert_eq!((img.width, img.height), (640, 480));
+        assert_ne!(img.data, plain.data, "{name}: nothing drawn");
+    }
+    assert!(!labels.join("000001_overlay.png").exists());
+    let lines = std::fs::read_to_string(labels.join("labels.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), 2);
+    // Bad arguments are refused with the flag named.
+    let out = Command::new(env!("CARGO_BIN_EXE_ugrasp"))
+        .args(["synth", "--n", "1", "--families", "toys", "--out"])
+        .arg(dir.path().join("x"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--families"), "{}", String::from_utf8_lossy(&out.stderr));
+}
