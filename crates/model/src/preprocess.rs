@@ -218,22 +218,35 @@ pub fn inpaint(depth: &[f32], width: usize, height: usize) -> Option<Vec<f32>> {
 pub fn resize_bilinear(src: &[f32], width: usize, height: usize, channels: usize, crop: &CropResize) -> Vec<f32> {
     let n = crop.size;
     let mut out = vec![0.0f32; channels * n * n];
+    // Where a sample falls between four pixels: the lower index, the upper one, the fraction.
+    let split = |s: f64, len: usize| {
+        let lo = s.floor().clamp(0.0, (len - 1) as f64);
+        (lo as usize, (lo as usize + 1).min(len - 1), (s - lo).clamp(0.0, 1.0) as f32)
+    };
+    let mut sample = |x: usize, y: usize, (r0, r1, fv): (usize, usize, f32), (c0, c1, fu): (usize, usize, f32)| {
+        for c in 0..channels {
+            let at = |r: usize, col: usize| src[(r * width + col) * channels + c];
+            let top = at(r0, c0) * (1.0 - fu) + at(r0, c1) * fu;
+            let bottom = at(r1, c0) * (1.0 - fu) + at(r1, c1) * fu;
+            out[c * n * n + y * n + x] = top * (1.0 - fv) + bottom * fv;
+        }
+    };
+    if crop.angle == 0.0 {
+        // Unturned (every perception frame): rows and columns sample independently.
+        let cols: Vec<_> = (0..n).map(|x| split(crop.to_original(x as f64, 0.0).0, width)).collect();
+        for y in 0..n {
+            let row = split(crop.to_original(0.0, y as f64).1, height);
+            for (x, &col) in cols.iter().enumerate() {
+                sample(x, y, row, col);
+            }
+        }
+        return out;
+    }
     let [o, ex, ey] = crop.steps();
     for y in 0..n {
         for x in 0..n {
             let (su, sv) = (o.0 + ex.0 * x as f64 + ey.0 * y as f64, o.1 + ex.1 * x as f64 + ey.1 * y as f64);
-            let v0 = sv.floor().clamp(0.0, (height - 1) as f64);
-            let fv = (sv - v0).clamp(0.0, 1.0) as f32;
-            let (r0, r1) = (v0 as usize, (v0 as usize + 1).min(height - 1));
-            let u0 = su.floor().clamp(0.0, (width - 1) as f64);
-            let fu = (su - u0).clamp(0.0, 1.0) as f32;
-            let (c0, c1) = (u0 as usize, (u0 as usize + 1).min(width - 1));
-            for c in 0..channels {
-                let at = |r: usize, col: usize| src[(r * width + col) * channels + c];
-                let top = at(r0, c0) * (1.0 - fu) + at(r0, c1) * fu;
-                let bottom = at(r1, c0) * (1.0 - fu) + at(r1, c1) * fu;
-                out[c * n * n + y * n + x] = top * (1.0 - fv) + bottom * fv;
-            }
+            sample(x, y, split(sv, height), split(su, width));
         }
     }
     out
