@@ -15,6 +15,7 @@ use commands::launch::LaunchArgs;
 use commands::model::ModelArgs;
 use commands::node::{NodeCommand, RouterCommand};
 use commands::record::{InfoArgs, RecordArgs, ReplayArgs};
+use commands::train::TrainArgs;
 
 /// ugrasp: RGB-D grasping for the Kinova Jaco, distributed over Zenoh.
 #[derive(Debug, Parser)]
@@ -52,6 +53,8 @@ pub enum Command {
     Synth(SynthArgs),
     /// Label a dataset with the paper's rule and draw the labels over each image.
     Label(LabelArgs),
+    /// Train UG-Net V3 (or a variant) on a dataset: the paper's losses and two steps.
+    Train(TrainArgs),
     /// Measure speed: `ugrasp bench normals|ik|perception|world|synth [--json]`.
     Bench(BenchArgs),
     /// Inspect the networks: `ugrasp model info`.
@@ -74,6 +77,7 @@ impl Command {
             Command::Info(c) => c.execute(),
             Command::Synth(c) => c.execute(),
             Command::Label(c) => c.execute(),
+            Command::Train(c) => c.execute(),
             Command::Bench(c) => c.execute().await,
             Command::Model(c) => c.execute(),
         }

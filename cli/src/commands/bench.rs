@@ -33,6 +33,9 @@ pub enum BenchCommand {
     /// The synthetic data generator: samples per second on every core (render, SR300 model,
     /// labels, judged grasps, PNG files), and each stage's share.
     Synth(SynthBench),
+    /// Training at batch 4: seconds per sample of a full step (forward, backward, Adam) and of
+    /// the forward alone, their ratio, and the peak memory.
+    Train(TrainBench),
 }
 
 impl BenchArgs {
@@ -44,6 +47,7 @@ impl BenchArgs {
             BenchCommand::Perception(b) => b.execute(),
             BenchCommand::World(b) => b.execute(),
             BenchCommand::Synth(b) => b.execute(),
+            BenchCommand::Train(b) => b.execute(),
         }
     }
 }
@@ -374,7 +378,8 @@ pub struct PerceptionBench {
     pub json: bool,
 }
 
-fn parse_variant(s: &str) -> Result<ugrasp_model::Variant, String> {
+/// A network variant by name, for flags.
+pub fn parse_variant(s: &str) -> Result<ugrasp_model::Variant, String> {
     ugrasp_model::Variant::from_name(s).ok_or_else(|| {
         format!("unknown variant '{s}'; one of {}", ugrasp_model::Variant::ALL.map(|v| v.name()).join(", "))
     })
@@ -726,6 +731,138 @@ impl SynthBench {
                 "per sample (thread-ms): render {:.1}, labels {:.1}, judge {:.1}, files {:.1}",
                 report.render_ms, report.label_ms, report.judge_ms, report.write_ms
             );
+        }
+        Ok(())
+    }
+}
+
+/// Speed and memory of a training step.
+#[derive(Debug, Args)]
+pub struct TrainBench {
+    /// Variants, comma-separated (default: all five).
+    #[arg(long, value_delimiter = ',', value_parser = parse_variant)]
+    pub variant: Vec<ugrasp_model::Variant>,
+    /// Network input side (px).
+    #[arg(long, default_value_t = 336)]
+    pub size: usize,
+    /// Samples per batch.
+    #[arg(long, default_value_t = 4)]
+    pub batch: usize,
+    /// Timed steps per variant (after one untimed).
+    #[arg(long, default_value_t = 2)]
+    pub n: usize,
+    /// cpu, cuda, cuda:N or auto.
+    #[arg(long, default_value = "auto")]
+    pub device: String,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct TrainRow {
+    variant: &'static str,
+    /// Seconds per sample: forward, loss, backward and Adam, through candle's layers.
+    step_s_per_sample: f64,
+    /// Seconds per sample of the same forward alone (candle's layers, batch).
+    forward_s_per_sample: f64,
+    /// step / forward.
+    step_over_forward: f64,
+    /// Seconds per sample of perception's forward (the fast path on the CPU, one frame).
+    inference_s_per_sample: f64,
+    /// Peak resident memory of the process so far (MiB).
+    peak_rss_mib: f64,
+}
+
+fn peak_rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
+impl TrainBench {
+    /// Runs the benchmark.
+    pub fn execute(self) -> anyhow::Result<()> {
+        use ugrasp_train::{main_loss, Adam, AdamConfig, BatchTensors, Lambdas};
+        anyhow::ensure!(self.n >= 1 && self.batch >= 1, "--n and --batch must be at least 1");
+        let device = ugrasp_model::open_device(&self.device)?;
+        let camera = ugrasp_robot::Camera::shipped()?;
+        let config = ugrasp_sim_world::synth::SynthConfig::default();
+        let crop = ugrasp_model::CropResize::centered(camera.width as usize, camera.height as usize, self.size);
+        let samples = (0..self.batch)
+            .map(|i| {
+                let s = ugrasp_sim_world::synth::synthesize(&config, &camera, 1, i).sample;
+                ugrasp_data::training::training_sample(&s, &crop, 150.0, 30).map_err(anyhow::Error::msg)
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let batch = BatchTensors::new(&samples, &device)?;
+        let variants = if self.variant.is_empty() { ugrasp_model::Variant::ALL.to_vec() } else { self.variant.clone() };
+        let mut rows = Vec::new();
+        for variant in variants {
+            let model = ugrasp_model::Config { input_size: self.size, ..ugrasp_model::Config::paper(variant) };
+            let weights = ugrasp_model::random_weights(&model, 1, &device)?;
+            let inference = ugrasp_model::build(&model, weights.clone(), "random", &device)?;
+            let (varmap, net) = ugrasp_train::trainable(&model, &weights)?;
+            let vars: Vec<_> = varmap
+                .data()
+                .lock()
+                .map_err(|_| anyhow::anyhow!("poisoned"))?
+                .iter()
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect();
+            let mut adam = Adam::new(vars, AdamConfig::default())?;
+            let mut step = || -> anyhow::Result<()> {
+                let out = net.forward(&batch.rgb, &batch.depth, &batch.confidence)?;
+                adam.backward_step(&main_loss(&out, &batch, &Lambdas::default())?.total)?;
+                device.synchronize()?;
+                Ok(())
+            };
+            step()?;
+            let t = Instant::now();
+            for _ in 0..self.n {
+                step()?;
+            }
+            let step_s = t.elapsed().as_secs_f64() / (self.n * self.batch) as f64;
+            let t = Instant::now();
+            for _ in 0..self.n {
+                std::hint::black_box(net.forward(&batch.rgb, &batch.depth, &batch.confidence)?);
+                device.synchronize()?;
+            }
+            let forward_s = t.elapsed().as_secs_f64() / (self.n * self.batch) as f64;
+            let t = Instant::now();
+            for s in &samples {
+                std::hint::black_box(ugrasp_model::run(&inference, &s.input, &device)?);
+            }
+            let inference_s = t.elapsed().as_secs_f64() / samples.len() as f64;
+            rows.push(TrainRow {
+                variant: variant.name(),
+                step_s_per_sample: step_s,
+                forward_s_per_sample: forward_s,
+                step_over_forward: step_s / forward_s,
+                inference_s_per_sample: inference_s,
+                peak_rss_mib: peak_rss_mib(),
+            });
+            if !self.json {
+                let r = rows.last().expect("just pushed");
+                println!(
+                    "{:<11} step {:>7.3} s/sample  forward {:>7.3} s/sample  ({:.1}×)  inference {:>6.3} s  peak RSS {:>6.0} MiB",
+                    r.variant, r.step_s_per_sample, r.forward_s_per_sample, r.step_over_forward, r.inference_s_per_sample, r.peak_rss_mib
+                );
+            }
+        }
+        if self.json {
+            let report = serde_json::json!({
+                "bench": "train",
+                "machine": Machine::here(),
+                "device": ugrasp_model::device_name(&device),
+                "size": self.size,
+                "batch": self.batch,
+                "rows": rows,
+            });
+            println!("{}", serde_json::to_string_pretty(&report)?);
         }
         Ok(())
     }

@@ -7,3 +7,4 @@ pub mod launch;
 pub mod model;
 pub mod node;
 pub mod record;
+pub mod train;

@@ -36,6 +36,13 @@ pub struct DatasetIndex {
     pub generator: serde_json::Value,
 }
 
+impl DatasetIndex {
+    /// The index of `samples` samples with depth PNGs in steps of `depth_png_unit_m`, no generator.
+    pub fn new(samples: usize, depth_png_unit_m: f64) -> Self {
+        Self { format: "ugrasp".into(), samples, depth_png_unit_m, seed: None, generator: serde_json::Value::Null }
+    }
+}
+
 fn default_unit() -> f64 {
     DEFAULT_DEPTH_UNIT_M
 }

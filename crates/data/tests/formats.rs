@@ -66,13 +66,7 @@ fn our_folder_format_reads_back_what_was_written_and_skips_damaged_samples() {
     // Damage: a corrupt color PNG, and a mask of another size.
     std::fs::write(root.join("000001_color.png"), b"\x89PNG\r\n\x1a\nnot really").unwrap();
     codec::write_gray8(&root.join("000002_mask.png"), 10, 10, &[0; 100]).unwrap();
-    let index = DatasetIndex {
-        format: "ugrasp".into(),
-        samples: 3,
-        depth_png_unit_m: unit,
-        seed: None,
-        generator: serde_json::Value::Null,
-    };
+    let index = DatasetIndex::new(3, unit);
     write_index(root, &index).unwrap();
 
     let dataset = open(root).unwrap();

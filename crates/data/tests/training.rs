@@ -138,13 +138,7 @@ fn write_dataset(root: &std::path::Path, n: usize, broken: usize) {
         write_sample(root, &s, 0.0001, serde_json::Value::Null).unwrap();
     }
     std::fs::write(root.join(format!("{broken:06}_depth.png")), b"broken").unwrap();
-    let index = DatasetIndex {
-        format: "ugrasp".into(),
-        samples: n,
-        depth_png_unit_m: 0.0001,
-        seed: None,
-        generator: serde_json::Value::Null,
-    };
+    let index = DatasetIndex::new(n, 0.0001);
     write_index(root, &index).unwrap();
 }
 

@@ -26,6 +26,20 @@ impl LayerCost {
     }
 }
 
+/// 2×2 max-pooling, written as a reshape and two reductions so that its gradient is right
+/// (candle 0.11's `max_pool2d` backward scales a unique maximum's gradient by 1/4).
+pub fn max_pool2(x: &Tensor) -> Result<Tensor> {
+    let (b, c, h, w) = x.dims4()?;
+    x.reshape((b, c, h / 2, 2, w / 2, 2))?.max(5)?.max(3)
+}
+
+/// 2× nearest upsampling, written as a broadcast so that its gradient is the sum over each 2×2
+/// block (candle 0.11's `upsample_nearest2d` backward overwrites instead of accumulating).
+pub fn upsample2(x: &Tensor) -> Result<Tensor> {
+    let (b, c, h, w) = x.dims4()?;
+    x.reshape((b, c, h, 1, w, 1))?.broadcast_as((b, c, h, 2, w, 2))?.reshape((b, c, 2 * h, 2 * w))
+}
+
 /// A convolution with "same" padding, followed by ReLU unless it is an output layer.
 #[derive(Debug, Clone)]
 pub struct Conv {

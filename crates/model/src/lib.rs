@@ -9,7 +9,7 @@ mod ugnet;
 mod weights;
 
 pub use device::{device_name, open_device, DeviceChoice, DeviceError};
-pub use layers::{Conv, DoubleConv, LayerCost, Up};
+pub use layers::{max_pool2, upsample2, Conv, DoubleConv, LayerCost, Up};
 pub use nhwc::{FastConv, FastUp, Nhwc};
 pub use postprocess::{decode_angle, gaussian_blur, grasps, peaks, Grasp, Maps, PostParams};
 pub use preprocess::{

@@ -121,7 +121,7 @@ impl UNet {
         let mut h = x.clone();
         for (i, block) in self.down.iter().enumerate() {
             if i > 0 {
-                h = h.max_pool2d(2)?;
+                h = crate::layers::max_pool2(&h)?;
             }
             h = block.forward(&h)?;
             skips.push(h.clone());
@@ -186,9 +186,9 @@ impl ConfidenceNet {
             h = conv.forward(&h)?;
         }
         let full = candle_nn::ops::sigmoid(&h)?;
-        let half = full.max_pool2d(2)?;
-        let quarter = half.max_pool2d(2)?;
-        let eighth = quarter.max_pool2d(2)?;
+        let half = crate::layers::max_pool2(&full)?;
+        let quarter = crate::layers::max_pool2(&half)?;
+        let eighth = crate::layers::max_pool2(&quarter)?;
         Ok(vec![eighth, quarter, half, full])
     }
 
@@ -244,7 +244,7 @@ impl Background {
             let mut h = x.clone();
             for (i, l) in layers.iter().enumerate() {
                 if i > 0 {
-                    h = h.max_pool2d(2)?;
+                    h = crate::layers::max_pool2(&h)?;
                 }
                 h = l.forward(&h)?;
             }
@@ -253,8 +253,7 @@ impl Background {
         let mut h = Tensor::cat(&[encode(&self.rgb, rgb)?, encode(&self.depth, depth)?], 1)?;
         for (i, l) in self.dec.iter().enumerate() {
             if i > 0 {
-                let (_, _, hh, ww) = h.dims4()?;
-                h = h.upsample_nearest2d(2 * hh, 2 * ww)?;
+                h = crate::layers::upsample2(&h)?;
             }
             h = l.forward(&h)?;
         }

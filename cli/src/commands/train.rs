@@ -1,0 +1,192 @@
+//! `ugrasp train`: the paper's two training steps on any dataset the loaders read.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use clap::{Args, ValueEnum};
+use ugrasp_data::{Augment, Dataset, SplitBy};
+use ugrasp_model::Config;
+use ugrasp_train::{train, AdamConfig, Lambdas, Stage, TrainOptions};
+
+use super::bench::parse_variant;
+use super::data::progress_bar;
+
+/// Which training step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum StageArg {
+    /// Pretrain the background module on object masks.
+    Background,
+    /// Train the main network (the background module loaded and frozen but for its last decoder layer).
+    Main,
+}
+
+/// How the split is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SplitArg {
+    /// Samples at random.
+    Image,
+    /// Whole objects at random (image-wise where identities are unknown).
+    Object,
+}
+
+/// Train UG-Net V3 (a variant) on a dataset.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// The dataset folder (ours, Cornell or Jacquard).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// baseline, confidence, background, full or depth-only.
+    #[arg(long, default_value = "full", value_parser = parse_variant)]
+    pub variant: ugrasp_model::Variant,
+    /// The run's folder: model.safetensors (+ .json), checkpoint.*, log.csv.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The step.
+    #[arg(long, value_enum, default_value = "main")]
+    pub stage: StageArg,
+    /// The pretrained background module (a background-stage run's model.safetensors).
+    #[arg(long)]
+    pub background: Option<PathBuf>,
+    /// Epochs.
+    #[arg(long, default_value_t = 20)]
+    pub epochs: usize,
+    /// Samples per batch.
+    #[arg(long, default_value_t = 4)]
+    pub batch: usize,
+    /// Adam's learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Seed of the weights, split, order and augmentation.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Share of samples for training (the rest validates).
+    #[arg(long, default_value_t = 0.8)]
+    pub train_fraction: f64,
+    /// How the split is drawn.
+    #[arg(long, value_enum, default_value = "image")]
+    pub split: SplitArg,
+    /// λ_d.
+    #[arg(long, default_value_t = 1.0)]
+    pub lambda_depth: f64,
+    /// λ_q.
+    #[arg(long, default_value_t = 1.0)]
+    pub lambda_q: f64,
+    /// λ_cos.
+    #[arg(long, default_value_t = 1.0)]
+    pub lambda_cos: f64,
+    /// λ_sin.
+    #[arg(long, default_value_t = 1.0)]
+    pub lambda_sin: f64,
+    /// λ_w.
+    #[arg(long, default_value_t = 1.0)]
+    pub lambda_width: f64,
+    /// No rotation or zoom augmentation.
+    #[arg(long)]
+    pub no_augment: bool,
+    /// Network input side (px, a multiple of 16).
+    #[arg(long, default_value_t = 336)]
+    pub size: usize,
+    /// Channels of the first level (the paper: 16).
+    #[arg(long, default_value_t = 16)]
+    pub base_channels: usize,
+    /// Validate on at most this many samples each epoch.
+    #[arg(long)]
+    pub max_val: Option<usize>,
+    /// Loader threads.
+    #[arg(long, default_value_t = 1)]
+    pub workers: usize,
+    /// Continue the checkpoint in --out (same options; --epochs may grow).
+    #[arg(long)]
+    pub resume: bool,
+    /// cpu, cuda, cuda:N or auto.
+    #[arg(long, default_value = "auto")]
+    pub device: String,
+}
+
+impl TrainArgs {
+    /// The run these arguments describe.
+    pub fn options(&self) -> TrainOptions {
+        let stage = match self.stage {
+            StageArg::Background => Stage::Background,
+            StageArg::Main => Stage::Main,
+        };
+        TrainOptions {
+            model: Config {
+                variant: self.variant,
+                base_channels: self.base_channels,
+                input_size: self.size,
+                width_scale_px: Config::paper(self.variant).width_scale_px,
+            },
+            stage,
+            epochs: self.epochs,
+            batch: self.batch,
+            adam: AdamConfig { lr: self.lr, ..AdamConfig::default() },
+            lambdas: Lambdas {
+                depth: self.lambda_depth,
+                q: self.lambda_q,
+                cos: self.lambda_cos,
+                sin: self.lambda_sin,
+                width: self.lambda_width,
+            },
+            seed: self.seed,
+            train_fraction: self.train_fraction,
+            split_by: match self.split {
+                SplitArg::Image => SplitBy::Image,
+                SplitArg::Object => SplitBy::Object,
+            },
+            augment: if self.no_augment { Augment::NONE } else { Augment::default() },
+            workers: self.workers,
+            background: self.background.clone(),
+            max_val: self.max_val,
+        }
+    }
+
+    /// Trains, with a progress bar per epoch and a line per epoch.
+    pub fn execute(self) -> anyhow::Result<()> {
+        let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&self.data)?);
+        let device = ugrasp_model::open_device(&self.device)?;
+        let options = self.options();
+        println!(
+            "training {} ({} stage) on {} ({} samples, {}) on {}",
+            options.model.variant.name(),
+            self.stage.to_possible_value().map_or(String::new(), |v| v.get_name().to_owned()),
+            self.data.display(),
+            dataset.len(),
+            dataset.format(),
+            ugrasp_model::device_name(&device)
+        );
+        let mut bar: Option<(usize, indicatif::ProgressBar)> = None;
+        let log = train(dataset, &options, &self.out, self.resume, &device, &mut |p| {
+            if bar.as_ref().is_none_or(|(e, _)| *e != p.epoch) {
+                if let Some((_, b)) = bar.take() {
+                    b.finish_and_clear();
+                }
+                bar = Some((p.epoch, progress_bar(p.batches, &format!("epoch {}/{}", p.epoch, options.epochs))));
+            }
+            if let Some((_, b)) = &bar {
+                b.set_position(p.batch as u64);
+                b.set_message(format!("loss {:.4}, {:.2} samples/s", p.loss, p.samples_per_s));
+            }
+        })?;
+        if let Some((_, b)) = bar {
+            b.finish_and_clear();
+        }
+        for l in &log {
+            let acc = l.val_accuracy.map_or("–".to_owned(), |a| format!("{:.1} %", 100.0 * a));
+            println!(
+                "epoch {:>3}: train loss {:.5}, val loss {:.5}, val accuracy {acc}, {:.2} samples/s, {:.0} s{}",
+                l.epoch,
+                l.train_loss,
+                l.val_loss,
+                l.samples_per_s,
+                l.seconds,
+                if l.skipped.is_empty() { String::new() } else { format!(", {} skipped", l.skipped.len()) }
+            );
+            for s in &l.skipped {
+                println!("  skipped: {s}");
+            }
+        }
+        println!("model: {}", self.out.join("model.safetensors").display());
+        Ok(())
+    }
+}

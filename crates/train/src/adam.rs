@@ -1,0 +1,100 @@
+//! Adam without weight decay, as the paper trains, with its moments kept where a checkpoint can
+//! save them (candle's AdamW keeps them private, so a resumed run would restart them).
+
+use std::collections::HashMap;
+
+use candle_core::{Result, Tensor, Var};
+use candle_nn::optim::Optimizer;
+use candle_nn::AdamW;
+
+/// Adam's settings.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AdamConfig {
+    /// Learning rate.
+    pub lr: f64,
+    /// First-moment decay.
+    pub beta1: f64,
+    /// Second-moment decay.
+    pub beta2: f64,
+    /// Denominator guard.
+    pub eps: f64,
+}
+
+impl Default for AdamConfig {
+    fn default() -> Self {
+        Self { lr: 1e-3, beta1: 0.9, beta2: 0.999, eps: 1e-8 }
+    }
+}
+
+/// Adam over named variables.
+#[derive(Debug)]
+pub struct Adam {
+    /// Settings.
+    pub config: AdamConfig,
+    /// Steps taken.
+    pub steps: u64,
+    vars: Vec<(String, Var, Tensor, Tensor)>,
+}
+
+impl Adam {
+    /// Adam over `vars` (name, variable), moments at zero.
+    pub fn new(vars: Vec<(String, Var)>, config: AdamConfig) -> Result<Self> {
+        let vars = vars
+            .into_iter()
+            .map(|(name, var)| {
+                let zeros = var.as_tensor().zeros_like()?;
+                Ok((name, var, zeros.clone(), zeros))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self { config, steps: 0, vars })
+    }
+
+    /// One step on the gradients of `loss`.
+    pub fn backward_step(&mut self, loss: &Tensor) -> Result<()> {
+        let grads = loss.backward()?;
+        self.steps += 1;
+        let c = self.config;
+        let t = self.steps as i32;
+        let (bc1, bc2) = (1.0 - c.beta1.powi(t), 1.0 - c.beta2.powi(t));
+        for (_, var, m, v) in &mut self.vars {
+            let Some(g) = grads.get(var.as_tensor()) else { continue };
+            *m = ((&*m * c.beta1)? + (g * (1.0 - c.beta1))?)?;
+            *v = ((&*v * c.beta2)? + (g.sqr()? * (1.0 - c.beta2))?)?;
+            let update = ((&*m / bc1)? / ((&*v / bc2)?.sqrt()? + c.eps)?)?;
+            var.set(&(var.as_tensor() - (update * c.lr)?)?)?;
+        }
+        Ok(())
+    }
+
+    /// The moments, named `m.NAME` and `v.NAME`, for a checkpoint.
+    pub fn state(&self) -> HashMap<String, Tensor> {
+        let mut out = HashMap::new();
+        for (name, _, m, v) in &self.vars {
+            out.insert(format!("m.{name}"), m.clone());
+            out.insert(format!("v.{name}"), v.clone());
+        }
+        out
+    }
+
+    /// Restores the moments and the step count of a checkpoint.
+    pub fn restore(&mut self, state: &HashMap<String, Tensor>, steps: u64) -> Result<()> {
+        for (name, var, m, v) in &mut self.vars {
+            let get = |k: String| {
+                state.get(&k).cloned().ok_or_else(|| candle_core::Error::Msg(format!("checkpoint has no `{k}`")))
+            };
+            let (mm, vv) = (get(format!("m.{name}"))?, get(format!("v.{name}"))?);
+            if mm.dims() != var.dims() || vv.dims() != var.dims() {
+                return Err(candle_core::Error::Msg(format!("checkpoint moments of `{name}` have another shape")));
+            }
+            (*m, *v) = (mm, vv);
+        }
+        self.steps = steps;
+        Ok(())
+    }
+}
+
+// Kept for comparison in the tests: candle's AdamW with no decay is the same update.
+#[doc(hidden)]
+pub fn candle_adam(vars: Vec<Var>, c: AdamConfig) -> Result<AdamW> {
+    AdamW::new(vars, candle_nn::ParamsAdamW { lr: c.lr, beta1: c.beta1, beta2: c.beta2, eps: c.eps, weight_decay: 0.0 })
+}

@@ -1,0 +1,488 @@
+//! Training UG-Net V3 as the paper does: `Stage::Background` pretrains the background module on
+//! object masks; `Stage::Main` loads it, freezes it but for its last decoder layer, and trains
+//! the rest on L = L_depth + L_grasp. Adam without decay, batch 4, 20 epochs and the 80/20 split
+//! by default; a checkpoint each epoch (weights and Adam's moments) that `resume` continues
+//! from exactly; validation each epoch by the rectangle metric; a CSV log.
+//!
+//! Gradients come from candle's autodiff through the network's candle layers (the reference
+//! path; `ugrasp_model::max_pool2` and `upsample2` stand in for candle's two operations whose
+//! backward is wrong in 0.11).
+
+pub mod adam;
+pub mod loss;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::{VarBuilder, VarMap};
+use serde::{Deserialize, Serialize};
+use ugrasp_data::training::{batches, load_training_sample, split};
+use ugrasp_data::{label_objects, Augment, Dataset, GraspRect, LoaderConfig, RectMetric, SplitBy};
+use ugrasp_model::{grasps, Config, PostParams, UgNet, Variant};
+
+pub use adam::{Adam, AdamConfig};
+pub use loss::{background_loss, depth_loss, main_loss, BatchTensors, Lambdas, Loss};
+
+/// Which of the paper's two steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Stage {
+    /// Pretrain the background module on object masks.
+    Background,
+    /// Train the main network, the background module frozen but for its last decoder layer.
+    Main,
+}
+
+/// Everything a run is made of; saved in its checkpoint so that a resume continues the same run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainOptions {
+    /// The network.
+    pub model: Config,
+    /// The step.
+    pub stage: Stage,
+    /// Epochs.
+    pub epochs: usize,
+    /// Samples per batch.
+    pub batch: usize,
+    /// Adam's settings.
+    pub adam: AdamConfig,
+    /// Loss weights.
+    pub lambdas: Lambdas,
+    /// Seed of the initial weights, the split, the order and the augmentation.
+    pub seed: u64,
+    /// Share of the samples for training.
+    pub train_fraction: f64,
+    /// How the split is drawn.
+    pub split_by: SplitBy,
+    /// Augmentation of the training samples.
+    pub augment: Augment,
+    /// Loader threads.
+    pub workers: usize,
+    /// The pretrained background module (`Stage::Main` of a variant with one).
+    pub background: Option<PathBuf>,
+    /// Validate on at most this many samples (all if `None`).
+    pub max_val: Option<usize>,
+}
+
+impl TrainOptions {
+    /// The paper's schedule for `variant` at `stage`.
+    pub fn paper(variant: Variant, stage: Stage) -> Self {
+        Self {
+            model: Config::paper(variant),
+            stage,
+            epochs: 20,
+            batch: 4,
+            adam: AdamConfig::default(),
+            lambdas: Lambdas::default(),
+            seed: 1,
+            train_fraction: 0.8,
+            split_by: SplitBy::Image,
+            augment: Augment::default(),
+            workers: 1,
+            background: None,
+            max_val: None,
+        }
+    }
+}
+
+/// One epoch's figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochLog {
+    /// Epoch, from 1.
+    pub epoch: usize,
+    /// Mean training loss.
+    pub train_loss: f64,
+    /// Mean of each term over the epoch.
+    pub terms: Vec<(String, f64)>,
+    /// Mean validation loss.
+    pub val_loss: f64,
+    /// Top-1 rectangle-metric accuracy on the validation samples (main stage).
+    pub val_accuracy: Option<f64>,
+    /// Training samples per second.
+    pub samples_per_s: f64,
+    /// Wall time of the epoch (s).
+    pub seconds: f64,
+    /// Samples skipped (bad files), with their reasons.
+    pub skipped: Vec<String>,
+}
+
+/// Why training cannot go on.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TrainError {
+    /// candle failed.
+    #[error("{context}: {source}")]
+    Candle {
+        /// What was being done.
+        context: String,
+        /// candle's error.
+        source: candle_core::Error,
+    },
+    /// A file could not be read or written, or holds something else.
+    #[error("{}: {reason}", path.display())]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+    /// The options cannot work.
+    #[error("{0}")]
+    Options(String),
+}
+
+fn candle(context: &str) -> impl FnOnce(candle_core::Error) -> TrainError + '_ {
+    move |source| TrainError::Candle { context: context.into(), source }
+}
+
+fn file_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
+    TrainError::File { path: path.into(), reason: e.to_string() }
+}
+
+/// A progress report after each batch.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    /// Epoch, from 1.
+    pub epoch: usize,
+    /// Batches done in this epoch.
+    pub batch: usize,
+    /// Batches in an epoch.
+    pub batches: usize,
+    /// The batch's loss.
+    pub loss: f32,
+    /// Samples per second over the epoch so far.
+    pub samples_per_s: f64,
+}
+
+/// The checkpoint's bookkeeping, beside its tensors.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CheckpointInfo {
+    options: TrainOptions,
+    epochs_done: usize,
+    adam_steps: u64,
+    log: Vec<EpochLog>,
+}
+
+/// The files of a run in its folder.
+#[derive(Debug, Clone)]
+pub struct RunFiles {
+    /// The folder.
+    pub dir: PathBuf,
+}
+
+impl RunFiles {
+    /// The trained weights (`model.json` beside them).
+    pub fn model(&self) -> PathBuf {
+        self.dir.join("model.safetensors")
+    }
+    /// The checkpoint's tensors: weights `w.NAME`, Adam's `m.NAME`, `v.NAME`.
+    pub fn checkpoint(&self) -> PathBuf {
+        self.dir.join("checkpoint.safetensors")
+    }
+    /// The checkpoint's bookkeeping.
+    pub fn checkpoint_info(&self) -> PathBuf {
+        self.dir.join("checkpoint.json")
+    }
+    /// One line per epoch.
+    pub fn log_csv(&self) -> PathBuf {
+        self.dir.join("log.csv")
+    }
+}
+
+/// Whether a variable trains at this stage: the background step trains only the background
+/// module; the main step everything else plus the module's last decoder layer.
+pub fn trains(name: &str, stage: Stage) -> bool {
+    let in_background = name.starts_with("background.");
+    match stage {
+        Stage::Background => in_background,
+        Stage::Main => !in_background || name.starts_with("background.dec.2."),
+    }
+}
+
+/// The network over fresh variables holding `tensors` (for training; `VarMap` holds the variables).
+pub fn trainable(config: &Config, tensors: &HashMap<String, Tensor>) -> Result<(VarMap, UgNet), TrainError> {
+    let varmap = VarMap::new();
+    {
+        let mut data = varmap.data().lock().map_err(|_| TrainError::Options("variable store poisoned".into()))?;
+        for (name, t) in tensors {
+            data.insert(name.clone(), Var::from_tensor(t).map_err(candle(name))?);
+        }
+    }
+    let device = tensors.values().next().map_or(Device::Cpu, |t| t.device().clone());
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+    let net = UgNet::new(config, vb).map_err(candle("building the network"))?;
+    Ok((varmap, net))
+}
+
+fn snapshot(varmap: &VarMap) -> Result<HashMap<String, Tensor>, TrainError> {
+    let data = varmap.data().lock().map_err(|_| TrainError::Options("variable store poisoned".into()))?;
+    data.iter().map(|(k, v)| Ok((k.clone(), v.as_tensor().copy().map_err(candle(k))?))).collect()
+}
+
+/// Trains on `dataset` into `dir` (created): `model.safetensors`, `checkpoint.*`, `log.csv`.
+/// With `resume`, continues the checkpoint in `dir` (the options must match it).
+pub fn train(
+    dataset: Arc<dyn Dataset>,
+    options: &TrainOptions,
+    dir: &Path,
+    resume: bool,
+    device: &Device,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Vec<EpochLog>, TrainError> {
+    let files = RunFiles { dir: dir.into() };
+    std::fs::create_dir_all(dir).map_err(|e| file_err(dir, e))?;
+    if options.batch == 0 || options.epochs == 0 {
+        return Err(TrainError::Options("batch and epochs must be at least 1".into()));
+    }
+    let config = &options.model;
+    if options.stage == Stage::Background && !matches!(config.variant, Variant::Background | Variant::Full) {
+        return Err(TrainError::Options(format!("the {} variant has no background module", config.variant.name())));
+    }
+    // Initial weights: the checkpoint's, or seeded random ones with the pretrained module.
+    let (mut tensors, mut info) = if resume {
+        let text =
+            std::fs::read_to_string(files.checkpoint_info()).map_err(|e| file_err(&files.checkpoint_info(), e))?;
+        let info: CheckpointInfo = serde_json::from_str(&text).map_err(|e| file_err(&files.checkpoint_info(), e))?;
+        // The schedule may be lengthened; everything else must be the run's own.
+        let same = TrainOptions { epochs: 0, ..info.options.clone() } == TrainOptions { epochs: 0, ..options.clone() };
+        if !same {
+            return Err(TrainError::Options(format!(
+                "{}: the checkpoint was made with other options; resume with the same ones (only --epochs may change)",
+                files.checkpoint_info().display()
+            )));
+        }
+        let all =
+            candle_core::safetensors::load(files.checkpoint(), device).map_err(|e| file_err(&files.checkpoint(), e))?;
+        let weights = all.iter().filter_map(|(k, t)| Some((k.strip_prefix("w.")?.to_owned(), t.clone()))).collect();
+        let adam_state: HashMap<String, Tensor> =
+            all.into_iter().filter(|(k, _)| k.starts_with("m.") || k.starts_with("v.")).collect();
+        let info = CheckpointInfo { options: options.clone(), ..info };
+        (weights, (info, Some(adam_state)))
+    } else {
+        let mut w = ugrasp_model::random_weights(config, options.seed, device)
+            .map_err(|e| TrainError::Options(e.to_string()))?;
+        if let Some(path) = &options.background {
+            let pre = candle_core::safetensors::load(path, device).map_err(|e| file_err(path, e))?;
+            let mut found = 0;
+            for (k, t) in pre {
+                if k.starts_with("background.") && w.contains_key(&k) {
+                    w.insert(k, t.to_dtype(DType::F32).map_err(candle("background weights"))?);
+                    found += 1;
+                }
+            }
+            if found == 0 {
+                return Err(file_err(path, "holds no background-module weights"));
+            }
+        }
+        let info = CheckpointInfo { options: options.clone(), epochs_done: 0, adam_steps: 0, log: Vec::new() };
+        (w, (info, None))
+    };
+    let (info_ref, adam_state) = (&mut info.0, info.1.take());
+    let (varmap, net) = trainable(config, &tensors)?;
+    tensors.clear();
+    let mut vars: Vec<(String, Var)> = {
+        let data = varmap.data().lock().map_err(|_| TrainError::Options("variable store poisoned".into()))?;
+        data.iter().filter(|(k, _)| trains(k, options.stage)).map(|(k, v)| (k.clone(), v.clone())).collect()
+    };
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    let mut adam = Adam::new(vars, options.adam).map_err(candle("optimizer"))?;
+    if let Some(state) = adam_state {
+        adam.restore(&state, info_ref.adam_steps).map_err(|e| file_err(&files.checkpoint(), e))?;
+    }
+
+    let parts = split(dataset.as_ref(), options.train_fraction, options.split_by, options.seed);
+    let mut val = parts.val.clone();
+    if let Some(m) = options.max_val {
+        val.truncate(m);
+    }
+    if parts.train.is_empty() {
+        return Err(TrainError::Options(format!("no training sample in {} samples", dataset.len())));
+    }
+    let loader = LoaderConfig {
+        batch: options.batch,
+        size: config.input_size,
+        width_scale_px: config.width_scale_px,
+        augment: options.augment,
+        seed: options.seed,
+        workers: options.workers,
+        ..LoaderConfig::default()
+    };
+    let batches_per_epoch = parts.train.len().div_ceil(options.batch);
+    let loss_of = |out: &ugrasp_model::Outputs, t: &BatchTensors| match options.stage {
+        Stage::Background => background_loss(out, t),
+        Stage::Main => main_loss(out, t, &options.lambdas),
+    };
+    for epoch in info_ref.epochs_done + 1..=options.epochs {
+        let started = Instant::now();
+        let (mut sum, mut count, mut seen) = (0.0f64, 0usize, 0usize);
+        let mut term_sums: Vec<(String, f64)> = Vec::new();
+        let mut skipped = Vec::new();
+        for (k, batch) in batches(dataset.clone(), &parts.train, loader, epoch as u64).into_iter().enumerate() {
+            skipped.extend(batch.skipped.iter().map(|e| e.to_string()));
+            if batch.samples.is_empty() {
+                continue;
+            }
+            let t = BatchTensors::new(&batch.samples, device).map_err(candle("batch"))?;
+            let out = net.forward(&t.rgb, &t.depth, &t.confidence).map_err(candle("forward"))?;
+            let loss = loss_of(&out, &t).map_err(candle("loss"))?;
+            adam.backward_step(&loss.total).map_err(candle("backward"))?;
+            let value = loss.total.to_scalar::<f32>().map_err(candle("loss"))?;
+            sum += f64::from(value) * batch.samples.len() as f64;
+            count += batch.samples.len();
+            seen += batch.samples.len();
+            if term_sums.is_empty() {
+                term_sums = loss.terms.iter().map(|(n, _)| ((*n).to_owned(), 0.0)).collect();
+            }
+            for ((_, s), (_, v)) in term_sums.iter_mut().zip(&loss.terms) {
+                *s += f64::from(*v) * batch.samples.len() as f64;
+            }
+            progress(Progress {
+                epoch,
+                batch: k + 1,
+                batches: batches_per_epoch,
+                loss: value,
+                samples_per_s: seen as f64 / started.elapsed().as_secs_f64().max(1e-9),
+            });
+        }
+        let train_seconds = started.elapsed().as_secs_f64();
+        let weights = snapshot(&varmap)?;
+        let (val_loss, val_accuracy) =
+            validate(&net, &weights, dataset.as_ref(), &val, options, &loader, device, &mut skipped)?;
+        let log = EpochLog {
+            epoch,
+            train_loss: sum / count.max(1) as f64,
+            terms: term_sums.into_iter().map(|(n, s)| (n, s / count.max(1) as f64)).collect(),
+            val_loss,
+            val_accuracy,
+            samples_per_s: count as f64 / train_seconds.max(1e-9),
+            seconds: started.elapsed().as_secs_f64(),
+            skipped,
+        };
+        info_ref.log.push(log);
+        info_ref.epochs_done = epoch;
+        info_ref.adam_steps = adam.steps;
+        save_checkpoint(&files, &weights, &adam, info_ref)?;
+        ugrasp_model::save(&files.model(), config, &weights).map_err(|e| file_err(&files.model(), e))?;
+        write_csv(&files.log_csv(), &info_ref.log)?;
+    }
+    Ok(info_ref.log.clone())
+}
+
+fn save_checkpoint(
+    files: &RunFiles,
+    weights: &HashMap<String, Tensor>,
+    adam: &Adam,
+    info: &CheckpointInfo,
+) -> Result<(), TrainError> {
+    let mut all: HashMap<String, Tensor> = weights.iter().map(|(k, t)| (format!("w.{k}"), t.clone())).collect();
+    all.extend(adam.state());
+    // Written beside and renamed, so that a run killed while saving keeps its last checkpoint.
+    let tmp = files.dir.join("checkpoint.safetensors.partial");
+    candle_core::safetensors::save(&all, &tmp).map_err(|e| file_err(&tmp, e))?;
+    std::fs::rename(&tmp, files.checkpoint()).map_err(|e| file_err(&files.checkpoint(), e))?;
+    let text = serde_json::to_string_pretty(info).map_err(|e| file_err(&files.checkpoint_info(), e))?;
+    std::fs::write(files.checkpoint_info(), text).map_err(|e| file_err(&files.checkpoint_info(), e))
+}
+
+fn write_csv(path: &Path, log: &[EpochLog]) -> Result<(), TrainError> {
+    let mut text = String::from("epoch,train_loss");
+    for (n, _) in log.first().map_or(&[][..], |l| &l.terms[..]) {
+        text.push(',');
+        text.push_str(n);
+    }
+    text.push_str(",val_loss,val_accuracy,samples_per_s,seconds,skipped\n");
+    for l in log {
+        text.push_str(&format!("{},{:.6}", l.epoch, l.train_loss));
+        for (_, v) in &l.terms {
+            text.push_str(&format!(",{v:.6}"));
+        }
+        let acc = l.val_accuracy.map_or(String::new(), |a| format!("{a:.4}"));
+        text.push_str(&format!(
+            ",{:.6},{acc},{:.2},{:.1},{}\n",
+            l.val_loss,
+            l.samples_per_s,
+            l.seconds,
+            l.skipped.len()
+        ));
+    }
+    std::fs::write(path, text).map_err(|e| file_err(path, e))
+}
+
+/// Validation loss (candle layers) and, in the main stage, the top-1 rectangle accuracy of the
+/// network as perception runs it (its fast path on the CPU, the same post-processing).
+#[allow(clippy::too_many_arguments)]
+fn validate(
+    net: &UgNet,
+    weights: &HashMap<String, Tensor>,
+    dataset: &dyn Dataset,
+    val: &[usize],
+    options: &TrainOptions,
+    loader: &LoaderConfig,
+    device: &Device,
+    skipped: &mut Vec<String>,
+) -> Result<(f64, Option<f64>), TrainError> {
+    let plain = LoaderConfig { augment: Augment::NONE, shuffle: false, ..*loader };
+    let inference = ugrasp_model::build(&options.model, weights.clone(), "training weights", device)
+        .map_err(|e| TrainError::Options(e.to_string()))?;
+    let post = PostParams { width_scale_px: options.model.width_scale_px as f32, top_k: 1, ..PostParams::default() };
+    let metric = RectMetric::default();
+    let (mut loss_sum, mut n, mut hits, mut scored) = (0.0f64, 0usize, 0usize, 0usize);
+    for &i in val {
+        let sample = match dataset.load(i) {
+            Ok(s) => s,
+            Err(e) => {
+                skipped.push(e.to_string());
+                continue;
+            }
+        };
+        let t = match load_training_sample(dataset, i, &plain, 0) {
+            Ok(t) => t,
+            Err(e) => {
+                skipped.push(e.to_string());
+                continue;
+            }
+        };
+        let bt = BatchTensors::new(std::slice::from_ref(&t), device).map_err(candle("validation batch"))?;
+        let out = net.forward(&bt.rgb, &bt.depth, &bt.confidence).map_err(candle("validation forward"))?;
+        let loss = match options.stage {
+            Stage::Background => background_loss(&out, &bt),
+            Stage::Main => main_loss(&out, &bt, &options.lambdas),
+        }
+        .map_err(candle("validation loss"))?;
+        loss_sum += f64::from(loss.total.to_scalar::<f32>().map_err(candle("validation loss"))?);
+        n += 1;
+        if options.stage == Stage::Main {
+            let truth: Vec<GraspRect> = if sample.rects.is_empty() {
+                sample
+                    .mask
+                    .as_ref()
+                    .map(|m| {
+                        label_objects(m, sample.width, sample.height, loader.min_area_px)
+                            .iter()
+                            .map(|l| l.rect())
+                            .collect()
+                    })
+                    .unwrap_or_default()
+            } else {
+                sample.rects.clone()
+            };
+            if truth.is_empty() {
+                continue;
+            }
+            let maps = ugrasp_model::run(&inference, &t.input, device).map_err(candle("validation run"))?;
+            let fx = sample.camera.map_or(1.0, |c| c.fx as f32);
+            let top = grasps(&maps, &t.input, &sample.depth, sample.width, fx, &post);
+            scored += 1;
+            if let Some(g) = top.first() {
+                let rect =
+                    GraspRect::from_grasp(f64::from(g.u), f64::from(g.v), f64::from(g.angle), f64::from(g.width_px));
+                hits += usize::from(metric.matches(&rect, &truth));
+            }
+        }
+    }
+    let accuracy = (options.stage == Stage::Main && scored > 0).then(|| hits as f64 / scored as f64);
+    Ok((loss_sum / n.max(1) as f64, accuracy))
+}

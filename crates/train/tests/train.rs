@@ -1,0 +1,171 @@
+//! Training: the optimizer, the losses and the differentiable pooling are right; a small network
+//! overfits a handful of samples; a resumed run continues exactly where it stopped.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use candle_core::{Device, Tensor, Var};
+use candle_nn::optim::Optimizer;
+use ugrasp_data::folder::{write_index, write_sample, DatasetIndex};
+use ugrasp_data::{Augment, Dataset, Sample};
+use ugrasp_model::{max_pool2, upsample2, Config, Variant};
+use ugrasp_train::{adam::candle_adam, depth_loss, train, Adam, AdamConfig, Stage, TrainOptions};
+
+#[test]
+fn adam_matches_candles_adamw_without_decay() {
+    let dev = Device::Cpu;
+    let start = Tensor::new(&[1.0f32, -2.0, 0.5], &dev).unwrap();
+    let target = Tensor::new(&[0.3f32, 0.1, -0.4], &dev).unwrap();
+    let (a, b) = (Var::from_tensor(&start).unwrap(), Var::from_tensor(&start).unwrap());
+    let config = AdamConfig { lr: 0.05, ..AdamConfig::default() };
+    let mut ours = Adam::new(vec![("x".into(), a.clone())], config).unwrap();
+    let mut theirs = candle_adam(vec![b.clone()], config).unwrap();
+    for _ in 0..5 {
+        let loss = |v: &Var| (v.as_tensor() - &target).unwrap().sqr().unwrap().sum_all().unwrap();
+        ours.backward_step(&loss(&a)).unwrap();
+        theirs.backward_step(&loss(&b)).unwrap();
+    }
+    let (x, y) = (a.as_tensor().to_vec1::<f32>().unwrap(), b.as_tensor().to_vec1::<f32>().unwrap());
+    assert_ne!(x, start.to_vec1::<f32>().unwrap());
+    for (p, q) in x.iter().zip(&y) {
+        assert!((p - q).abs() < 1e-6, "{x:?} vs {y:?}");
+    }
+    assert_eq!(ours.steps, 5);
+}
+
+#[test]
+fn pooling_and_upsampling_pass_whole_gradients() {
+    let dev = Device::Cpu;
+    let x = Var::from_tensor(&Tensor::arange(0f32, 16.0, &dev).unwrap().reshape((1, 1, 4, 4)).unwrap()).unwrap();
+    let g = max_pool2(x.as_tensor()).unwrap().sum_all().unwrap().backward().unwrap();
+    let gx = g.get(x.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    // The maxima of the four 2×2 blocks (5, 7, 13, 15) get 1 each, the rest 0.
+    let expect: Vec<f32> = (0..16).map(|i| if [5, 7, 13, 15].contains(&i) { 1.0 } else { 0.0 }).collect();
+    assert_eq!(gx, expect);
+    let y = Var::from_tensor(&Tensor::ones((1, 2, 3, 3), candle_core::DType::F32, &dev).unwrap()).unwrap();
+    let up = upsample2(y.as_tensor()).unwrap();
+    assert_eq!(up.dims(), &[1, 2, 6, 6]);
+    let w = Tensor::arange(0f32, 72.0, &dev).unwrap().reshape((1, 2, 6, 6)).unwrap();
+    let g = (up * &w).unwrap().sum_all().unwrap().backward().unwrap();
+    let gy = g.get(y.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    // Each input gets the sum of its 2×2 block of weights: block (0, 0) of channel 0 is 0+1+6+7.
+    assert_eq!(gy[0], 14.0);
+    assert_eq!(gy[1], 2.0 + 3.0 + 8.0 + 9.0);
+}
+
+#[test]
+fn the_depth_loss_counts_only_valid_pixels_and_their_gradients() {
+    let dev = Device::Cpu;
+    let shape = (1, 1, 2, 3);
+    let p = Tensor::new(&[1.0f32, 2.0, 4.0, 0.0, 0.0, 0.0], &dev).unwrap().reshape(shape).unwrap();
+    let t = Tensor::zeros(shape, candle_core::DType::F32, &dev).unwrap();
+    let v = Tensor::new(&[1.0f32, 1.0, 1.0, 1.0, 0.0, 0.0], &dev).unwrap().reshape(shape).unwrap();
+    let (value, grad) = depth_loss(&p, &t, &v).unwrap();
+    // n = 4 valid (+1 guard): Σd² = 1 + 4 + 16 = 21; gradients between valid neighbours only:
+    // x: (2−1)² + (4−2)² = 5; y: (0−1)² = 1 (the other two columns' lower pixels are invalid).
+    assert!((value.to_scalar::<f32>().unwrap() - 21.0 / 5.0).abs() < 1e-6);
+    assert!((grad.to_scalar::<f32>().unwrap() - 6.0 / 5.0).abs() < 1e-6);
+}
+
+const W: usize = 64;
+const H: usize = 48;
+
+/// Bars of different sizes and angles on a table.
+fn write_bars(root: &Path, n: usize) {
+    for k in 0..n {
+        let turn = (k as f64 * 37.0).to_radians();
+        let (cx, cy) = (26.0 + (k % 3) as f64 * 6.0, 20.0 + (k % 2) as f64 * 6.0);
+        let (ux, uy) = (turn.cos(), -turn.sin());
+        let (mut color, mut depth, mut mask) = (Vec::new(), Vec::new(), Vec::new());
+        for y in 0..H {
+            for x in 0..W {
+                let (dx, dy) = (x as f64 - cx, y as f64 - cy);
+                let on = (dx * ux + dy * uy).abs() <= 11.0 && (-dx * uy + dy * ux).abs() <= 4.0 + (k % 2) as f64;
+                mask.push(u8::from(on));
+                color.extend_from_slice(if on { &[210, 50, 40] } else { &[110, 105, 100] });
+                depth.push(if on { 0.50 } else { 0.55 });
+            }
+        }
+        let sample = Sample {
+            name: format!("{k:06}"),
+            width: W,
+            height: H,
+            color,
+            depth: depth.clone(),
+            mask: Some(mask),
+            camera: None,
+            rects: Vec::new(),
+            ideal_depth: Some(depth),
+            objects: Vec::new(),
+            group: None,
+        };
+        write_sample(root, &sample, 0.0001, serde_json::Value::Null).unwrap();
+    }
+    let index = DatasetIndex::new(n, 0.0001);
+    write_index(root, &index).unwrap();
+}
+
+fn small(variant: Variant, epochs: usize) -> TrainOptions {
+    TrainOptions {
+        model: Config { variant, base_channels: 4, input_size: 32, width_scale_px: 40.0 },
+        epochs,
+        batch: 2,
+        adam: AdamConfig { lr: 3e-3, ..AdamConfig::default() },
+        augment: Augment::NONE,
+        train_fraction: 1.0,
+        max_val: Some(0),
+        ..TrainOptions::paper(variant, Stage::Main)
+    }
+}
+
+#[test]
+fn a_small_network_overfits_a_handful_of_samples() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    write_bars(&data, 4);
+    let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&data).unwrap());
+    let log =
+        train(dataset, &small(Variant::Full, 100), &dir.path().join("run"), false, &Device::Cpu, &mut |_| {}).unwrap();
+    let (first, last) = (log[0].train_loss, log.last().unwrap().train_loss);
+    eprintln!("overfit: loss {first:.4} → {last:.4} over {} epochs", log.len());
+    assert!(first > 10.0 * last, "loss {first:.4} → {last:.4}: not 10× lower; terms {:?}", log.last().unwrap().terms);
+    // The run's files: the model (loadable), the checkpoint, the log.
+    let run = dir.path().join("run");
+    ugrasp_model::load(&run.join("model.safetensors"), &Device::Cpu).unwrap();
+    let csv = std::fs::read_to_string(run.join("log.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 101);
+    assert!(csv.starts_with("epoch,train_loss,q,cos,sin,width,depth,depth_grad,val_loss"));
+}
+
+#[test]
+fn a_resumed_run_continues_to_the_same_loss() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    write_bars(&data, 4);
+    let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&data).unwrap());
+    let options = TrainOptions { augment: Augment::default(), ..small(Variant::Baseline, 4) };
+    let whole = train(dataset.clone(), &options, &dir.path().join("whole"), false, &Device::Cpu, &mut |_| {}).unwrap();
+    // Stopped after two epochs (a run with epochs = 2 writes the same checkpoint), then resumed
+    // with the schedule lengthened to four.
+    let part = dir.path().join("part");
+    train(dataset.clone(), &TrainOptions { epochs: 2, ..options.clone() }, &part, false, &Device::Cpu, &mut |_| {})
+        .unwrap();
+    let resumed = train(dataset, &options, &part, true, &Device::Cpu, &mut |_| {}).unwrap();
+    assert_eq!(resumed.len(), 4);
+    for (a, b) in whole.iter().zip(&resumed) {
+        assert!(
+            (a.train_loss - b.train_loss).abs() <= 1e-6 * a.train_loss.abs().max(1e-9),
+            "epoch {}: {} vs {}",
+            a.epoch,
+            a.train_loss,
+            b.train_loss
+        );
+    }
+    // Resuming with other options is refused, naming the checkpoint.
+    let other = TrainOptions { seed: 9, ..options };
+    let err = train(Arc::from(ugrasp_data::open(&data).unwrap()), &other, &part, true, &Device::Cpu, &mut |_| {})
+        .unwrap_err();
+    assert!(err.to_string().contains("checkpoint.json"), "{err}");
+}
