@@ -10,6 +10,7 @@
 
 pub mod adam;
 pub mod loss;
+pub mod plot;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -190,6 +191,10 @@ impl RunFiles {
     pub fn log_csv(&self) -> PathBuf {
         self.dir.join("log.csv")
     }
+    /// The curves.
+    pub fn plot(&self) -> PathBuf {
+        self.dir.join("losses.png")
+    }
 }
 
 /// Whether a variable trains at this stage: the background step trains only the background
@@ -367,6 +372,8 @@ pub fn train(
         save_checkpoint(&files, &weights, &adam, info_ref)?;
         ugrasp_model::save(&files.model(), config, &weights).map_err(|e| file_err(&files.model(), e))?;
         write_csv(&files.log_csv(), &info_ref.log)?;
+        let title = format!("{} ({:?} stage)", config.variant.name(), options.stage).to_lowercase();
+        plot::write(&info_ref.log, &title, &files.plot()).map_err(|e| file_err(&files.plot(), e))?;
     }
     Ok(info_ref.log.clone())
 }

@@ -136,6 +136,11 @@ fn a_small_network_overfits_a_handful_of_samples() {
     let csv = std::fs::read_to_string(run.join("log.csv")).unwrap();
     assert_eq!(csv.lines().count(), 101);
     assert!(csv.starts_with("epoch,train_loss,q,cos,sin,width,depth,depth_grad,val_loss"));
+    // The curves: a picture with something drawn on it.
+    let plot = ugrasp_data::codec::read_rgb8(&run.join("losses.png")).unwrap();
+    assert_eq!((plot.width, plot.height), (1100, 420));
+    let coloured = plot.data.chunks(3).filter(|p| p[0] != p[1] || p[1] != p[2]).count();
+    assert!(coloured > 500, "{coloured} coloured pixels: no curves");
 }
 
 #[test]
