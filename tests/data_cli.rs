@@ -38,6 +38,15 @@ fn synth_then_label_skips_a_damaged_sample_and_draws_the_others() {
     assert!(!labels.join("000001_overlay.png").exists());
     let lines = std::fs::read_to_string(labels.join("labels.jsonl")).unwrap();
     assert_eq!(lines.lines().count(), 2);
+    // A smaller run into the same folder leaves no stale samples; a folder of other files is refused.
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_ugrasp")).args(["synth", "--n", "2", "--out"]).arg(&data).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(ugrasp_data::open(&data).unwrap().len(), 2);
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_ugrasp")).args(["synth", "--n", "1", "--out"]).arg(&labels).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not empty and not a dataset"));
     // Bad arguments are refused with the flag named.
     let out = Command::new(env!("CARGO_BIN_EXE_ugrasp"))
         .args(["synth", "--n", "1", "--families", "toys", "--out"])

@@ -375,6 +375,29 @@ impl SynthReport {
     }
 }
 
+/// Empties a folder that holds an earlier dataset (its samples and index), so that a smaller
+/// run leaves no stale samples behind; refuses a folder that holds anything else.
+fn clear_previous(out: &Path) -> Result<(), String> {
+    let entries: Vec<std::path::PathBuf> = std::fs::read_dir(out)
+        .map_err(|e| format!("{}: cannot read: {e}", out.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    if entries.is_empty() {
+        return Ok(());
+    }
+    if !out.join(ugrasp_data::folder::INDEX_FILE).is_file() {
+        return Err(format!("{}: not empty and not a dataset; give an empty or new folder", out.display()));
+    }
+    for path in entries {
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let sample_file = name.len() > 7 && name[..6].bytes().all(|b| b.is_ascii_digit()) && name.as_bytes()[6] == b'_';
+        if sample_file || name == ugrasp_data::folder::INDEX_FILE {
+            std::fs::remove_file(&path).map_err(|e| format!("{}: cannot remove: {e}", path.display()))?;
+        }
+    }
+    Ok(())
+}
+
 /// Generates samples `0..n` of `seed` into `out` on `threads` threads, calling `progress` after
 /// each, and writes `dataset.json`. The same arguments give byte-identical files. Returns the
 /// report and the seconds spent rendering, labelling and judging (summed over threads).
@@ -389,6 +412,7 @@ pub fn generate(
 ) -> Result<(SynthReport, [f64; 3]), String> {
     config.validate()?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
+    clear_previous(out)?;
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     // Per sample what the report needs (not the images: they go to disk as soon as made).
