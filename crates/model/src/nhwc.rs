@@ -306,7 +306,17 @@ pub struct FastConv {
 impl FastConv {
     /// From candle's [cout, cin, k, k] weight and [cout] bias.
     pub fn new(weight: &Tensor, bias: &Tensor, relu: bool) -> Result<Self> {
-        let (cout, cin, k, _) = weight.dims4()?;
+        let (cout, cin, k, k2) = weight.dims4()?;
+        // The kernels index the bias and the packed weight by these sizes without checks.
+        if !(k == k2 && (k == 1 || k == 3)) || cin == 0 || cout == 0 {
+            return Err(candle_core::Error::Msg(format!(
+                "fast conv: weight {:?} is not [cout, cin, k, k] with k 1 or 3",
+                weight.dims()
+            )));
+        }
+        if bias.dims() != [cout] {
+            return Err(candle_core::Error::Msg(format!("fast conv: bias {:?} for {cout} outputs", bias.dims())));
+        }
         let packed = weight.permute((2, 3, 1, 0))?.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
         let padded = if k == 3 && (2..=DIRECT_MAX_COUT).contains(&cout) {
             packed
@@ -589,7 +599,16 @@ pub struct FastUp {
 impl FastUp {
     /// From candle's [cin, cout, 2, 2] weight and [cout] bias.
     pub fn new(weight: &Tensor, bias: &Tensor) -> Result<Self> {
-        let (cin, cout, _, _) = weight.dims4()?;
+        let (cin, cout, kh, kw) = weight.dims4()?;
+        if (kh, kw) != (2, 2) || cin == 0 || cout == 0 {
+            return Err(candle_core::Error::Msg(format!(
+                "fast up-conv: weight {:?} is not [cin, cout, 2, 2]",
+                weight.dims()
+            )));
+        }
+        if bias.dims() != [cout] {
+            return Err(candle_core::Error::Msg(format!("fast up-conv: bias {:?} for {cout} outputs", bias.dims())));
+        }
         let packed = weight.permute((0, 2, 3, 1))?.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
         Ok(Self { weight: packed, bias: bias.to_vec1::<f32>()?, cin, cout })
     }

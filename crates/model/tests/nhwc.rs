@@ -126,3 +126,27 @@ fn a_convolution_refuses_inputs_of_the_wrong_width_or_size() {
     assert!(err.contains("4×4×3 + 4×5×3"), "{err}");
     assert!(conv.forward_cat(&[&map(4, 4, 3), &map(4, 4, 3)]).is_ok());
 }
+
+#[test]
+fn layers_of_inconsistent_sizes_are_refused_when_built() {
+    use candle_core::DType;
+    use ugrasp_model::{FastConv, FastUp};
+    let d = Device::Cpu;
+    let w = Tensor::zeros((8, 4, 3, 3), DType::F32, &d).unwrap();
+    // A bias shorter than the outputs would have been read past its end by the kernels.
+    let short = FastConv::new(&w, &Tensor::zeros(5, DType::F32, &d).unwrap(), true).unwrap_err();
+    assert!(short.to_string().contains("bias [5] for 8 outputs"), "{short}");
+    assert!(FastConv::new(&w, &Tensor::zeros(8, DType::F32, &d).unwrap(), true).is_ok());
+    let odd = Tensor::zeros((8, 4, 3, 2), DType::F32, &d).unwrap();
+    assert!(FastConv::new(&odd, &Tensor::zeros(8, DType::F32, &d).unwrap(), true).is_err());
+    let five = Tensor::zeros((8, 4, 5, 5), DType::F32, &d).unwrap();
+    assert!(FastConv::new(&five, &Tensor::zeros(8, DType::F32, &d).unwrap(), true).is_err());
+    let up = Tensor::zeros((8, 4, 2, 2), DType::F32, &d).unwrap();
+    assert!(FastUp::new(&up, &Tensor::zeros(4, DType::F32, &d).unwrap()).is_ok());
+    assert!(FastUp::new(&up, &Tensor::zeros(3, DType::F32, &d).unwrap()).is_err());
+    assert!(FastUp::new(
+        &Tensor::zeros((8, 4, 3, 3), DType::F32, &d).unwrap(),
+        &Tensor::zeros(4, DType::F32, &d).unwrap()
+    )
+    .is_err());
+}
