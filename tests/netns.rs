@@ -56,6 +56,8 @@ impl Drop for Hosts {
 #[test]
 fn a_graph_across_two_network_namespaces_talks_through_a_router() {
     if !nix::unistd::geteuid().is_root() {
+        // CI runs as root: there a skip would hide the test, so it fails instead.
+        assert!(std::env::var_os("CI").is_none(), "CI must run this test as root (ip netns)");
         eprintln!("SKIPPED: needs root for ip netns (CI runs as root)");
         return;
     }
