@@ -21,6 +21,9 @@ pub struct PostParams {
     pub top_k: usize,
     /// Width of the network's width output 1.0 (input px).
     pub width_scale_px: f32,
+    /// Zero Q where the raw depth was missing (GG-CNN's rule). Off, a grasp on a hole takes
+    /// the network's depth estimate (the paper's auxiliary depth head, its Algorithm 1).
+    pub zero_q_on_holes: bool,
 }
 
 impl Default for PostParams {
@@ -33,6 +36,7 @@ impl Default for PostParams {
             threshold: 0.2,
             top_k: 5,
             width_scale_px: 150.0,
+            zero_q_on_holes: true,
         }
     }
 }
@@ -153,7 +157,8 @@ fn original_angle(input: f32, crop_angle: f64) -> f32 {
     ((f64::from(input) - crop_angle + half_turn).rem_euclid(std::f64::consts::PI) - half_turn) as f32
 }
 
-/// Ranked grasps from the maps. Q is zeroed where the raw depth was missing; a grasp's depth
+/// Ranked grasps from the maps. Q is zeroed where the raw depth was missing (unless
+/// `zero_q_on_holes` is off); a grasp's depth
 /// is the raw depth at its original pixel, or the network's estimate where there is none
 /// (flagged); its width is converted to original pixels and, with `fx` and the depth, to metres.
 pub fn grasps(
@@ -165,7 +170,11 @@ pub fn grasps(
     params: &PostParams,
 ) -> Vec<Grasp> {
     let n = maps.size;
-    let q: Vec<f32> = maps.q.iter().zip(&prepared.valid).map(|(q, v)| q * v).collect();
+    let q: Vec<f32> = if params.zero_q_on_holes {
+        maps.q.iter().zip(&prepared.valid).map(|(q, v)| q * v).collect()
+    } else {
+        maps.q.clone()
+    };
     let q = gaussian_blur(&q, n, params.q_sigma);
     let cos = gaussian_blur(&maps.cos, n, params.angle_sigma);
     let sin = gaussian_blur(&maps.sin, n, params.angle_sigma);

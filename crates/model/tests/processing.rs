@@ -184,6 +184,41 @@ fn a_known_peak_becomes_a_grasp_with_metres_and_a_missing_depth_is_estimated() {
 }
 
 #[test]
+fn a_peak_on_a_depth_hole_is_dropped_or_takes_the_estimated_depth_as_asked() {
+    let (w, h) = (64, 48);
+    let rgb = vec![50u8; w * h * 3];
+    let mut depth = vec![0.5f32; w * h];
+    let n = 32;
+    let probe = prepare(&Frame { width: w, height: h, rgb: &rgb, depth: &depth }, n).unwrap();
+    let (u, v) = probe.crop.to_original(20.0, 12.0);
+    // A 9×9 hole around the peak's pixel.
+    for y in v.round() as usize - 4..=v.round() as usize + 4 {
+        for x in u.round() as usize - 4..=u.round() as usize + 4 {
+            depth[y * w + x] = 0.0;
+        }
+    }
+    let prepared = prepare(&Frame { width: w, height: h, rgb: &rgb, depth: &depth }, n).unwrap();
+    let mut m = maps(n);
+    for y in 0..n {
+        for x in 0..n {
+            let r2 = (x as f32 - 20.0).powi(2) + (y as f32 - 12.0).powi(2);
+            m.q[y * n + x] = 0.9 * (-r2 / 8.0).exp();
+        }
+    }
+    m.depth = vec![0.25; n * n];
+    let zeroed = PostParams { min_distance: 4, ..PostParams::default() };
+    let kept = PostParams { zero_q_on_holes: false, ..zeroed };
+    // Zeroed: the best grasp left is off the hole, with measured depth.
+    for g in grasps(&m, &prepared, &depth, w, 600.0, &zeroed) {
+        assert!(!g.depth_estimated && (g.x, g.y) != (20, 12), "{g:?}");
+    }
+    // Kept: the peak itself, its depth the network's estimate.
+    let g = grasps(&m, &prepared, &depth, w, 600.0, &kept)[0];
+    assert_eq!((g.x, g.y), (20, 12));
+    assert!(g.depth_estimated && (g.depth_m - prepared.depth_m(0.25)).abs() < 1e-6, "{g:?}");
+}
+
+#[test]
 fn peaks_keep_their_distance_and_threshold() {
     let n = 50;
     let mut q = vec![0.0f32; n * n];

@@ -48,6 +48,8 @@ pub struct Params {
     pub min_distance: usize,
     /// Also publish the Q heat map and the mask for viewing.
     pub publish_maps: bool,
+    /// Zero Q where the sensor has no depth; off, grasps on holes use the network's depth.
+    pub zero_q_on_holes: bool,
     /// Where the network runs: `auto` (the first GPU of a CUDA build, else the CPU), `cpu`,
     /// `cuda` or `cuda:N`.
     pub device: String,
@@ -66,6 +68,7 @@ impl Default for Params {
             threshold: post.threshold,
             min_distance: post.min_distance,
             publish_maps: false,
+            zero_q_on_holes: post.zero_q_on_holes,
             device: "auto".into(),
         }
     }
@@ -120,6 +123,7 @@ impl Params {
             top_k: self.top_k,
             threshold: self.threshold,
             min_distance: self.min_distance,
+            zero_q_on_holes: self.zero_q_on_holes,
             ..PostParams::default()
         }
     }
