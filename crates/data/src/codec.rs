@@ -19,6 +19,17 @@ pub struct Raster<T> {
     pub data: Vec<T>,
 }
 
+impl<T> Raster<T> {
+    /// The raster if it is `width`×`height`; else why not, naming `other` (what it must match).
+    pub fn sized_as(self, width: usize, height: usize, other: &str) -> Result<Self, String> {
+        if (self.width, self.height) == (width, height) {
+            Ok(self)
+        } else {
+            Err(format!("is {}×{}, the {other} {width}×{height}", self.width, self.height))
+        }
+    }
+}
+
 fn open_image(path: &Path) -> Result<image::DynamicImage, String> {
     let reader = image::ImageReader::open(path).map_err(|e| format!("cannot open: {e}"))?;
     let reader = reader.with_guessed_format().map_err(|e| format!("cannot read: {e}"))?;

@@ -245,10 +245,8 @@ impl Dataset for CornellDataset {
         let rects = read_rects(&cpos).map_err(|r| err(&cpos, r))?;
         let mask = match self.background_file(e) {
             Some(bg_path) => {
-                let bg = codec::read_rgb8(&bg_path).map_err(|r| err(&bg_path, r))?;
-                if (bg.width, bg.height) != (w, h) {
-                    return Err(err(&bg_path, format!("is {}×{}, the image {w}×{h}", bg.width, bg.height)));
-                }
+                let bg =
+                    codec::read_rgb8(&bg_path).and_then(|b| b.sized_as(w, h, "image")).map_err(|r| err(&bg_path, r))?;
                 Some(mask_from_background(&color.data, &bg.data, w, h))
             }
             None => None,

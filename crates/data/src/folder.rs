@@ -147,30 +147,26 @@ impl Dataset for FolderDataset {
         let color_path = self.file(name, "color.png");
         let color = codec::read_rgb8(&color_path).map_err(|r| err(&color_path, r))?;
         let (w, h) = (color.width, color.height);
-        let same_size = |path: &Path, got: (usize, usize)| {
-            if got == (w, h) {
-                Ok(())
-            } else {
-                Err(err(path, format!("is {}×{}, the color image {w}×{h}", got.0, got.1)))
-            }
-        };
         let unit = self.index.depth_png_unit_m;
         let depth_path =
             self.depth_file(name, "depth").ok_or_else(|| err(&self.file(name, "depth.png"), "missing".into()))?;
-        let depth = codec::read_depth(&depth_path, unit).map_err(|r| err(&depth_path, r))?;
-        same_size(&depth_path, (depth.width, depth.height))?;
+        let depth = codec::read_depth(&depth_path, unit)
+            .and_then(|d| d.sized_as(w, h, "color image"))
+            .map_err(|r| err(&depth_path, r))?;
         let mask_path = self.file(name, "mask.png");
         let mask = if mask_path.is_file() {
-            let m = codec::read_gray8(&mask_path).map_err(|r| err(&mask_path, r))?;
-            same_size(&mask_path, (m.width, m.height))?;
+            let m = codec::read_gray8(&mask_path)
+                .and_then(|m| m.sized_as(w, h, "color image"))
+                .map_err(|r| err(&mask_path, r))?;
             Some(m.data)
         } else {
             None
         };
         let ideal_depth = match self.depth_file(name, "ideal_depth") {
             Some(path) => {
-                let d = codec::read_depth(&path, unit).map_err(|r| err(&path, r))?;
-                same_size(&path, (d.width, d.height))?;
+                let d = codec::read_depth(&path, unit)
+                    .and_then(|d| d.sized_as(w, h, "color image"))
+                    .map_err(|r| err(&path, r))?;
                 Some(d.data)
             }
             None => None,

@@ -98,34 +98,23 @@ impl Dataset for JacquardDataset {
         let color_path = self.file(i, "RGB.png");
         let color = codec::read_rgb8(&color_path).map_err(|r| err(&color_path, r))?;
         let (w, h) = (color.width, color.height);
-        let sized = |path: &Path, got: (usize, usize)| {
-            if got == (w, h) {
-                Ok(())
-            } else {
-                Err(err(path, format!("is {}×{}, the color image {w}×{h}", got.0, got.1)))
-            }
+        let read_depth = |path: &Path| {
+            codec::read_tiff_f32(path).and_then(|d| d.sized_as(w, h, "color image")).map_err(|r| err(path, r))
         };
         let stereo = self.file(i, "stereo_depth.tiff");
         let perfect = self.file(i, "perfect_depth.tiff");
-        let ideal = if perfect.is_file() {
-            let d = codec::read_tiff_f32(&perfect).map_err(|r| err(&perfect, r))?;
-            sized(&perfect, (d.width, d.height))?;
-            Some(d.data)
-        } else {
-            None
-        };
+        let ideal = if perfect.is_file() { Some(read_depth(&perfect)?.data) } else { None };
         // Without the stereo depth, the perfect depth stands in as the measurement.
         let depth = if stereo.is_file() {
-            let d = codec::read_tiff_f32(&stereo).map_err(|r| err(&stereo, r))?;
-            sized(&stereo, (d.width, d.height))?;
-            d.data
+            read_depth(&stereo)?.data
         } else {
             ideal.clone().ok_or_else(|| err(&stereo, "missing, and no perfect depth either".into()))?
         };
         let depth = depth.into_iter().map(|d| if d.is_finite() && d > 0.0 { d } else { 0.0 }).collect();
         let mask_path = self.file(i, "mask.png");
-        let mask = codec::read_gray8(&mask_path).map_err(|r| err(&mask_path, r))?;
-        sized(&mask_path, (mask.width, mask.height))?;
+        let mask = codec::read_gray8(&mask_path)
+            .and_then(|m| m.sized_as(w, h, "color image"))
+            .map_err(|r| err(&mask_path, r))?;
         let grasps_path = self.file(i, "grasps.txt");
         let rects = read_grasps(&grasps_path).map_err(|r| err(&grasps_path, r))?;
         let group = self.group(i);

@@ -8,6 +8,8 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use geo::{ConvexHull, MinimumRotatedRect, MultiPoint, Point};
 use serde::{Deserialize, Serialize};
 
+use ugrasp_model::CropResize;
+
 use crate::rect::{wrap_angle, GraspRect};
 
 /// One object's label grasp, in the pixels of the image it was computed on.
@@ -59,10 +61,11 @@ pub struct Window {
 }
 
 impl Window {
-    /// The window under a similarity map of points (`scale`, anticlockwise `turn`).
-    pub fn mapped(&self, f: impl Fn(f64, f64) -> (f64, f64), scale: f64, turn: f64) -> Self {
-        let (x, y) = f(self.x, self.y);
-        Self { x, y, angle: wrap_angle(self.angle + turn), length: self.length * scale }
+    /// The window, given in original pixels, in the network input that `crop` makes: its
+    /// centre through the crop, its angle turned and its length scaled with it.
+    pub fn in_crop(&self, crop: &CropResize) -> Self {
+        let (x, y) = crop.to_input(self.x, self.y);
+        Self { x, y, angle: wrap_angle(self.angle + crop.angle), length: self.length * crop.scale() }
     }
 
     /// (x/a)² + (y/b)² of a point in the window's axes: ≤ 1 inside.
@@ -181,8 +184,7 @@ pub fn label_object(mask: &[u8], width: usize, height: usize, index: u8) -> Opti
         nearest_pixel(mask, width, height, index, rect_centre)?
     };
 
-    let reach = |a: f64, sign: f64| field.reach(centre, a, sign);
-    let chord = |a: f64| reach(a, 1.0) + reach(a, -1.0);
+    let chord = |a: f64| field.reach(centre, a, 1.0) + field.reach(centre, a, -1.0);
     // Every angle, then the middle of the run of angles within a hair of the shortest: for a
     // rectangle the shortest chord is flat around the normal and the pixel edges' noise would
     // otherwise pick a side of it.
@@ -198,20 +200,9 @@ pub fn label_object(mask: &[u8], width: usize, height: usize, index: u8) -> Opti
         hi += 1;
     }
     let middle = best_k as f64 + (hi as f64 - lo as f64) / 2.0;
-    let best = (0.0, -FRAC_PI_2 + PI * middle / STEPS as f64);
-    let angle = wrap_angle(best.1);
-    let (plus, minus) = (reach(angle, 1.0), reach(angle, -1.0));
-    let (dx, dy) = (angle.cos(), -angle.sin());
-    Some(ObjectLabel {
-        index,
-        area_px,
-        rect_centre,
-        min_rect,
-        centre,
-        angle,
-        width_px: plus + minus,
-        ends: [[centre[0] + dx * plus, centre[1] + dy * plus], [centre[0] - dx * minus, centre[1] - dy * minus]],
-    })
+    let angle = wrap_angle(-FRAC_PI_2 + PI * middle / STEPS as f64);
+    let (ends, width_px) = field.span(centre, angle);
+    Some(ObjectLabel { index, area_px, rect_centre, min_rect, centre, angle, width_px, ends })
 }
 
 /// σ of the blur that smooths an object's edges (px), and the kernel's reach.
@@ -320,12 +311,16 @@ impl ObjectField {
     /// The chord through `through` at angle `a`: its two edge points, or `None` if `through` is
     /// not on the object.
     pub fn chord(&self, through: [f64; 2], a: f64) -> Option<[[f64; 2]; 2]> {
-        if !self.inside(through[0], through[1]) {
-            return None;
-        }
-        let (plus, minus) = (self.reach(through, a, 1.0), self.reach(through, a, -1.0));
+        self.inside(through[0], through[1]).then(|| self.span(through, a).0)
+    }
+
+    /// The edge points reached from `from` both ways along angle `a`, and the distance between
+    /// them (`from` need not be inside: a label centre on a sliver the blur thins out still gets
+    /// its line).
+    fn span(&self, from: [f64; 2], a: f64) -> ([[f64; 2]; 2], f64) {
+        let (plus, minus) = (self.reach(from, a, 1.0), self.reach(from, a, -1.0));
         let (dx, dy) = (a.cos(), -a.sin());
-        Some([[through[0] + dx * plus, through[1] + dy * plus], [through[0] - dx * minus, through[1] - dy * minus]])
+        ([[from[0] + dx * plus, from[1] + dy * plus], [from[0] - dx * minus, from[1] - dy * minus]], plus + minus)
     }
 }
 

@@ -101,13 +101,6 @@ impl GraspRect {
             0.0
         }
     }
-
-    /// The same rectangle under the map `f` of points, which must be a similarity (rotation,
-    /// uniform scale, translation): `scale` is its scale and `turn` its anticlockwise rotation.
-    pub fn mapped(&self, f: impl Fn(f64, f64) -> (f64, f64), scale: f64, turn: f64) -> Self {
-        let (x, y) = f(self.x, self.y);
-        Self { x, y, angle: wrap_angle(self.angle + turn), width: self.width * scale, jaw: self.jaw * scale }
-    }
 }
 
 /// The rectangle metric's thresholds.

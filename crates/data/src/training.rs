@@ -102,10 +102,7 @@ pub fn training_sample(
 ) -> Result<TrainingSample, String> {
     let frame = Frame { width: sample.width, height: sample.height, rgb: &sample.color, depth: &sample.depth };
     let input = prepare_with(&frame, crop).map_err(|e| e.to_string())?;
-    let windows: Vec<Window> = sample_windows(sample, min_area_px)?
-        .iter()
-        .map(|w| w.mapped(|u, v| crop.to_input(u, v), crop.scale(), crop.angle))
-        .collect();
+    let windows: Vec<Window> = sample_windows(sample, min_area_px)?.iter().map(|w| w.in_crop(crop)).collect();
     let (w, h, n) = (sample.width, sample.height, crop.size);
     let maps = grasp_maps(&windows, n, n, width_scale_px);
     let mask = match &sample.mask {

@@ -13,8 +13,8 @@ pub use layers::{max_pool2, upsample2, Conv, DoubleConv, LayerCost, Up};
 pub use nhwc::{FastConv, FastUp, Nhwc};
 pub use postprocess::{decode_angle, gaussian_blur, grasps, peaks, Grasp, Maps, PostParams};
 pub use preprocess::{
-    inpaint, is_missing, on_image, prepare, prepare_with, resize_bilinear, resize_nearest, CropResize, Frame,
-    PrepareError, Prepared,
+    inpaint, is_missing, on_image, prepare, prepare_with, resize_bilinear, resize_nearest, CropResize, CropSteps,
+    Frame, PrepareError, Prepared,
 };
 pub use ugnet::{Background, ConfidenceNet, Config, Fusion, Heads, Outputs, UNet, UgNet, Variant};
 pub use weights::{build, config_path, expected_shapes, load, random_weights, save, WeightsError};

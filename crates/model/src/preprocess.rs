@@ -83,12 +83,12 @@ impl CropResize {
         (self.x0 + half + ox - 0.5, self.y0 + half + oy - 0.5)
     }
 
-    /// The affine map of `to_original`, for loops over every input pixel: the original pixel of
-    /// input (0, 0), and its steps per input column and per input row.
-    pub fn steps(&self) -> [(f64, f64); 3] {
-        let o = self.to_original(0.0, 0.0);
+    /// `to_original` as an affine map, for loops over every input pixel (no trigonometry per
+    /// pixel).
+    pub fn steps(&self) -> CropSteps {
+        let origin = self.to_original(0.0, 0.0);
         let (a, b) = (self.to_original(1.0, 0.0), self.to_original(0.0, 1.0));
-        [o, (a.0 - o.0, a.1 - o.1), (b.0 - o.0, b.1 - o.1)]
+        CropSteps { origin, per_column: (a.0 - origin.0, a.1 - origin.1), per_row: (b.0 - origin.0, b.1 - origin.1) }
     }
 
     /// The input pixel of original pixel (u, v).
@@ -99,6 +99,28 @@ impl CropResize {
         let (c, sn) = (self.angle.cos(), self.angle.sin());
         let (dx, dy) = (c * ox + sn * oy, -sn * ox + c * oy);
         ((dx + half) * s - 0.5, (dy + half) * s - 0.5)
+    }
+}
+
+/// A crop's `to_original` as an affine map.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CropSteps {
+    /// The original pixel of input pixel (0, 0).
+    pub origin: (f64, f64),
+    /// Its change per input column.
+    pub per_column: (f64, f64),
+    /// Its change per input row.
+    pub per_row: (f64, f64),
+}
+
+impl CropSteps {
+    /// The original pixel of input pixel (x, y).
+    pub fn at(&self, x: usize, y: usize) -> (f64, f64) {
+        let (x, y) = (x as f64, y as f64);
+        (
+            self.origin.0 + self.per_column.0 * x + self.per_row.0 * y,
+            self.origin.1 + self.per_column.1 * x + self.per_row.1 * y,
+        )
     }
 }
 
@@ -242,10 +264,10 @@ pub fn resize_bilinear(src: &[f32], width: usize, height: usize, channels: usize
         }
         return out;
     }
-    let [o, ex, ey] = crop.steps();
+    let steps = crop.steps();
     for y in 0..n {
         for x in 0..n {
-            let (su, sv) = (o.0 + ex.0 * x as f64 + ey.0 * y as f64, o.1 + ex.1 * x as f64 + ey.1 * y as f64);
+            let (su, sv) = steps.at(x, y);
             sample(x, y, split(sv, height), split(su, width));
         }
     }
@@ -257,10 +279,10 @@ pub fn resize_bilinear(src: &[f32], width: usize, height: usize, channels: usize
 pub fn resize_nearest<T: Copy>(src: &[T], width: usize, height: usize, crop: &CropResize, outside: T) -> Vec<T> {
     let n = crop.size;
     let mut out = vec![outside; n * n];
-    let [o, ex, ey] = crop.steps();
+    let steps = crop.steps();
     for y in 0..n {
         for x in 0..n {
-            let (su, sv) = (o.0 + ex.0 * x as f64 + ey.0 * y as f64, o.1 + ex.1 * x as f64 + ey.1 * y as f64);
+            let (su, sv) = steps.at(x, y);
             let (u, v) = (su.round(), sv.round());
             if u >= 0.0 && v >= 0.0 && (u as usize) < width && (v as usize) < height {
                 out[y * n + x] = src[v as usize * width + u as usize];
@@ -284,12 +306,12 @@ fn scale_into(values: &mut [f32], (lo, hi): (f32, f32)) {
 /// For each input pixel, whether the crop takes it from within a `width`×`height` image.
 pub fn on_image(width: usize, height: usize, crop: &CropResize) -> Vec<bool> {
     let n = crop.size;
-    let [o, ex, ey] = crop.steps();
+    let steps = crop.steps();
     let (w, h) = (width as f64 - 0.5, height as f64 - 0.5);
     let mut out = Vec::with_capacity(n * n);
     for y in 0..n {
         for x in 0..n {
-            let (u, v) = (o.0 + ex.0 * x as f64 + ey.0 * y as f64, o.1 + ex.1 * x as f64 + ey.1 * y as f64);
+            let (u, v) = steps.at(x, y);
             out.push(u >= -0.5 && v >= -0.5 && u < w && v < h);
         }
     }

@@ -244,12 +244,13 @@ fn peaks_keep_their_distance_and_threshold() {
 #[test]
 fn a_turned_zoomed_crop_maps_back_and_forth_and_its_steps_agree() {
     let crop = CropResize::around(300.0, 250.0, 400.0, 0.7, 128);
-    let [o, ex, ey] = crop.steps();
-    for (x, y) in [(0.0, 0.0), (127.0, 5.0), (64.0, 64.0), (10.0, 120.0)] {
-        let (u, v) = crop.to_original(x, y);
+    let steps = crop.steps();
+    for (x, y) in [(0usize, 0usize), (127, 5), (64, 64), (10, 120)] {
+        let (u, v) = crop.to_original(x as f64, y as f64);
         let (x2, y2) = crop.to_input(u, v);
-        assert!((x2 - x).abs() < 1e-9 && (y2 - y).abs() < 1e-9);
-        assert!((o.0 + ex.0 * x + ey.0 * y - u).abs() < 1e-9 && (o.1 + ex.1 * x + ey.1 * y - v).abs() < 1e-9);
+        assert!((x2 - x as f64).abs() < 1e-9 && (y2 - y as f64).abs() < 1e-9);
+        let (su, sv) = steps.at(x, y);
+        assert!((su - u).abs() < 1e-9 && (sv - v).abs() < 1e-9);
     }
     // The centre stays; content turned anticlockwise as seen: an original point to the right of
     // the centre appears up and to the right in the input (image y down).

@@ -81,6 +81,12 @@ impl PlanConfig {
         Ok(())
     }
 
+    /// The fingertips' pose for a grasp at the seen surface point `seen` (z the approach): the
+    /// point pushed `grasp_depth_offset_m` on along the approach.
+    pub fn fingertips(&self, seen: &Isometry3<f64>) -> Isometry3<f64> {
+        seen * Translation3::new(0.0, 0.0, self.grasp_depth_offset_m)
+    }
+
     /// A grasp width clamped to what the gripper opens to.
     pub fn clamp_opening(&self, width_m: f64) -> f64 {
         width_m.clamp(self.opening_range_m[0], self.opening_range_m[1])
@@ -147,7 +153,7 @@ pub fn plan_grasp(
 ) -> Result<GraspPlan> {
     config.validate()?;
     arm.check_limits(current)?;
-    let grasp = &(grasp * Translation3::new(0.0, 0.0, config.grasp_depth_offset_m));
+    let grasp = &config.fingertips(grasp);
     let limits = MotionLimits::for_arm(arm, config.acceleration, config.speed_scale, config.dt);
     let pre_grasp = grasp * Translation3::new(0.0, 0.0, -config.approach_distance_m);
     let lifted = Translation3::from(Vector3::new(0.0, 0.0, config.lift_height_m)) * grasp;

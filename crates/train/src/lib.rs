@@ -20,12 +20,12 @@ use std::time::Instant;
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
-use ugrasp_data::training::{batches, load_training_sample, split};
-use ugrasp_data::{label_objects, Augment, Dataset, GraspRect, LoaderConfig, RectMetric, SplitBy};
-use ugrasp_model::{grasps, Config, PostParams, UgNet, Variant};
+use ugrasp_data::training::{batches, split, training_sample};
+use ugrasp_data::{label_objects, Augment, Dataset, GraspRect, LoaderConfig, RectMetric, SampleError, SplitBy};
+use ugrasp_model::{grasps, Config, CropResize, PostParams, UgNet, Variant};
 
 pub use adam::{Adam, AdamConfig};
-pub use loss::{background_loss, depth_loss, main_loss, BatchTensors, Lambdas, Loss};
+pub use loss::{background_loss, depth_loss, main_loss, stage_loss, BatchTensors, Lambdas, Loss};
 
 /// Which of the paper's two steps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -247,7 +247,7 @@ pub fn train(
         return Err(TrainError::Options(format!("the {} variant has no background module", config.variant.name())));
     }
     // Initial weights: the checkpoint's, or seeded random ones with the pretrained module.
-    let (mut tensors, mut info) = if resume {
+    let (tensors, mut info, adam_state) = if resume {
         let text =
             std::fs::read_to_string(files.checkpoint_info()).map_err(|e| file_err(&files.checkpoint_info(), e))?;
         let info: CheckpointInfo = serde_json::from_str(&text).map_err(|e| file_err(&files.checkpoint_info(), e))?;
@@ -264,8 +264,7 @@ pub fn train(
         let weights = all.iter().filter_map(|(k, t)| Some((k.strip_prefix("w.")?.to_owned(), t.clone()))).collect();
         let adam_state: HashMap<String, Tensor> =
             all.into_iter().filter(|(k, _)| k.starts_with("m.") || k.starts_with("v.")).collect();
-        let info = CheckpointInfo { options: options.clone(), ..info };
-        (weights, (info, Some(adam_state)))
+        (weights, CheckpointInfo { options: options.clone(), ..info }, Some(adam_state))
     } else {
         let mut w = ugrasp_model::random_weights(config, options.seed, device)
             .map_err(|e| TrainError::Options(e.to_string()))?;
@@ -282,12 +281,10 @@ pub fn train(
                 return Err(file_err(path, "holds no background-module weights"));
             }
         }
-        let info = CheckpointInfo { options: options.clone(), epochs_done: 0, adam_steps: 0, log: Vec::new() };
-        (w, (info, None))
+        (w, CheckpointInfo { options: options.clone(), epochs_done: 0, adam_steps: 0, log: Vec::new() }, None)
     };
-    let (info_ref, adam_state) = (&mut info.0, info.1.take());
     let (varmap, net) = trainable(config, &tensors)?;
-    tensors.clear();
+    drop(tensors);
     let mut vars: Vec<(String, Var)> = {
         let data = varmap.data().lock().map_err(|_| TrainError::Options("variable store poisoned".into()))?;
         data.iter().filter(|(k, _)| trains(k, options.stage)).map(|(k, v)| (k.clone(), v.clone())).collect()
@@ -295,7 +292,7 @@ pub fn train(
     vars.sort_by(|a, b| a.0.cmp(&b.0));
     let mut adam = Adam::new(vars, options.adam).map_err(candle("optimizer"))?;
     if let Some(state) = adam_state {
-        adam.restore(&state, info_ref.adam_steps).map_err(|e| file_err(&files.checkpoint(), e))?;
+        adam.restore(&state, info.adam_steps).map_err(|e| file_err(&files.checkpoint(), e))?;
     }
 
     let parts = split(dataset.as_ref(), options.train_fraction, options.split_by, options.seed);
@@ -316,11 +313,7 @@ pub fn train(
         ..LoaderConfig::default()
     };
     let batches_per_epoch = parts.train.len().div_ceil(options.batch);
-    let loss_of = |out: &ugrasp_model::Outputs, t: &BatchTensors| match options.stage {
-        Stage::Background => background_loss(out, t),
-        Stage::Main => main_loss(out, t, &options.lambdas),
-    };
-    for epoch in info_ref.epochs_done + 1..=options.epochs {
+    for epoch in info.epochs_done + 1..=options.epochs {
         let started = Instant::now();
         let (mut sum, mut count, mut seen) = (0.0f64, 0usize, 0usize);
         let mut term_sums: Vec<(String, f64)> = Vec::new();
@@ -332,7 +325,7 @@ pub fn train(
             }
             let t = BatchTensors::new(&batch.samples, device).map_err(candle("batch"))?;
             let out = net.forward(&t.rgb, &t.depth, &t.confidence).map_err(candle("forward"))?;
-            let loss = loss_of(&out, &t).map_err(candle("loss"))?;
+            let loss = stage_loss(options.stage, &out, &t, &options.lambdas).map_err(candle("loss"))?;
             adam.backward_step(&loss.total).map_err(candle("backward"))?;
             let value = loss.total.to_scalar::<f32>().map_err(candle("loss"))?;
             sum += f64::from(value) * batch.samples.len() as f64;
@@ -366,16 +359,16 @@ pub fn train(
             seconds: started.elapsed().as_secs_f64(),
             skipped,
         };
-        info_ref.log.push(log);
-        info_ref.epochs_done = epoch;
-        info_ref.adam_steps = adam.steps;
-        save_checkpoint(&files, &weights, &adam, info_ref)?;
+        info.log.push(log);
+        info.epochs_done = epoch;
+        info.adam_steps = adam.steps;
+        save_checkpoint(&files, &weights, &adam, &info)?;
         ugrasp_model::save(&files.model(), config, &weights).map_err(|e| file_err(&files.model(), e))?;
-        write_csv(&files.log_csv(), &info_ref.log)?;
+        write_csv(&files.log_csv(), &info.log)?;
         let title = format!("{} ({:?} stage)", config.variant.name(), options.stage).to_lowercase();
-        plot::write(&info_ref.log, &title, &files.plot()).map_err(|e| file_err(&files.plot(), e))?;
+        plot::write(&info.log, &title, &files.plot()).map_err(|e| file_err(&files.plot(), e))?;
     }
-    Ok(info_ref.log.clone())
+    Ok(info.log)
 }
 
 fn save_checkpoint(
@@ -431,7 +424,6 @@ fn validate(
     device: &Device,
     skipped: &mut Vec<String>,
 ) -> Result<(f64, Option<f64>), TrainError> {
-    let plain = LoaderConfig { augment: Augment::NONE, shuffle: false, ..*loader };
     let inference = ugrasp_model::build(&options.model, weights.clone(), "training weights", device)
         .map_err(|e| TrainError::Options(e.to_string()))?;
     let post = PostParams { width_scale_px: options.model.width_scale_px as f32, top_k: 1, ..PostParams::default() };
@@ -445,20 +437,18 @@ fn validate(
                 continue;
             }
         };
-        let t = match load_training_sample(dataset, i, &plain, 0) {
+        // The sample as perception sees it: the centred crop, no augmentation.
+        let crop = CropResize::centered(sample.width, sample.height, loader.size);
+        let t = match training_sample(&sample, &crop, loader.width_scale_px, loader.min_area_px) {
             Ok(t) => t,
-            Err(e) => {
-                skipped.push(e.to_string());
+            Err(reason) => {
+                skipped.push(SampleError::new(&sample.name, dataset.root(), reason).to_string());
                 continue;
             }
         };
         let bt = BatchTensors::new(std::slice::from_ref(&t), device).map_err(candle("validation batch"))?;
         let out = net.forward(&bt.rgb, &bt.depth, &bt.confidence).map_err(candle("validation forward"))?;
-        let loss = match options.stage {
-            Stage::Background => background_loss(&out, &bt),
-            Stage::Main => main_loss(&out, &bt, &options.lambdas),
-        }
-        .map_err(candle("validation loss"))?;
+        let loss = stage_loss(options.stage, &out, &bt, &options.lambdas).map_err(candle("validation loss"))?;
         loss_sum += f64::from(loss.total.to_scalar::<f32>().map_err(candle("validation loss"))?);
         n += 1;
         if options.stage == Stage::Main {

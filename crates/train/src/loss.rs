@@ -133,6 +133,15 @@ pub fn main_loss(out: &Outputs, t: &BatchTensors, l: &Lambdas) -> Result<Loss> {
     })
 }
 
+/// The loss of a training step: the background module's at `Stage::Background`, the main
+/// network's at `Stage::Main`.
+pub fn stage_loss(stage: crate::Stage, out: &Outputs, t: &BatchTensors, l: &Lambdas) -> Result<Loss> {
+    match stage {
+        crate::Stage::Background => background_loss(out, t),
+        crate::Stage::Main => main_loss(out, t, l),
+    }
+}
+
 /// The background module's loss: MSE between its mask and the object mask.
 pub fn background_loss(out: &Outputs, t: &BatchTensors) -> Result<Loss> {
     let mask =

@@ -239,7 +239,7 @@ pub fn judge_image_grasp(
             return Judgement { held: None, failure: Some(Failure::Missed), reason: format!("no grasp pose: {e}") }
         }
     };
-    let at = base_t_camera * camera_grasp * Translation3::new(0.0, 0.0, plan.grasp_depth_offset_m);
+    let at = plan.fingertips(&(base_t_camera * camera_grasp));
     let opening = plan.clamp_opening(grasp.width_m + plan.open_margin_m);
     let steps = ((plan.approach_distance_m / 0.005).ceil() as usize).max(1);
     let approach: Vec<(Isometry3<f64>, f64)> = (0..steps)
