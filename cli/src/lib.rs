@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 
 use commands::bench::BenchArgs;
 use commands::data::{LabelArgs, SynthArgs};
+use commands::eval::EvalArgs;
 use commands::introspect::{EchoArgs, HzArgs, NodesArgs, TopicsArgs};
 use commands::launch::LaunchArgs;
 use commands::model::ModelArgs;
@@ -55,6 +56,8 @@ pub enum Command {
     Label(LabelArgs),
     /// Train UG-Net V3 (or a variant) on a dataset: the paper's losses and two steps.
     Train(TrainArgs),
+    /// Score trained models on a dataset: top-1 rectangle accuracy (the paper's dataset metric).
+    Eval(EvalArgs),
     /// Measure speed: `ugrasp bench normals|ik|perception|world|synth [--json]`.
     Bench(BenchArgs),
     /// Inspect the networks: `ugrasp model info`.
@@ -78,6 +81,7 @@ impl Command {
             Command::Synth(c) => c.execute(),
             Command::Label(c) => c.execute(),
             Command::Train(c) => c.execute(),
+            Command::Eval(c) => c.execute(),
             Command::Bench(c) => c.execute().await,
             Command::Model(c) => c.execute(),
         }

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod data;
+pub mod eval;
 pub mod introspect;
 pub mod launch;
 pub mod model;

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use clap::{Args, ValueEnum};
 use ugrasp_data::{Augment, Dataset, SplitBy};
 use ugrasp_model::Config;
-use ugrasp_train::{train, AdamConfig, Lambdas, Stage, TrainOptions};
+use ugrasp_train::{train, AdamConfig, Event, Lambdas, Stage, TrainOptions};
 
 use super::bench::parse_variant;
 use super::data::progress_bar;
@@ -27,6 +27,15 @@ pub enum SplitArg {
     Image,
     /// Whole objects at random (image-wise where identities are unknown).
     Object,
+}
+
+impl From<SplitArg> for SplitBy {
+    fn from(s: SplitArg) -> Self {
+        match s {
+            SplitArg::Image => SplitBy::Image,
+            SplitArg::Object => SplitBy::Object,
+        }
+    }
 }
 
 /// Train UG-Net V3 (a variant) on a dataset.
@@ -130,10 +139,7 @@ impl TrainArgs {
             },
             seed: self.seed,
             train_fraction: self.train_fraction,
-            split_by: match self.split {
-                SplitArg::Image => SplitBy::Image,
-                SplitArg::Object => SplitBy::Object,
-            },
+            split_by: self.split.into(),
             augment: if self.no_augment { Augment::NONE } else { Augment::default() },
             workers: self.workers,
             background: self.background.clone(),
@@ -155,37 +161,58 @@ impl TrainArgs {
             dataset.format(),
             ugrasp_model::device_name(&device)
         );
+        // On a terminal a bar per epoch; in a log (a background run) a line per tenth of one.
+        let terminal = std::io::IsTerminal::is_terminal(&std::io::stderr());
         let mut bar: Option<(usize, indicatif::ProgressBar)> = None;
-        let log = train(dataset, &options, &self.out, self.resume, &device, &mut |p| {
-            if bar.as_ref().is_none_or(|(e, _)| *e != p.epoch) {
+        let started = std::time::Instant::now();
+        train(dataset, &options, &self.out, self.resume, &device, &mut |event| match event {
+            Event::Batch(p) if terminal => {
+                if bar.as_ref().is_none_or(|(e, _)| *e != p.epoch) {
+                    if let Some((_, b)) = bar.take() {
+                        b.finish_and_clear();
+                    }
+                    bar = Some((p.epoch, progress_bar(p.batches, &format!("epoch {}/{}", p.epoch, options.epochs))));
+                }
+                if let Some((_, b)) = &bar {
+                    b.set_position(p.batch as u64);
+                    b.set_message(format!("loss {:.4}, {:.2} samples/s", p.loss, p.samples_per_s));
+                }
+            }
+            Event::Batch(p) => {
+                if p.batch == p.batches || p.batch % (p.batches / 10).max(1) == 0 {
+                    let left = (p.batches - p.batch) as f64 * options.batch as f64 / p.samples_per_s.max(1e-9);
+                    eprintln!(
+                        "epoch {}/{}: batch {}/{}, loss {:.4}, {:.2} samples/s, epoch ends in {:.0} s ({:.0} s so far)",
+                        p.epoch,
+                        options.epochs,
+                        p.batch,
+                        p.batches,
+                        p.loss,
+                        p.samples_per_s,
+                        left,
+                        started.elapsed().as_secs_f64()
+                    );
+                }
+            }
+            Event::Epoch(l) => {
                 if let Some((_, b)) = bar.take() {
                     b.finish_and_clear();
                 }
-                bar = Some((p.epoch, progress_bar(p.batches, &format!("epoch {}/{}", p.epoch, options.epochs))));
-            }
-            if let Some((_, b)) = &bar {
-                b.set_position(p.batch as u64);
-                b.set_message(format!("loss {:.4}, {:.2} samples/s", p.loss, p.samples_per_s));
+                let acc = l.val_accuracy.map_or("–".to_owned(), |a| format!("{:.1} %", 100.0 * a));
+                println!(
+                    "epoch {:>3}: train loss {:.5}, val loss {:.5}, val accuracy {acc}, {:.2} samples/s, {:.0} s{}",
+                    l.epoch,
+                    l.train_loss,
+                    l.val_loss,
+                    l.samples_per_s,
+                    l.seconds,
+                    if l.skipped.is_empty() { String::new() } else { format!(", {} skipped", l.skipped.len()) }
+                );
+                for s in &l.skipped {
+                    println!("  skipped: {s}");
+                }
             }
         })?;
-        if let Some((_, b)) = bar {
-            b.finish_and_clear();
-        }
-        for l in &log {
-            let acc = l.val_accuracy.map_or("–".to_owned(), |a| format!("{:.1} %", 100.0 * a));
-            println!(
-                "epoch {:>3}: train loss {:.5}, val loss {:.5}, val accuracy {acc}, {:.2} samples/s, {:.0} s{}",
-                l.epoch,
-                l.train_loss,
-                l.val_loss,
-                l.samples_per_s,
-                l.seconds,
-                if l.skipped.is_empty() { String::new() } else { format!(", {} skipped", l.skipped.len()) }
-            );
-            for s in &l.skipped {
-                println!("  skipped: {s}");
-            }
-        }
         println!("model: {}", self.out.join("model.safetensors").display());
         Ok(())
     }

@@ -5,7 +5,8 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, VarBuilder};
 
-use crate::nhwc::{FastConv, FastUp, Nhwc};
+use crate::nhwc::{FastConv, FastUp};
+use crate::ops::Ops;
 
 /// What a layer costs at a given resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,28 +48,30 @@ pub struct Conv {
     fast: FastConv,
     relu: bool,
     cost: LayerCost,
+    name: String,
 }
 
 impl Conv {
     /// A k×k convolution (k odd) at resolution `level`, with ReLU when `relu`.
     pub fn new(cin: usize, cout: usize, k: usize, relu: bool, level: u32, vb: VarBuilder) -> Result<Self> {
         let cfg = Conv2dConfig { padding: k / 2, ..Default::default() };
+        let name = vb.prefix();
         let conv = candle_nn::conv2d(cin, cout, k, cfg, vb)?;
         let bias = conv.bias().cloned().ok_or_else(|| candle_core::Error::Msg("conv without bias".into()))?;
         let fast = FastConv::new(conv.weight(), &bias, relu)?;
         let cost =
             LayerCost { params: cout * cin * k * k + cout, flops_per_pixel: (2 * cin * cout * k * k) as f64, level };
-        Ok(Self { conv, fast, relu, cost })
+        Ok(Self { conv, fast, relu, cost, name })
     }
 
-    /// The same convolution on a channels-last map (the CPU fast path).
-    pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Nhwc> {
-        self.fast.forward(x)
+    /// Its weights' name prefix (`rgb.down.0.0`: `.weight` and `.bias` follow).
+    pub fn name(&self) -> &str {
+        &self.name
     }
 
-    /// The convolution of the channel concatenation of `parts`, without building it.
-    pub fn forward_nhwc_cat(&self, parts: &[&Nhwc]) -> Result<Nhwc> {
-        self.fast.forward_cat(parts)
+    /// The CPU fast path's implementation.
+    pub fn fast(&self) -> &FastConv {
+        &self.fast
     }
 
     /// Its cost.
@@ -94,23 +97,30 @@ pub struct Up {
     conv: ConvTranspose2d,
     fast: FastUp,
     cost: LayerCost,
+    name: String,
 }
 
 impl Up {
     /// Doubles the resolution from `level + 1` to `level`, `cin` → `cout` channels.
     pub fn new(cin: usize, cout: usize, level: u32, vb: VarBuilder) -> Result<Self> {
         let cfg = ConvTranspose2dConfig { stride: 2, ..Default::default() };
+        let name = vb.prefix();
         let conv = candle_nn::conv_transpose2d(cin, cout, 2, cfg, vb)?;
         let bias = conv.bias().cloned().ok_or_else(|| candle_core::Error::Msg("up-conv without bias".into()))?;
         let fast = FastUp::new(conv.weight(), &bias)?;
         // Each output pixel takes one input pixel through one of the four kernel taps.
         let cost = LayerCost { params: cin * cout * 4 + cout, flops_per_pixel: (2 * cin * cout) as f64, level };
-        Ok(Self { conv, fast, cost })
+        Ok(Self { conv, fast, cost, name })
     }
 
-    /// The same up-convolution on a channels-last map.
-    pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Nhwc> {
-        self.fast.forward(x)
+    /// Its weights' name prefix.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The CPU fast path's implementation.
+    pub fn fast(&self) -> &FastUp {
+        &self.fast
     }
 
     /// Its cost.
@@ -147,26 +157,11 @@ impl DoubleConv {
         std::iter::once(self.a.cost()).chain(self.b.as_ref().map(Conv::cost)).collect()
     }
 
-    /// The block on a channels-last map.
-    pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Nhwc> {
-        self.forward_nhwc_cat(&[x])
-    }
-
-    /// The block on the channel concatenation of `parts`, without building it.
-    pub fn forward_nhwc_cat(&self, parts: &[&Nhwc]) -> Result<Nhwc> {
-        let y = self.a.forward_nhwc_cat(parts)?;
+    /// The block on the channel concatenation of `parts`.
+    pub fn run<'n, B: Ops<'n>>(&'n self, ops: &mut B, parts: &[&B::Map]) -> Result<B::Map> {
+        let y = ops.conv(&self.a, parts)?;
         match &self.b {
-            Some(b) => b.forward_nhwc(&y),
-            None => Ok(y),
-        }
-    }
-}
-
-impl Module for DoubleConv {
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let y = self.a.forward(x)?;
-        match &self.b {
-            Some(b) => b.forward(&y),
+            Some(b) => ops.conv(b, &[&y]),
             None => Ok(y),
         }
     }

@@ -3,19 +3,23 @@
 mod device;
 mod layers;
 mod nhwc;
+mod ops;
 mod postprocess;
 mod preprocess;
+mod tape;
 mod ugnet;
 mod weights;
 
 pub use device::{device_name, open_device, DeviceChoice, DeviceError};
 pub use layers::{max_pool2, upsample2, Conv, DoubleConv, LayerCost, Up};
-pub use nhwc::{FastConv, FastUp, Nhwc};
+pub use nhwc::{force_kernel, FastConv, FastUp, Kernel, LayerGrads, Nhwc};
+pub use ops::{CandleOps, FastOps, Ops};
 pub use postprocess::{decode_angle, gaussian_blur, grasps, peaks, Grasp, Maps, PostParams};
 pub use preprocess::{
     inpaint, is_missing, on_image, prepare, prepare_with, resize_bilinear, resize_nearest, CropResize, CropSteps,
     Frame, PrepareError, Prepared,
 };
+pub use tape::{Gradients, Tape, Value};
 pub use ugnet::{Background, ConfidenceNet, Config, Fusion, Heads, Outputs, UNet, UgNet, Variant};
 pub use weights::{build, config_path, expected_shapes, load, random_weights, save, WeightsError};
 

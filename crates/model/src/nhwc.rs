@@ -7,7 +7,59 @@
 //! docs/model.md). Same weights and same results as the candle layers (checked by
 //! `tests/nhwc.rs`); candle still runs everything else, and every non-CPU device.
 
+use std::sync::atomic::{AtomicU8, Ordering};
+
 use candle_core::{Device, Result, Tensor};
+
+/// The instruction sets the convolution kernels are written for, best first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Kernel {
+    /// The 16- and 32-output kernel (and everything below).
+    Avx512,
+    /// The direct kernel compiled for AVX2.
+    Avx2,
+    /// Plain Rust, whatever the CPU.
+    Portable,
+}
+
+/// 0: the best the CPU has; otherwise 1 + the forced kernel's index.
+static FORCED: AtomicU8 = AtomicU8::new(0);
+
+impl Kernel {
+    /// Every kernel, best first.
+    pub const ALL: [Kernel; 3] = [Kernel::Avx512, Kernel::Avx2, Kernel::Portable];
+
+    /// Whether this CPU can run it.
+    pub fn available(self) -> bool {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            Kernel::Portable => true,
+            #[allow(unreachable_patterns)]
+            _ => false,
+        }
+    }
+
+    /// Whether the fast path may use it now: available, and not above a forced kernel.
+    fn allowed(self) -> bool {
+        let forced = FORCED.load(Ordering::Relaxed);
+        self.available() && (forced == 0 || self as u8 + 1 >= forced)
+    }
+}
+
+/// Makes the fast path use at best `kernel` (the best the CPU has with `None`), so that every
+/// kernel can be tested and compared on one CPU. Process-wide; an error if the CPU lacks it.
+pub fn force_kernel(kernel: Option<Kernel>) -> Result<()> {
+    if let Some(k) = kernel {
+        if !k.available() {
+            return Err(candle_core::Error::Msg(format!("this CPU cannot run the {k:?} kernel")));
+        }
+    }
+    FORCED.store(kernel.map_or(0, |k| k as u8 + 1), Ordering::Relaxed);
+    Ok(())
+}
 
 /// A batch-of-one feature map, channels last: `data[(y * w + x) * c + ch]`.
 #[derive(Debug, Clone, PartialEq)]
@@ -165,21 +217,26 @@ impl Nhwc {
 /// rows stay in cache.
 const BAND_PIXELS: usize = 768;
 
-/// `dst (m×n) = lhs (m×k) · rhs (k×n)`, or `+=` with `accumulate`, on this thread. Row `i`
-/// of `lhs` starts at `i * lhs_stride` (rows may overlap); `dst` and `rhs` are dense row-major.
+/// `dst (m×n) = lhs (m×k) · rhs (k×n)`, or `+=` with `accumulate`, on this thread. Element
+/// (i, j) of `lhs` is `lhs[i * rows + j * cols]` for its strides `(rows, cols)`: rows may
+/// overlap (a convolution's taps) or run down the memory (a transposed map); `dst` and `rhs`
+/// are dense row-major.
 #[allow(unsafe_code)]
 fn matmul(
     dst: &mut [f32],
     lhs: &[f32],
-    lhs_stride: usize,
+    (rows, cols): (usize, usize),
     rhs: &[f32],
     (m, n, k): (usize, usize, usize),
     accumulate: bool,
 ) {
-    assert!(m > 0 && dst.len() >= m * n && lhs.len() >= (m - 1) * lhs_stride + k && rhs.len() >= k * n, "matrix sizes");
+    assert!(
+        m > 0 && k > 0 && dst.len() >= m * n && lhs.len() > (m - 1) * rows + (k - 1) * cols && rhs.len() >= k * n,
+        "matrix sizes"
+    );
     // SAFETY: the assert bounds every element gemm touches: dst is m×n with row stride n, lhs
-    // m rows of k with row stride `lhs_stride`, rhs k×n with row stride n, all with column
-    // stride 1; `dst` is a unique borrow, so it overlaps neither input.
+    // m×k with the given strides, rhs k×n with row stride n and column stride 1; `dst` is a
+    // unique borrow, so it overlaps neither input.
     unsafe {
         gemm::gemm(
             m,
@@ -190,8 +247,8 @@ fn matmul(
             n as isize,
             accumulate,
             lhs.as_ptr(),
-            1,
-            lhs_stride as isize,
+            cols as isize,
+            rows as isize,
             rhs.as_ptr(),
             1,
             n as isize,
@@ -318,15 +375,20 @@ impl FastConv {
             return Err(candle_core::Error::Msg(format!("fast conv: bias {:?} for {cout} outputs", bias.dims())));
         }
         let packed = weight.permute((2, 3, 1, 0))?.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
+        Ok(Self::from_packed(packed, bias.to_vec1::<f32>()?, k, cin, cout, relu))
+    }
+
+    /// From weights already packed as [`FastConv::weight`] is (sizes checked by the caller).
+    fn from_packed(weight: Vec<f32>, bias: Vec<f32>, k: usize, cin: usize, cout: usize, relu: bool) -> Self {
         let padded = if k == 3 && (2..=DIRECT_MAX_COUT).contains(&cout) {
-            packed
+            weight
                 .chunks(cout)
                 .flat_map(|row| row.iter().copied().chain(std::iter::repeat_n(0.0, DIRECT_MAX_COUT - cout)))
                 .collect()
         } else {
             Vec::new()
         };
-        Ok(Self { weight: packed, padded, bias: bias.to_vec1::<f32>()?, k, cin, cout, relu })
+        Self { weight, padded, bias, k, cin, cout, relu }
     }
 
     /// Applies the convolution to one map.
@@ -364,7 +426,7 @@ impl FastConv {
             for_each_band(&mut out.data, rows_per_band * w * cout, |band, dst, _| {
                 let p0 = band * rows_per_band * w;
                 let pixels = dst.len() / cout;
-                matmul(dst, &x.data[p0 * cin..(p0 + pixels) * cin], cin, &self.weight, (pixels, cout, cin), false);
+                matmul(dst, &x.data[p0 * cin..(p0 + pixels) * cin], (cin, 1), &self.weight, (pixels, cout, cin), false);
                 self.finish(dst.chunks_exact_mut(cout));
             });
             return Ok(out);
@@ -409,7 +471,7 @@ impl FastConv {
         for ky in 0..3 {
             let lhs = &p.data[(y0 + ky) * pw * cin..];
             let rhs = &self.weight[ky * 3 * cin * cout..(ky + 1) * 3 * cin * cout];
-            matmul(grid, lhs, cin, rhs, (m, cout, 3 * cin), ky > 0);
+            matmul(grid, lhs, (cin, 1), rhs, (m, cout, 3 * cin), ky > 0);
         }
         for (r, out_row) in dst.chunks_exact_mut(w * cout).enumerate() {
             out_row.copy_from_slice(&grid[r * pw * cout..(r * pw + w) * cout]);
@@ -421,8 +483,8 @@ impl FastConv {
     /// AVX2 where the CPU has it: the portable build's vectors are half as wide.
     fn direct3(&self, p: &Nhwc, y0: usize, dst: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: `direct3_avx2` needs AVX2, which this CPU has.
+        if Kernel::Avx2.allowed() {
+            // SAFETY: `direct3_avx2` needs AVX2, which this CPU has (`allowed` checks).
             #[allow(unsafe_code)]
             return unsafe { self.direct3_avx2(p, y0, dst) };
         }
@@ -434,8 +496,8 @@ impl FastConv {
     /// product's speed, whose packing costs as much as the arithmetic with so few columns.
     fn blocked3(&self, p: &Nhwc, y0: usize, dst: &mut [f32]) -> bool {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the kernel needs AVX-512F, which this CPU has.
+        if Kernel::Avx512.allowed() {
+            // SAFETY: the kernel needs AVX-512F, which this CPU has (`allowed` checks).
             #[allow(unsafe_code)]
             match self.cout {
                 16 => unsafe { self.blocked3_avx512::<1, 8>(p, y0, dst) },
@@ -625,7 +687,7 @@ impl FastUp {
         for_each_band(&mut out.data, 2 * ow * co, |py, dst, y| {
             // Overwritten by the product: only its size matters.
             y.resize(w * 4 * co, 0.0);
-            matmul(y, &x.data[py * w * x.c..(py + 1) * w * x.c], x.c, &self.weight, (w, 4 * co, x.c), false);
+            matmul(y, &x.data[py * w * x.c..(py + 1) * w * x.c], (x.c, 1), &self.weight, (w, 4 * co, x.c), false);
             for px in 0..w {
                 let src = &y[px * 4 * co..(px + 1) * 4 * co];
                 for ky in 0..2 {
@@ -639,5 +701,365 @@ impl FastUp {
             }
         });
         Ok(out)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Backward passes: what training needs of each operation, on the same maps and kernels.
+
+/// Rows per band for the weight gradients' products of an h×w map: a larger band than the
+/// forward's (the product's length is the band's pixels), the bands still shared evenly.
+fn rows_per_gradient_band(h: usize, w: usize) -> usize {
+    const PIXELS: usize = 4 * BAND_PIXELS;
+    let bands = h.div_ceil((PIXELS / w).max(1)).next_multiple_of(threads());
+    h.div_ceil(bands).max(1)
+}
+
+/// Runs `work(band, acc, scratch)` over bands `0..bands`, thread t taking bands t, t + T, …
+/// into its own accumulator of `len` zeros, and returns the accumulators' sum in thread order:
+/// a run repeats to the bit (which a resumed training relies on).
+fn sum_over_bands(bands: usize, len: usize, work: impl Fn(usize, &mut [f32], &mut Vec<f32>) + Sync) -> Vec<f32> {
+    let threads = threads().min(bands).max(1);
+    let run = |t: usize| {
+        let mut acc = vec![0.0f32; len];
+        let mut scratch = Vec::new();
+        for band in (t..bands).step_by(threads) {
+            work(band, &mut acc, &mut scratch);
+        }
+        acc
+    };
+    let run = &run;
+    let mut parts = if threads == 1 {
+        vec![run(0)]
+    } else {
+        std::thread::scope(|scope| {
+            let others: Vec<_> = (1..threads).map(|t| scope.spawn(move || run(t))).collect();
+            let mut parts = vec![run(0)];
+            parts.extend(others.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))));
+            parts
+        })
+    };
+    let mut total = parts.swap_remove(0);
+    for p in &parts {
+        total.iter_mut().zip(p).for_each(|(t, v)| *t += v);
+    }
+    total
+}
+
+/// What a layer's backward pass gives: its parameters' gradients (packed as the layer packs
+/// its weights; empty when not asked for) and its input's (when asked for).
+#[derive(Debug)]
+pub struct LayerGrads {
+    /// Gradient of the packed weights.
+    pub weight: Vec<f32>,
+    /// Gradient of the bias.
+    pub bias: Vec<f32>,
+    /// Gradient of the input (the concatenation of the parts, for a convolution).
+    pub input: Option<Nhwc>,
+}
+
+/// Zeroes `dy` where the layer's ReLU output was not positive (ReLU passes no gradient there).
+fn mask_by_relu(dy: &mut Nhwc, out: &Nhwc) {
+    dy.data.iter_mut().zip(&out.data).for_each(|(g, &y)| {
+        if y <= 0.0 {
+            *g = 0.0;
+        }
+    });
+}
+
+fn same_size(what: &str, a: &Nhwc, b: &Nhwc) -> Result<()> {
+    if (a.h, a.w, a.c) != (b.h, b.w, b.c) || a.data.len() != a.h * a.w * a.c {
+        return Err(candle_core::Error::Msg(format!(
+            "{what}: gradient {}×{}×{} for a map of {}×{}×{}",
+            a.h, a.w, a.c, b.h, b.w, b.c
+        )));
+    }
+    Ok(())
+}
+
+impl FastConv {
+    /// The convolution's name-free size: (k, cin, cout).
+    pub fn dims(&self) -> (usize, usize, usize) {
+        (self.k, self.cin, self.cout)
+    }
+
+    /// The candle-layout [cout, cin, k, k] tensor of weights packed as this layer packs them.
+    pub fn unpack_weight(&self, packed: Vec<f32>, device: &Device) -> Result<Tensor> {
+        Tensor::from_vec(packed, (self.k, self.k, self.cin, self.cout), device)?.permute((3, 2, 0, 1))?.contiguous()
+    }
+
+    /// The convolution whose forward pass is this one's input gradient: the kernel turned by
+    /// 180° and its input and output channels swapped, no bias, no ReLU. So the input gradient
+    /// runs on the forward's own kernels.
+    fn transposed(&self) -> FastConv {
+        let (k, cin, cout) = (self.k, self.cin, self.cout);
+        let taps = k * k;
+        let mut weight = vec![0.0; taps * cout * cin];
+        for t in 0..taps {
+            let from = &self.weight[(taps - 1 - t) * cin * cout..(taps - t) * cin * cout];
+            let to = &mut weight[t * cout * cin..(t + 1) * cout * cin];
+            for ci in 0..cin {
+                for co in 0..cout {
+                    to[co * cin + ci] = from[ci * cout + co];
+                }
+            }
+        }
+        FastConv::from_packed(weight, vec![0.0; cin], k, cout, cin, false)
+    }
+
+    /// The backward pass of `forward_cat(parts) = out` for the output's gradient `dy`: the
+    /// weight and bias gradients when `params` (as products over bands of the padded input,
+    /// like the forward's), the input's when `input` (the transposed convolution of `dy`).
+    pub fn backward(&self, parts: &[&Nhwc], out: &Nhwc, mut dy: Nhwc, params: bool, input: bool) -> Result<LayerGrads> {
+        same_size("conv backward", &dy, out)?;
+        let (h, w, cin, cout) = (out.h, out.w, self.cin, self.cout);
+        if parts.iter().map(|p| p.c).sum::<usize>() != cin || parts.iter().any(|p| (p.h, p.w) != (h, w)) {
+            return Err(candle_core::Error::Msg(format!(
+                "conv backward: inputs do not make {cin} channels of {h}×{w}"
+            )));
+        }
+        if self.relu {
+            mask_by_relu(&mut dy, out);
+        }
+        let (mut weight, mut bias) = (Vec::new(), Vec::new());
+        if params {
+            let wlen = self.weight.len();
+            let rows = rows_per_gradient_band(h, w);
+            let bands = h.div_ceil(rows);
+            let add_bias = |acc: &mut [f32], dy_rows: &[f32]| {
+                for px in dy_rows.chunks_exact(cout) {
+                    acc.iter_mut().zip(px).for_each(|(a, g)| *a += g);
+                }
+            };
+            let mut acc = if self.k == 1 {
+                let cat;
+                let x = match parts {
+                    [x] => *x,
+                    _ => {
+                        cat = Nhwc::cat(parts);
+                        &cat
+                    }
+                };
+                sum_over_bands(bands, wlen + cout, |band, acc, _| {
+                    let p0 = band * rows * w;
+                    let pixels = (rows * w).min(h * w - p0);
+                    let g = &dy.data[p0 * cout..(p0 + pixels) * cout];
+                    let (aw, ab) = acc.split_at_mut(wlen);
+                    matmul(aw, &x.data[p0 * cin..], (1, cin), g, (cin, cout, pixels), true);
+                    add_bias(ab, g);
+                })
+            } else {
+                let p = padded_cat(parts);
+                let pw = w + 2;
+                sum_over_bands(bands, wlen + cout, |band, acc, grid| {
+                    let y0 = band * rows;
+                    let rows = rows.min(h - y0);
+                    // dy on the padded grid (w + 2 pixels a row), zero on the two columns the
+                    // forward computed and dropped, so that one product covers the band.
+                    let m = rows * pw - 2;
+                    grid.clear();
+                    grid.resize(m * cout, 0.0);
+                    for r in 0..rows {
+                        let src = &dy.data[(y0 + r) * w * cout..(y0 + r + 1) * w * cout];
+                        grid[r * pw * cout..(r * pw + w) * cout].copy_from_slice(src);
+                    }
+                    let (aw, ab) = acc.split_at_mut(wlen);
+                    for ky in 0..3 {
+                        let lhs = &p.data[(y0 + ky) * pw * cin..];
+                        let dst = &mut aw[ky * 3 * cin * cout..(ky + 1) * 3 * cin * cout];
+                        matmul(dst, lhs, (1, cin), grid, (3 * cin, cout, m), true);
+                    }
+                    add_bias(ab, &dy.data[y0 * w * cout..(y0 + rows) * w * cout]);
+                })
+            };
+            bias = acc.split_off(wlen);
+            weight = acc;
+        }
+        let input = if input { Some(self.input_gradient(&dy)?) } else { None };
+        Ok(LayerGrads { weight, bias, input })
+    }
+
+    /// The input's gradient for an output gradient already masked by the ReLU.
+    fn input_gradient(&self, dy: &Nhwc) -> Result<Nhwc> {
+        if self.k == 3 {
+            return self.transposed().forward(dy);
+        }
+        let (cin, cout) = (self.cin, self.cout);
+        let mut wt = vec![0.0; cin * cout];
+        for ci in 0..cin {
+            for co in 0..cout {
+                wt[co * cin + ci] = self.weight[ci * cout + co];
+            }
+        }
+        let mut dx = Nhwc::any(dy.h, dy.w, cin);
+        let rows = rows_per_band(dy.h, dy.w);
+        for_each_band(&mut dx.data, rows * dy.w * cin, |band, dst, _| {
+            let p0 = band * rows * dy.w;
+            let pixels = dst.len() / cin;
+            matmul(dst, &dy.data[p0 * cout..(p0 + pixels) * cout], (cout, 1), &wt, (pixels, cin, cout), false);
+        });
+        Ok(dx)
+    }
+}
+
+impl FastUp {
+    /// The candle-layout [cin, cout, 2, 2] tensor of weights packed as this layer packs them.
+    pub fn unpack_weight(&self, packed: Vec<f32>, device: &Device) -> Result<Tensor> {
+        Tensor::from_vec(packed, (self.cin, 2, 2, self.cout), device)?.permute((0, 3, 1, 2))?.contiguous()
+    }
+
+    /// The backward pass of `forward(x) = out` for the output's gradient `dy`: the gradient
+    /// gathered from each 2×2 block into one row per input pixel (the scatter undone), then
+    /// the weights' as one product with the input and the input's as one with the weights.
+    pub fn backward(&self, x: &Nhwc, out: &Nhwc, dy: &Nhwc, params: bool, input: bool) -> Result<LayerGrads> {
+        same_size("up-conv backward", dy, out)?;
+        let (h, w, ci, co) = (x.h, x.w, self.cin, self.cout);
+        if (2 * h, 2 * w, co) != (out.h, out.w, out.c) || x.c != ci {
+            return Err(candle_core::Error::Msg(format!(
+                "up-conv backward: input {h}×{w}×{} for an output of {}×{}×{}",
+                x.c, out.h, out.w, out.c
+            )));
+        }
+        let ow = 2 * w;
+        let row = 4 * co;
+        let mut g = Nhwc::any(h, w, row);
+        for_each_band(&mut g.data, w * row, |py, dst, _| {
+            for px in 0..w {
+                for ky in 0..2 {
+                    for kx in 0..2 {
+                        let s = ((2 * py + ky) * ow + 2 * px + kx) * co;
+                        let d = &mut dst[px * row + (ky * 2 + kx) * co..px * row + (ky * 2 + kx + 1) * co];
+                        for ((d, &gy), &y) in d.iter_mut().zip(&dy.data[s..s + co]).zip(&out.data[s..s + co]) {
+                            *d = if y > 0.0 { gy } else { 0.0 };
+                        }
+                    }
+                }
+            }
+        });
+        let (mut weight, mut bias) = (Vec::new(), Vec::new());
+        if params {
+            let wlen = ci * row;
+            let rows = rows_per_gradient_band(h, w);
+            let mut acc = sum_over_bands(h.div_ceil(rows), wlen + co, |band, acc, _| {
+                let p0 = band * rows * w;
+                let pixels = (rows * w).min(h * w - p0);
+                let gb = &g.data[p0 * row..(p0 + pixels) * row];
+                let (aw, ab) = acc.split_at_mut(wlen);
+                matmul(aw, &x.data[p0 * ci..], (1, ci), gb, (ci, row, pixels), true);
+                for block in gb.chunks_exact(co) {
+                    ab.iter_mut().zip(block).for_each(|(a, v)| *a += v);
+                }
+            });
+            bias = acc.split_off(wlen);
+            weight = acc;
+        }
+        let input = if input {
+            let mut wt = vec![0.0; row * ci];
+            for i in 0..ci {
+                for j in 0..row {
+                    wt[j * ci + i] = self.weight[i * row + j];
+                }
+            }
+            let mut dx = Nhwc::any(h, w, ci);
+            let rows = rows_per_band(h, w);
+            for_each_band(&mut dx.data, rows * w * ci, |band, dst, _| {
+                let p0 = band * rows * w;
+                let pixels = dst.len() / ci;
+                matmul(dst, &g.data[p0 * row..(p0 + pixels) * row], (row, 1), &wt, (pixels, ci, row), false);
+            });
+            Some(dx)
+        } else {
+            None
+        };
+        Ok(LayerGrads { weight, bias, input })
+    }
+}
+
+impl Nhwc {
+    /// The gradient of this map through [`Nhwc::max_pool2`] (which gave `pooled`), for the
+    /// pooled map's gradient `dy`: each value to the first maximum of its window.
+    pub fn max_pool2_backward(&self, pooled: &Nhwc, dy: &Nhwc) -> Result<Nhwc> {
+        same_size("max-pool backward", dy, pooled)?;
+        let (h, w, c) = (pooled.h, pooled.w, self.c);
+        let mut dx = Nhwc::any(self.h, self.w, c);
+        dx.data.fill(0.0);
+        for y in 0..h {
+            for x in 0..w {
+                let o = (y * w + x) * c;
+                for ch in 0..c {
+                    let best = pooled.data[o + ch];
+                    let at = [(0, 0), (0, 1), (1, 0), (1, 1)]
+                        .into_iter()
+                        .map(|(dy, dx)| ((2 * y + dy) * self.w + 2 * x + dx) * c + ch)
+                        .find(|&i| self.data[i] == best);
+                    if let Some(i) = at {
+                        dx.data[i] = dy.data[o + ch];
+                    }
+                }
+            }
+        }
+        Ok(dx)
+    }
+
+    /// The gradient through [`Nhwc::upsample2`] for the upsampled map's gradient: the sum of
+    /// each 2×2 block.
+    pub fn upsample2_backward(dy: &Nhwc) -> Nhwc {
+        let (h, w, c) = (dy.h / 2, dy.w / 2, dy.c);
+        let mut dx = Nhwc::any(h, w, c);
+        for y in 0..h {
+            for x in 0..w {
+                let o = &mut dx.data[(y * w + x) * c..(y * w + x + 1) * c];
+                o.fill(0.0);
+                for (ky, kx) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                    let i = ((2 * y + ky) * dy.w + 2 * x + kx) * c;
+                    o.iter_mut().zip(&dy.data[i..i + c]).for_each(|(o, g)| *o += g);
+                }
+            }
+        }
+        dx
+    }
+
+    /// The gradients through `self.scale_by(by)` for the product's gradient `dy`: of this map
+    /// (`dy · by`) and of the one-channel scale (the sum over channels of `dy · self`).
+    pub fn scale_by_backward(&self, by: &Nhwc, dy: &Nhwc) -> Result<(Nhwc, Nhwc)> {
+        same_size("scale backward", dy, self)?;
+        let mut dx = Nhwc::any(self.h, self.w, self.c);
+        let mut ds = Nhwc::any(self.h, self.w, 1);
+        let rows = dx.data.chunks_exact_mut(self.c).zip(&mut ds.data);
+        for (((dx, ds), g), (x, s)) in
+            rows.zip(dy.data.chunks_exact(self.c)).zip(self.data.chunks_exact(self.c).zip(&by.data))
+        {
+            dx.iter_mut().zip(g).for_each(|(d, g)| *d = g * s);
+            *ds = g.iter().zip(x).map(|(g, x)| g * x).sum();
+        }
+        Ok((dx, ds))
+    }
+
+    /// The gradient through an element-wise sigmoid that gave this map, for its gradient `dy`.
+    pub fn sigmoid_backward(&self, dy: &Nhwc) -> Result<Nhwc> {
+        same_size("sigmoid backward", dy, self)?;
+        let mut dx = Nhwc::any(self.h, self.w, self.c);
+        dx.data.iter_mut().zip(&dy.data).zip(&self.data).for_each(|((d, g), s)| *d = g * s * (1.0 - s));
+        Ok(dx)
+    }
+
+    /// Element-wise sigmoid, in place.
+    pub fn sigmoid(mut self) -> Nhwc {
+        self.data.iter_mut().for_each(|v| *v = 1.0 / (1.0 + (-*v).exp()));
+        self
+    }
+
+    /// The channels `from..from + c` as a map of their own (a concatenation's part).
+    pub fn channels(&self, from: usize, c: usize) -> Nhwc {
+        let mut out = Nhwc::any(self.h, self.w, c);
+        for (o, s) in out.data.chunks_exact_mut(c).zip(self.data.chunks_exact(self.c)) {
+            o.copy_from_slice(&s[from..from + c]);
+        }
+        out
+    }
+
+    /// Adds `other` (same size) into this map.
+    pub fn add_assign(&mut self, other: &Nhwc) {
+        self.data.iter_mut().zip(&other.data).for_each(|(a, b)| *a += b);
     }
 }

@@ -7,12 +7,13 @@
 //! and, with the background module, the object mask. Choices the paper leaves open are written
 //! down in docs/model.md.
 
-use candle_core::{Module, Result, Tensor};
+use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
 use crate::layers::{Conv, DoubleConv, LayerCost, Up};
 use crate::nhwc::Nhwc;
+use crate::ops::{CandleOps, FastOps, Ops};
 use crate::postprocess::Maps;
 
 /// Which modules the network has: the paper's four ablation variants and a depth-only net.
@@ -116,40 +117,23 @@ impl UNet {
     }
 
     /// Decoder features from coarse (1/8) to full resolution.
-    pub fn forward(&self, x: &Tensor) -> Result<Vec<Tensor>> {
-        let mut skips = Vec::with_capacity(5);
-        let mut h = x.clone();
-        for (i, block) in self.down.iter().enumerate() {
-            if i > 0 {
-                h = crate::layers::max_pool2(&h)?;
-            }
-            h = block.forward(&h)?;
-            skips.push(h.clone());
-        }
-        let mut outs = Vec::with_capacity(4);
-        for (i, (up, dec)) in self.up.iter().zip(&self.dec).enumerate() {
-            let skip = &skips[3 - i];
-            h = dec.forward(&Tensor::cat(&[skip, &up.forward(&h)?], 1)?)?;
-            outs.push(h.clone());
-        }
-        Ok(outs)
-    }
-
-    /// [`UNet::forward`] on channels-last maps.
-    pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Vec<Nhwc>> {
-        // Each level's output is kept once, as the skip it also is: no copies.
-        let mut skips: Vec<Nhwc> = Vec::with_capacity(5);
+    pub fn run<'n, B: Ops<'n>>(&'n self, ops: &mut B, x: &B::Map) -> Result<Vec<B::Map>> {
+        // Each level's output is kept once, as the skip it also is.
+        let mut skips: Vec<B::Map> = Vec::with_capacity(5);
         for block in &self.down {
             let h = match skips.last() {
-                Some(above) => block.forward_nhwc(&above.max_pool2())?,
-                None => block.forward_nhwc(x)?,
+                Some(above) => {
+                    let pooled = ops.max_pool2(above)?;
+                    block.run(ops, &[&pooled])?
+                }
+                None => block.run(ops, &[x])?,
             };
             skips.push(h);
         }
-        let mut outs: Vec<Nhwc> = Vec::with_capacity(4);
+        let mut outs: Vec<B::Map> = Vec::with_capacity(4);
         for (i, (up, dec)) in self.up.iter().zip(&self.dec).enumerate() {
-            let below = outs.last().unwrap_or(&skips[4]);
-            let h = dec.forward_nhwc_cat(&[&skips[3 - i], &up.forward_nhwc(below)?])?;
+            let upsampled = ops.up(up, outs.last().unwrap_or(&skips[4]))?;
+            let h = dec.run(ops, &[&skips[3 - i], &upsampled])?;
             outs.push(h);
         }
         Ok(outs)
@@ -180,29 +164,16 @@ impl ConfidenceNet {
     }
 
     /// Confidence maps in (0, 1) at 1/8, 1/4, 1/2 and full resolution.
-    pub fn forward(&self, x: &Tensor) -> Result<Vec<Tensor>> {
-        let mut h = x.clone();
-        for conv in &self.convs {
-            h = conv.forward(&h)?;
-        }
-        let full = candle_nn::ops::sigmoid(&h)?;
-        let half = crate::layers::max_pool2(&full)?;
-        let quarter = crate::layers::max_pool2(&half)?;
-        let eighth = crate::layers::max_pool2(&quarter)?;
-        Ok(vec![eighth, quarter, half, full])
-    }
-
-    /// [`ConfidenceNet::forward`] on channels-last maps.
-    pub fn forward_nhwc(&self, x: &Nhwc) -> Result<Vec<Nhwc>> {
-        let mut h = self.convs[0].forward_nhwc(x)?;
+    pub fn run<'n, B: Ops<'n>>(&'n self, ops: &mut B, x: &B::Map) -> Result<Vec<B::Map>> {
+        let mut h = ops.conv(&self.convs[0], &[x])?;
         for conv in &self.convs[1..] {
-            h = conv.forward_nhwc(&h)?;
+            h = ops.conv(conv, &[&h])?;
         }
-        h.data.iter_mut().for_each(|v| *v = 1.0 / (1.0 + (-*v).exp()));
-        let half = h.max_pool2();
-        let quarter = half.max_pool2();
-        let eighth = quarter.max_pool2();
-        Ok(vec![eighth, quarter, half, h])
+        let full = ops.sigmoid(h)?;
+        let half = ops.max_pool2(&full)?;
+        let quarter = ops.max_pool2(&half)?;
+        let eighth = ops.max_pool2(&quarter)?;
+        Ok(vec![eighth, quarter, half, full])
     }
 
     fn costs(&self) -> Vec<LayerCost> {
@@ -239,41 +210,22 @@ impl Background {
     }
 
     /// The mask and the third decoder layer's features (full resolution).
-    pub fn forward(&self, rgb: &Tensor, depth: &Tensor) -> Result<(Tensor, Tensor)> {
-        let encode = |layers: &[Conv], x: &Tensor| -> Result<Tensor> {
-            let mut h = x.clone();
-            for (i, l) in layers.iter().enumerate() {
-                if i > 0 {
-                    h = crate::layers::max_pool2(&h)?;
-                }
-                h = l.forward(&h)?;
-            }
-            Ok(h)
-        };
-        let mut h = Tensor::cat(&[encode(&self.rgb, rgb)?, encode(&self.depth, depth)?], 1)?;
-        for (i, l) in self.dec.iter().enumerate() {
-            if i > 0 {
-                h = crate::layers::upsample2(&h)?;
-            }
-            h = l.forward(&h)?;
-        }
-        Ok((self.out.forward(&h)?, h))
-    }
-
-    /// [`Background::forward`] on channels-last maps.
-    pub fn forward_nhwc(&self, rgb: &Nhwc, depth: &Nhwc) -> Result<(Nhwc, Nhwc)> {
-        let encode = |layers: &[Conv], x: &Nhwc| -> Result<Nhwc> {
-            let mut h = layers[0].forward_nhwc(x)?;
+    pub fn run<'n, B: Ops<'n>>(&'n self, ops: &mut B, rgb: &B::Map, depth: &B::Map) -> Result<(B::Map, B::Map)> {
+        let encode = |ops: &mut B, layers: &'n [Conv], x: &B::Map| -> Result<B::Map> {
+            let mut h = ops.conv(&layers[0], &[x])?;
             for l in &layers[1..] {
-                h = l.forward_nhwc(&h.max_pool2())?;
+                let pooled = ops.max_pool2(&h)?;
+                h = ops.conv(l, &[&pooled])?;
             }
             Ok(h)
         };
-        let mut h = self.dec[0].forward_nhwc_cat(&[&encode(&self.rgb, rgb)?, &encode(&self.depth, depth)?])?;
+        let (r, d) = (encode(ops, &self.rgb, rgb)?, encode(ops, &self.depth, depth)?);
+        let mut h = ops.conv(&self.dec[0], &[&r, &d])?;
         for l in &self.dec[1..] {
-            h = l.forward_nhwc(&h.upsample2())?;
+            let upsampled = ops.upsample2(&h)?;
+            h = ops.conv(l, &[&upsampled])?;
         }
-        Ok((self.out.forward_nhwc(&h)?, h))
+        Ok((ops.conv(&self.out, &[&h])?, h))
     }
 
     fn costs(&self) -> Vec<LayerCost> {
@@ -311,35 +263,26 @@ impl Fusion {
         Ok(Self { convs, ups })
     }
 
-    fn forward(&self, rgb: &[Tensor], depth: &[Tensor], confidence: Option<&[Tensor]>) -> Result<Tensor> {
-        let mut h: Option<Tensor> = None;
+    fn run<'n, B: Ops<'n>>(
+        &'n self,
+        ops: &mut B,
+        rgb: &[B::Map],
+        depth: &[B::Map],
+        confidence: Option<&[B::Map]>,
+    ) -> Result<B::Map> {
+        let mut h: Option<B::Map> = None;
         for (i, conv) in self.convs.iter().enumerate() {
-            let d = match confidence {
-                Some(c) => depth[i].broadcast_mul(&c[i])?,
-                None => depth[i].clone(),
+            let scaled = match confidence {
+                Some(c) => Some(ops.scale_by(&depth[i], &c[i])?),
+                None => None,
             };
-            let mut parts = vec![rgb[i].clone(), d];
-            if let Some(prev) = &h {
-                parts.push(self.ups[i - 1].forward(prev)?);
-            }
-            h = Some(conv.forward(&Tensor::cat(&parts, 1)?)?);
-        }
-        h.ok_or_else(|| candle_core::Error::Msg("fusion has no levels".into()))
-    }
-
-    fn forward_nhwc(&self, rgb: &[Nhwc], depth: &[Nhwc], confidence: Option<&[Nhwc]>) -> Result<Nhwc> {
-        let mut h: Option<Nhwc> = None;
-        for (i, conv) in self.convs.iter().enumerate() {
-            let scaled = confidence.map(|c| depth[i].scale_by(&c[i]));
             let up = match &h {
-                Some(prev) => Some(self.ups[i - 1].forward_nhwc(prev)?),
+                Some(prev) => Some(ops.up(&self.ups[i - 1], prev)?),
                 None => None,
             };
             let mut parts = vec![&rgb[i], scaled.as_ref().unwrap_or(&depth[i])];
-            if let Some(u) = &up {
-                parts.push(u);
-            }
-            h = Some(conv.forward_nhwc_cat(&parts)?);
+            parts.extend(up.as_ref());
+            h = Some(ops.conv(conv, &parts)?);
         }
         h.ok_or_else(|| candle_core::Error::Msg("fusion has no levels".into()))
     }
@@ -370,26 +313,51 @@ impl Heads {
         Ok(Self { trunk, q: out("q")?, cos: out("cos")?, sin: out("sin")?, width: out("width")?, depth: out("depth")? })
     }
 
+    /// The five outputs of the channel concatenation of `parts`.
+    fn run<'n, B: Ops<'n>>(&'n self, ops: &mut B, parts: &[&B::Map]) -> Result<[B::Map; 5]> {
+        let mut h = ops.conv(&self.trunk[0], parts)?;
+        for conv in &self.trunk[1..] {
+            h = ops.conv(conv, &[&h])?;
+        }
+        let mut out = |c: &'n Conv| ops.conv(c, &[&h]);
+        Ok([out(&self.q)?, out(&self.cos)?, out(&self.sin)?, out(&self.width)?, out(&self.depth)?])
+    }
+
     fn costs(&self) -> Vec<LayerCost> {
         self.trunk.iter().chain([&self.q, &self.cos, &self.sin, &self.width, &self.depth]).map(Conv::cost).collect()
     }
 }
 
-/// The network's outputs, each B×1×H×W.
+/// The network's outputs, each one channel (B×1×H×W tensors by default).
 #[derive(Debug, Clone)]
-pub struct Outputs {
+pub struct Outputs<M = Tensor> {
     /// Grasp quality.
-    pub q: Tensor,
+    pub q: M,
     /// cos 2φ.
-    pub cos: Tensor,
+    pub cos: M,
     /// sin 2φ.
-    pub sin: Tensor,
+    pub sin: M,
     /// Opening, in units of `width_scale_px` input pixels.
-    pub width: Tensor,
+    pub width: M,
     /// Depth estimate, scaled like the input depth.
-    pub depth: Tensor,
+    pub depth: M,
     /// Object mask (background module only).
-    pub mask: Option<Tensor>,
+    pub mask: Option<M>,
+}
+
+impl<M> Outputs<M> {
+    /// Each output by name, the mask last where there is one.
+    pub fn named(&self) -> Vec<(&'static str, &M)> {
+        let mut v = vec![
+            ("q", &self.q),
+            ("cos", &self.cos),
+            ("sin", &self.sin),
+            ("width", &self.width),
+            ("depth", &self.depth),
+        ];
+        v.extend(self.mask.as_ref().map(|m| ("mask", m)));
+        v
+    }
 }
 
 /// UG-Net V3 and its variants.
@@ -426,80 +394,75 @@ impl UgNet {
         Ok(Self { config: config.clone(), rgb, depth, confidence, background, fusion, heads })
     }
 
-    /// Runs the network (see the module docs for the inputs).
-    pub fn forward(&self, rgb: &Tensor, depth: &Tensor, confidence_input: &Tensor) -> Result<Outputs> {
+    /// The network, written once over the operations of `ops` (see the module docs for the
+    /// inputs): candle's layers, the CPU fast path, or the fast path recording for training.
+    pub fn run<'n, B: Ops<'n>>(
+        &'n self,
+        ops: &mut B,
+        rgb: &B::Map,
+        depth: &B::Map,
+        confidence_input: &B::Map,
+    ) -> Result<Outputs<B::Map>> {
         // 1. Depth branch (every variant).
-        let depth_features = self.depth.forward(depth)?;
+        let mut depth_features = self.depth.run(ops, depth)?;
         // 2. RGB branch and hierarchical fusion, with the confidence maps where present.
         let top = match (&self.rgb, &self.fusion) {
             (Some(rgb_net), Some(fusion)) => {
-                let rgb_features = rgb_net.forward(rgb)?;
+                let rgb_features = rgb_net.run(ops, rgb)?;
                 let confidence = match &self.confidence {
-                    Some(c) => Some(c.forward(confidence_input)?),
+                    Some(c) => Some(c.run(ops, confidence_input)?),
                     None => None,
                 };
-                fusion.forward(&rgb_features, &depth_features, confidence.as_deref())?
+                fusion.run(ops, &rgb_features, &depth_features, confidence.as_deref())?
             }
-            _ => depth_features[3].clone(),
-        };
-        // 3. Background module: its third decoder layer joins the last fusion layer.
-        let (top, mask) = match &self.background {
-            Some(bem) => {
-                let (mask, features) = bem.forward(rgb, depth)?;
-                (Tensor::cat(&[&top, &features], 1)?, Some(mask))
-            }
-            None => (top, None),
-        };
-        // 4. Heads.
-        let mut h = top;
-        for conv in &self.heads.trunk {
-            h = conv.forward(&h)?;
-        }
-        Ok(Outputs {
-            q: self.heads.q.forward(&h)?,
-            cos: self.heads.cos.forward(&h)?,
-            sin: self.heads.sin.forward(&h)?,
-            width: self.heads.width.forward(&h)?,
-            depth: self.heads.depth.forward(&h)?,
-            mask,
-        })
-    }
-
-    /// [`UgNet::forward`] on the CPU's channels-last fast path; same weights, same outputs.
-    pub fn forward_nhwc(&self, rgb: &Nhwc, depth: &Nhwc, confidence_input: &Nhwc) -> Result<Maps> {
-        let mut depth_features = self.depth.forward_nhwc(depth)?;
-        let top = match (&self.rgb, &self.fusion) {
-            (Some(rgb_net), Some(fusion)) => {
-                let rgb_features = rgb_net.forward_nhwc(rgb)?;
-                let confidence = match &self.confidence {
-                    Some(c) => Some(c.forward_nhwc(confidence_input)?),
-                    None => None,
-                };
-                fusion.forward_nhwc(&rgb_features, &depth_features, confidence.as_deref())?
-            }
-            // Depth only: the full-resolution decoder features themselves, not a copy.
+            // Depth only: the full-resolution decoder features themselves.
             _ => depth_features.swap_remove(3),
         };
-        let (top, mask) = match &self.background {
+        // 3. Background module: its third decoder layer joins the last fusion layer.
+        let (features, mask) = match &self.background {
             Some(bem) => {
-                let (mask, features) = bem.forward_nhwc(rgb, depth)?;
-                (vec![top, features], Some(mask.into_data()))
+                let (mask, features) = bem.run(ops, rgb, depth)?;
+                (Some(features), Some(mask))
             }
-            None => (vec![top], None),
+            None => (None, None),
         };
-        let mut h = self.heads.trunk[0].forward_nhwc_cat(&top.iter().collect::<Vec<_>>())?;
-        for conv in &self.heads.trunk[1..] {
-            h = conv.forward_nhwc(&h)?;
+        // 4. Heads.
+        let mut parts = vec![&top];
+        parts.extend(features.as_ref());
+        let [q, cos, sin, width, depth] = self.heads.run(ops, &parts)?;
+        Ok(Outputs { q, cos, sin, width, depth, mask })
+    }
+
+    /// The background module alone: its object mask (none without the module), for its
+    /// pretraining step, which needs nothing else.
+    pub fn run_background<'n, B: Ops<'n>>(
+        &'n self,
+        ops: &mut B,
+        rgb: &B::Map,
+        depth: &B::Map,
+    ) -> Result<Option<B::Map>> {
+        match &self.background {
+            Some(bem) => Ok(Some(bem.run(ops, rgb, depth)?.0)),
+            None => Ok(None),
         }
-        let out = |c: &Conv| c.forward_nhwc(&h).map(Nhwc::into_data);
+    }
+
+    /// The network on candle's layers (any device, differentiable).
+    pub fn forward(&self, rgb: &Tensor, depth: &Tensor, confidence_input: &Tensor) -> Result<Outputs> {
+        self.run(&mut CandleOps, rgb, depth, confidence_input)
+    }
+
+    /// The network on the CPU's channels-last fast path; same weights, same outputs.
+    pub fn forward_nhwc(&self, rgb: &Nhwc, depth: &Nhwc, confidence_input: &Nhwc) -> Result<Maps> {
+        let out = self.run(&mut FastOps, rgb, depth, confidence_input)?;
         Ok(Maps {
-            size: h.h,
-            q: out(&self.heads.q)?,
-            cos: out(&self.heads.cos)?,
-            sin: out(&self.heads.sin)?,
-            width: out(&self.heads.width)?,
-            depth: out(&self.heads.depth)?,
-            mask,
+            size: out.q.h,
+            q: out.q.into_data(),
+            cos: out.cos.into_data(),
+            sin: out.sin.into_data(),
+            width: out.width.into_data(),
+            depth: out.depth.into_data(),
+            mask: out.mask.map(Nhwc::into_data),
         })
     }
 

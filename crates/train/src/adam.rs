@@ -1,7 +1,7 @@
 //! Adam without weight decay, as the paper trains, with its moments kept where a checkpoint can
 //! save them (candle's AdamW keeps them private, so a resumed run would restart them).
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 use candle_core::{Result, Tensor, Var};
 use candle_nn::optim::Optimizer;
@@ -49,16 +49,29 @@ impl Adam {
         Ok(Self { config, steps: 0, vars })
     }
 
-    /// One step on the gradients of `loss`.
+    /// One step on the gradients of `loss` (candle's autodiff).
     pub fn backward_step(&mut self, loss: &Tensor) -> Result<()> {
         let grads = loss.backward()?;
+        self.apply(|_, var| grads.get(var.as_tensor()).cloned())
+    }
+
+    /// One step on gradients by variable name (the fast path's backward pass); a variable
+    /// without one keeps its value and moments.
+    pub fn step(&mut self, grads: &BTreeMap<String, Tensor>) -> Result<()> {
+        self.apply(|name, _| grads.get(name).cloned())
+    }
+
+    fn apply(&mut self, grad: impl Fn(&str, &Var) -> Option<Tensor>) -> Result<()> {
         self.steps += 1;
         let c = self.config;
         let t = self.steps as i32;
         let (bc1, bc2) = (1.0 - c.beta1.powi(t), 1.0 - c.beta2.powi(t));
-        for (_, var, m, v) in &mut self.vars {
-            let Some(g) = grads.get(var.as_tensor()) else { continue };
-            *m = ((&*m * c.beta1)? + (g * (1.0 - c.beta1))?)?;
+        for (name, var, m, v) in &mut self.vars {
+            let Some(g) = grad(name, var) else { continue };
+            if g.dims() != var.dims() {
+                return Err(candle_core::Error::Msg(format!("gradient of `{name}` has shape {:?}", g.dims())));
+            }
+            *m = ((&*m * c.beta1)? + (&g * (1.0 - c.beta1))?)?;
             *v = ((&*v * c.beta2)? + (g.sqr()? * (1.0 - c.beta2))?)?;
             let update = ((&*m / bc1)? / ((&*v / bc2)?.sqrt()? + c.eps)?)?;
             var.set(&(var.as_tensor() - (update * c.lr)?)?)?;

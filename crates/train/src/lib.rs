@@ -12,7 +12,7 @@ pub mod adam;
 pub mod loss;
 pub mod plot;
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
@@ -21,8 +21,12 @@ use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 use ugrasp_data::training::{batches, split, training_sample};
-use ugrasp_data::{label_objects, Augment, Dataset, GraspRect, LoaderConfig, RectMetric, SampleError, SplitBy};
-use ugrasp_model::{grasps, Config, CropResize, PostParams, UgNet, Variant};
+use ugrasp_data::{
+    label_objects, Augment, Dataset, GraspRect, LoaderConfig, RectMetric, SampleError, SplitBy, TrainingSample,
+};
+use ugrasp_model::{
+    grasps, Config, CropResize, Gradients, Maps, Nhwc, Outputs, PostParams, Tape, UgNet, Value, Variant,
+};
 
 pub use adam::{Adam, AdamConfig};
 pub use loss::{background_loss, depth_loss, main_loss, stage_loss, BatchTensors, Lambdas, Loss};
@@ -158,6 +162,15 @@ pub struct Progress {
     pub samples_per_s: f64,
 }
 
+/// What [`train`] reports as it goes.
+#[derive(Debug, Clone, Copy)]
+pub enum Event<'a> {
+    /// A batch is done.
+    Batch(Progress),
+    /// An epoch is done, validated and saved.
+    Epoch(&'a EpochLog),
+}
+
 /// The checkpoint's bookkeeping, beside its tensors.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct CheckpointInfo {
@@ -217,9 +230,128 @@ pub fn trainable(config: &Config, tensors: &HashMap<String, Tensor>) -> Result<(
         }
     }
     let device = tensors.values().next().map_or(Device::Cpu, |t| t.device().clone());
-    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
-    let net = UgNet::new(config, vb).map_err(candle("building the network"))?;
+    let net = network(&varmap, config, &device)?;
     Ok((varmap, net))
+}
+
+/// Adam over the variables that train at the options' stage, in name order.
+pub fn optimizer(varmap: &VarMap, options: &TrainOptions) -> Result<Adam, TrainError> {
+    let mut vars: Vec<(String, Var)> = {
+        let data = varmap.data().lock().map_err(|_| TrainError::Options("variable store poisoned".into()))?;
+        data.iter().filter(|(k, _)| trains(k, options.stage)).map(|(k, v)| (k.clone(), v.clone())).collect()
+    };
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    Adam::new(vars, options.adam).map_err(candle("optimizer"))
+}
+
+/// One training step on a batch: forward, loss, backward and Adam (on the CPU by the fast
+/// path's own backward pass, elsewhere by candle's autodiff); `net` is rebuilt over the
+/// updated variables. Returns the batch's loss.
+pub fn step(
+    net: &mut UgNet,
+    varmap: &VarMap,
+    adam: &mut Adam,
+    samples: &[TrainingSample],
+    options: &TrainOptions,
+    device: &Device,
+) -> Result<Loss, TrainError> {
+    let t = BatchTensors::new(samples, device).map_err(candle("batch"))?;
+    let loss = if device.is_cpu() {
+        let (loss, grads) = fast_gradients(net, samples, &t, options).map_err(candle("backward"))?;
+        adam.step(&grads).map_err(candle("optimizer"))?;
+        loss
+    } else {
+        let out = net.forward(&t.rgb, &t.depth, &t.confidence).map_err(candle("forward"))?;
+        let loss = stage_loss(options.stage, &out, &t, &options.lambdas).map_err(candle("loss"))?;
+        adam.backward_step(&loss.total).map_err(candle("backward"))?;
+        loss
+    };
+    // The fast path packs its own copy of the weights: repacked from the updated variables.
+    *net = network(varmap, &options.model, device)?;
+    Ok(loss)
+}
+
+/// The network over the variables of `varmap` (as they are now).
+fn network(varmap: &VarMap, config: &Config, device: &Device) -> Result<UgNet, TrainError> {
+    UgNet::new(config, VarBuilder::from_varmap(varmap, DType::F32, device)).map_err(candle("building the network"))
+}
+
+/// The loss of a batch and its gradients by the fast path: each sample's forward pass recorded
+/// on a tape, candle's autodiff of the loss with respect to the stacked outputs, then each
+/// tape's backward pass from its share of that gradient, summed over the batch.
+pub fn fast_gradients(
+    net: &UgNet,
+    samples: &[TrainingSample],
+    t: &BatchTensors,
+    options: &TrainOptions,
+) -> candle_core::Result<(Loss, BTreeMap<String, Tensor>)> {
+    if samples.is_empty() {
+        return Err(candle_core::Error::Msg("a batch of no samples".into()));
+    }
+    let stage = options.stage;
+    let layer_trains = |layer: &str| trains(&format!("{layer}."), stage);
+    let mut runs = Vec::with_capacity(samples.len());
+    for s in samples {
+        let mut tape = Tape::new(layer_trains);
+        let n = s.input.size;
+        let plane = |i: usize| &s.input.rgb[i * n * n..(i + 1) * n * n];
+        let rgb = tape.input(Nhwc::from_planes(n, n, &[plane(0), plane(1), plane(2)]));
+        let depth = tape.input(Nhwc::from_planes(n, n, &[&s.input.depth]));
+        let outputs: Vec<(&str, Value)> = if stage == Stage::Background {
+            // The pretraining step needs the module alone.
+            let mask = net.run_background(&mut tape, &rgb, &depth)?;
+            vec![("mask", mask.ok_or_else(|| candle_core::Error::Msg("this variant has no background module".into()))?)]
+        } else {
+            let conf = tape.input(Nhwc::from_planes(n, n, &[&s.input.raw_depth, &s.input.valid]));
+            net.run(&mut tape, &rgb, &depth, &conf)?.named().into_iter().map(|(k, v)| (k, *v)).collect()
+        };
+        runs.push((tape, outputs));
+    }
+    // Each output stacked over the batch as a variable of its own: candle differentiates the
+    // loss with respect to the outputs only.
+    let device = Device::Cpu;
+    let names: Vec<&str> = runs[0].1.iter().map(|(k, _)| *k).collect();
+    let mut vars = Vec::with_capacity(names.len());
+    for (i, name) in names.iter().enumerate() {
+        let mut data = Vec::new();
+        let mut size = 0;
+        for (tape, outputs) in &runs {
+            let map = tape.get(outputs[i].1);
+            size = map.h;
+            data.extend_from_slice(&map.data);
+        }
+        vars.push((*name, Var::from_vec(data, (runs.len(), 1, size, size), &device)?));
+    }
+    let output = |name: &str| vars.iter().find(|(k, _)| *k == name).map(|(_, v)| v.as_tensor().clone());
+    let need = |name: &str| output(name).ok_or_else(|| candle_core::Error::Msg(format!("no `{name}` output")));
+    let loss = match stage {
+        Stage::Background => background_loss(&need("mask")?, t)?,
+        Stage::Main => {
+            let out = Outputs {
+                q: need("q")?,
+                cos: need("cos")?,
+                sin: need("sin")?,
+                width: need("width")?,
+                depth: need("depth")?,
+                mask: output("mask"),
+            };
+            main_loss(&out, t, &options.lambdas)?
+        }
+    };
+    let store = loss.total.backward()?;
+    let mut grads = Gradients::new();
+    for (k, (tape, outputs)) in runs.into_iter().enumerate() {
+        let mut seeds = Vec::new();
+        for ((_, value), (_, var)) in outputs.iter().zip(&vars) {
+            if let Some(g) = store.get(var.as_tensor()) {
+                let n = g.dim(2)?;
+                let data = g.get(k)?.flatten_all()?.to_vec1::<f32>()?;
+                seeds.push((*value, Nhwc { h: n, w: n, c: 1, data }));
+            }
+        }
+        tape.backward(seeds, &mut grads)?;
+    }
+    Ok((loss, grads.into_tensors(1.0, &device)?))
 }
 
 fn snapshot(varmap: &VarMap) -> Result<HashMap<String, Tensor>, TrainError> {
@@ -235,7 +367,7 @@ pub fn train(
     dir: &Path,
     resume: bool,
     device: &Device,
-    progress: &mut dyn FnMut(Progress),
+    progress: &mut dyn FnMut(Event<'_>),
 ) -> Result<Vec<EpochLog>, TrainError> {
     let files = RunFiles { dir: dir.into() };
     std::fs::create_dir_all(dir).map_err(|e| file_err(dir, e))?;
@@ -283,14 +415,9 @@ pub fn train(
         }
         (w, CheckpointInfo { options: options.clone(), epochs_done: 0, adam_steps: 0, log: Vec::new() }, None)
     };
-    let (varmap, net) = trainable(config, &tensors)?;
+    let (varmap, mut net) = trainable(config, &tensors)?;
     drop(tensors);
-    let mut vars: Vec<(String, Var)> = {
-        let data = varmap.data().lock().map_err(|_| TrainError::Options("variable store poisoned".into()))?;
-        data.iter().filter(|(k, _)| trains(k, options.stage)).map(|(k, v)| (k.clone(), v.clone())).collect()
-    };
-    vars.sort_by(|a, b| a.0.cmp(&b.0));
-    let mut adam = Adam::new(vars, options.adam).map_err(candle("optimizer"))?;
+    let mut adam = optimizer(&varmap, options)?;
     if let Some(state) = adam_state {
         adam.restore(&state, info.adam_steps).map_err(|e| file_err(&files.checkpoint(), e))?;
     }
@@ -323,10 +450,7 @@ pub fn train(
             if batch.samples.is_empty() {
                 continue;
             }
-            let t = BatchTensors::new(&batch.samples, device).map_err(candle("batch"))?;
-            let out = net.forward(&t.rgb, &t.depth, &t.confidence).map_err(candle("forward"))?;
-            let loss = stage_loss(options.stage, &out, &t, &options.lambdas).map_err(candle("loss"))?;
-            adam.backward_step(&loss.total).map_err(candle("backward"))?;
+            let loss = step(&mut net, &varmap, &mut adam, &batch.samples, options, device)?;
             let value = loss.total.to_scalar::<f32>().map_err(candle("loss"))?;
             sum += f64::from(value) * batch.samples.len() as f64;
             count += batch.samples.len();
@@ -337,18 +461,19 @@ pub fn train(
             for ((_, s), (_, v)) in term_sums.iter_mut().zip(&loss.terms) {
                 *s += f64::from(*v) * batch.samples.len() as f64;
             }
-            progress(Progress {
+            progress(Event::Batch(Progress {
                 epoch,
                 batch: k + 1,
                 batches: batches_per_epoch,
                 loss: value,
                 samples_per_s: seen as f64 / started.elapsed().as_secs_f64().max(1e-9),
-            });
+            }));
         }
         let train_seconds = started.elapsed().as_secs_f64();
         let weights = snapshot(&varmap)?;
-        let (val_loss, val_accuracy) =
-            validate(&net, &weights, dataset.as_ref(), &val, options, &loader, device, &mut skipped)?;
+        let validation = evaluate(&net, dataset.as_ref(), &val, options.stage, &options.lambdas, device, &mut |_| {})?;
+        skipped.extend(validation.skipped.iter().cloned());
+        let (val_loss, val_accuracy) = (validation.loss, validation.accuracy());
         let log = EpochLog {
             epoch,
             train_loss: sum / count.max(1) as f64,
@@ -359,6 +484,7 @@ pub fn train(
             seconds: started.elapsed().as_secs_f64(),
             skipped,
         };
+        progress(Event::Epoch(&log));
         info.log.push(log);
         info.epochs_done = epoch;
         info.adam_steps = adam.steps;
@@ -411,75 +537,107 @@ fn write_csv(path: &Path, log: &[EpochLog]) -> Result<(), TrainError> {
     std::fs::write(path, text).map_err(|e| file_err(path, e))
 }
 
-/// Validation loss (candle layers) and, in the main stage, the top-1 rectangle accuracy of the
-/// network as perception runs it (its fast path on the CPU, the same post-processing).
-#[allow(clippy::too_many_arguments)]
-fn validate(
+/// The network's maps as 1×1×n×n tensors, for the loss.
+fn outputs_of(maps: &Maps, device: &Device) -> candle_core::Result<Outputs> {
+    let t = |v: &[f32]| Tensor::from_slice(v, (1, 1, maps.size, maps.size), device);
+    Ok(Outputs {
+        q: t(&maps.q)?,
+        cos: t(&maps.cos)?,
+        sin: t(&maps.sin)?,
+        width: t(&maps.width)?,
+        depth: t(&maps.depth)?,
+        mask: maps.mask.as_deref().map(t).transpose()?,
+    })
+}
+
+/// A network scored on samples as perception sees them (the centred crop, no augmentation).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// Samples the loss was taken over.
+    pub samples: usize,
+    /// Mean loss of the stage.
+    pub loss: f64,
+    /// Samples with ground-truth rectangles (main stage).
+    pub scored: usize,
+    /// Of those, the samples whose top grasp matches one by the rectangle metric.
+    pub hits: usize,
+    /// Samples left out, with file and reason.
+    pub skipped: Vec<String>,
+}
+
+impl Evaluation {
+    /// Top-1 rectangle accuracy (image-wise), if any sample was scored.
+    pub fn accuracy(&self) -> Option<f64> {
+        (self.scored > 0).then(|| self.hits as f64 / self.scored as f64)
+    }
+}
+
+/// The stage's loss and, in the main stage, the top-1 rectangle accuracy (IoU > 0.25, angle
+/// within 30°) of `net` as perception runs it — its fast path on the CPU, the same
+/// post-processing — on the samples `indices` of `dataset`. Bad samples are skipped with their
+/// file and reason.
+pub fn evaluate(
     net: &UgNet,
-    weights: &HashMap<String, Tensor>,
     dataset: &dyn Dataset,
-    val: &[usize],
-    options: &TrainOptions,
-    loader: &LoaderConfig,
+    indices: &[usize],
+    stage: Stage,
+    lambdas: &Lambdas,
     device: &Device,
-    skipped: &mut Vec<String>,
-) -> Result<(f64, Option<f64>), TrainError> {
-    let inference = ugrasp_model::build(&options.model, weights.clone(), "training weights", device)
-        .map_err(|e| TrainError::Options(e.to_string()))?;
-    let post = PostParams { width_scale_px: options.model.width_scale_px as f32, top_k: 1, ..PostParams::default() };
+    progress: &mut dyn FnMut(usize),
+) -> Result<Evaluation, TrainError> {
+    let config = &net.config;
+    let min_area_px = LoaderConfig::default().min_area_px;
+    let post = PostParams { width_scale_px: config.width_scale_px as f32, top_k: 1, ..PostParams::default() };
     let metric = RectMetric::default();
-    let (mut loss_sum, mut n, mut hits, mut scored) = (0.0f64, 0usize, 0usize, 0usize);
-    for &i in val {
+    let mut e = Evaluation::default();
+    let mut loss_sum = 0.0f64;
+    for (done, &i) in indices.iter().enumerate() {
+        progress(done);
         let sample = match dataset.load(i) {
             Ok(s) => s,
-            Err(e) => {
-                skipped.push(e.to_string());
+            Err(err) => {
+                e.skipped.push(err.to_string());
                 continue;
             }
         };
-        // The sample as perception sees it: the centred crop, no augmentation.
-        let crop = CropResize::centered(sample.width, sample.height, loader.size);
-        let t = match training_sample(&sample, &crop, loader.width_scale_px, loader.min_area_px) {
+        let crop = CropResize::centered(sample.width, sample.height, config.input_size);
+        let t = match training_sample(&sample, &crop, config.width_scale_px, min_area_px) {
             Ok(t) => t,
             Err(reason) => {
-                skipped.push(SampleError::new(&sample.name, dataset.root(), reason).to_string());
+                e.skipped.push(SampleError::new(&sample.name, dataset.root(), reason).to_string());
                 continue;
             }
         };
-        let bt = BatchTensors::new(std::slice::from_ref(&t), device).map_err(candle("validation batch"))?;
-        let out = net.forward(&bt.rgb, &bt.depth, &bt.confidence).map_err(candle("validation forward"))?;
-        let loss = stage_loss(options.stage, &out, &bt, &options.lambdas).map_err(candle("validation loss"))?;
-        loss_sum += f64::from(loss.total.to_scalar::<f32>().map_err(candle("validation loss"))?);
-        n += 1;
-        if options.stage == Stage::Main {
-            let truth: Vec<GraspRect> = if sample.rects.is_empty() {
-                sample
-                    .mask
-                    .as_ref()
-                    .map(|m| {
-                        label_objects(m, sample.width, sample.height, loader.min_area_px)
-                            .iter()
-                            .map(|l| l.rect())
-                            .collect()
-                    })
-                    .unwrap_or_default()
-            } else {
-                sample.rects.clone()
-            };
-            if truth.is_empty() {
-                continue;
-            }
-            let maps = ugrasp_model::run(&inference, &t.input, device).map_err(candle("validation run"))?;
-            let fx = sample.camera.map_or(1.0, |c| c.fx as f32);
-            let top = grasps(&maps, &t.input, &sample.depth, sample.width, fx, &post);
-            scored += 1;
-            if let Some(g) = top.first() {
-                let rect =
-                    GraspRect::from_grasp(f64::from(g.u), f64::from(g.v), f64::from(g.angle), f64::from(g.width_px));
-                hits += usize::from(metric.matches(&rect, &truth));
-            }
+        let bt = BatchTensors::new(std::slice::from_ref(&t), device).map_err(candle("evaluation batch"))?;
+        // One run of the network for both figures.
+        let maps = ugrasp_model::run(net, &t.input, device).map_err(candle("evaluation run"))?;
+        let out = outputs_of(&maps, device).map_err(candle("evaluation outputs"))?;
+        let loss = stage_loss(stage, &out, &bt, lambdas).map_err(candle("evaluation loss"))?;
+        loss_sum += f64::from(loss.total.to_scalar::<f32>().map_err(candle("evaluation loss"))?);
+        e.samples += 1;
+        if stage == Stage::Background {
+            continue;
+        }
+        let truth: Vec<GraspRect> = if sample.rects.is_empty() {
+            sample
+                .mask
+                .as_ref()
+                .map(|m| label_objects(m, sample.width, sample.height, min_area_px).iter().map(|l| l.rect()).collect())
+                .unwrap_or_default()
+        } else {
+            sample.rects.clone()
+        };
+        if truth.is_empty() {
+            continue;
+        }
+        let fx = sample.camera.map_or(1.0, |c| c.fx as f32);
+        let top = grasps(&maps, &t.input, &sample.depth, sample.width, fx, &post);
+        e.scored += 1;
+        if let Some(g) = top.first() {
+            let rect = GraspRect::from_grasp(f64::from(g.u), f64::from(g.v), f64::from(g.angle), f64::from(g.width_px));
+            e.hits += usize::from(metric.matches(&rect, &truth));
         }
     }
-    let accuracy = (options.stage == Stage::Main && scored > 0).then(|| hits as f64 / scored as f64);
-    Ok((loss_sum / n.max(1) as f64, accuracy))
+    e.loss = loss_sum / e.samples.max(1) as f64;
+    Ok(e)
 }

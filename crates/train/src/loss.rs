@@ -137,15 +137,16 @@ pub fn main_loss(out: &Outputs, t: &BatchTensors, l: &Lambdas) -> Result<Loss> {
 /// network's at `Stage::Main`.
 pub fn stage_loss(stage: crate::Stage, out: &Outputs, t: &BatchTensors, l: &Lambdas) -> Result<Loss> {
     match stage {
-        crate::Stage::Background => background_loss(out, t),
+        crate::Stage::Background => background_loss(
+            out.mask.as_ref().ok_or_else(|| candle_core::Error::Msg("this variant has no background module".into()))?,
+            t,
+        ),
         crate::Stage::Main => main_loss(out, t, l),
     }
 }
 
 /// The background module's loss: MSE between its mask and the object mask.
-pub fn background_loss(out: &Outputs, t: &BatchTensors) -> Result<Loss> {
-    let mask =
-        out.mask.as_ref().ok_or_else(|| candle_core::Error::Msg("this variant has no background module".into()))?;
+pub fn background_loss(mask: &Tensor, t: &BatchTensors) -> Result<Loss> {
     let total = mse(mask, &t.mask)?;
     Ok(Loss { terms: vec![("mask", total.to_scalar::<f32>()?)], total })
 }

@@ -1,5 +1,6 @@
 //! Training: the optimizer, the losses and the differentiable pooling are right; a small network
-//! overfits a handful of samples; a resumed run continues exactly where it stopped.
+//! overfits a handful of samples; a resumed run continues exactly where it stopped; the two
+//! steps train and freeze what the paper says.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -173,4 +174,34 @@ fn a_resumed_run_continues_to_the_same_loss() {
     let err = train(Arc::from(ugrasp_data::open(&data).unwrap()), &other, &part, true, &Device::Cpu, &mut |_| {})
         .unwrap_err();
     assert!(err.to_string().contains("checkpoint.json"), "{err}");
+}
+
+#[test]
+fn the_two_steps_train_what_the_paper_says() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    write_bars(&data, 4);
+    let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&data).unwrap());
+    // Step 1: the background module alone learns the masks.
+    let bem = TrainOptions { stage: Stage::Background, ..small(Variant::Full, 30) };
+    let log = train(dataset.clone(), &bem, &dir.path().join("bem"), false, &Device::Cpu, &mut |_| {}).unwrap();
+    let (first, last) = (log[0].train_loss, log.last().unwrap().train_loss);
+    assert!(first > 3.0 * last, "mask loss {first:.5} → {last:.5}");
+    let pre = candle_core::safetensors::load(dir.path().join("bem/model.safetensors"), &Device::Cpu).unwrap();
+    let fresh = ugrasp_model::random_weights(&bem.model, bem.seed, &Device::Cpu).unwrap();
+    let same =
+        |a: &Tensor, b: &Tensor| (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap() == 0.0;
+    for (name, t) in &pre {
+        assert_eq!(same(t, &fresh[name]), !name.starts_with("background."), "`{name}` after the background step");
+    }
+    // Step 2: loaded, frozen but for the last decoder layer; the rest trains.
+    let main = TrainOptions { background: Some(dir.path().join("bem/model.safetensors")), ..small(Variant::Full, 2) };
+    train(dataset, &main, &dir.path().join("main"), false, &Device::Cpu, &mut |_| {}).unwrap();
+    let after = candle_core::safetensors::load(dir.path().join("main/model.safetensors"), &Device::Cpu).unwrap();
+    for (name, t) in &after {
+        let moved = !same(t, &pre[name]);
+        let expect = !name.starts_with("background.") || name.starts_with("background.dec.2.");
+        assert_eq!(moved, expect, "`{name}` after the main step");
+    }
 }
