@@ -106,7 +106,7 @@ async fn an_image_frame_reaches_perception_whole() {
     let (port, ns) = (free_port(), unique_namespace("frames"));
     let _router = spawn_router(port, &ns);
     let _world = spawn_node("sim-world", "world", port, &ns, &["rate_hz=10"]);
-    let _perception = spawn_node("perception", "perception", port, &ns, &["input_size=64"]);
+    let _perception = spawn_node("perception", "perception", port, &ns, &["weights=random", "input_size=64"]);
     let bus = test_bus(port, &ns).await;
     wait_for_nodes(&bus, &["world", "perception"], T).await;
     let s = wait_status(&bus, "perception", T, |s| counter(s, "frames") >= 3).await;

@@ -21,7 +21,7 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
         "perception",
         port,
         &ns,
-        &["input_size=64", "threshold=-1e9", "top_k=3", "min_distance=4"],
+        &["weights=random", "input_size=64", "threshold=-1e9", "top_k=3", "min_distance=4"],
     );
     let bus = test_bus(port, &ns).await;
     wait_for_nodes(&bus, &["perception"], T).await;

@@ -32,7 +32,7 @@ fn record(port: u16, ns: &str, file: &Path, keys: &[&str]) -> Proc {
     spawn(cmd, "record")
 }
 
-const PERCEPTION: [&str; 2] = ["input_size=64", "threshold=0.0"];
+const PERCEPTION: [&str; 3] = ["weights=random", "input_size=64", "threshold=0.0"];
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_live_session_replays_byte_for_byte_and_offline_perception_reproduces_it() {
@@ -112,7 +112,17 @@ async fn a_live_session_replays_byte_for_byte_and_offline_perception_reproduces_
     let out = ugrasp()
         .arg("replay")
         .arg(&live)
-        .args(["--offline", "--through", "perception", "--param", "input_size=64", "--param", "threshold=0.0"])
+        .args([
+            "--offline",
+            "--through",
+            "perception",
+            "--param",
+            "weights=random",
+            "--param",
+            "input_size=64",
+            "--param",
+            "threshold=0.0",
+        ])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -40,7 +40,7 @@ params = {{ start = "observation" }}
 [[node]]
 name = "perception"
 kind = "perception"
-params = {{ input_size = 96, threshold = 0.0 }}
+params = {{ weights = "random", input_size = 96, threshold = 0.0 }}
 
 [[node]]
 name = "normals"

@@ -10,7 +10,7 @@ use ugrasp_data::{training::split, Dataset};
 use ugrasp_train::{evaluate, Lambdas, Stage};
 
 use super::data::progress_bar;
-use super::train::SplitArg;
+use super::train::SplitArgs;
 
 /// Which samples of the dataset are scored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -34,15 +34,12 @@ pub struct EvalArgs {
     /// Which samples.
     #[arg(long, value_enum, default_value = "val")]
     pub samples: Samples,
-    /// The training split's seed (with `--samples val`).
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// The training split's share of training samples (with `--samples val`).
-    #[arg(long, default_value_t = 0.8)]
-    pub train_fraction: f64,
-    /// How the training split was drawn (with `--samples val`).
-    #[arg(long, value_enum, default_value = "image")]
-    pub split: SplitArg,
+    /// The training run's split (with `--samples val`).
+    #[command(flatten)]
+    pub split: SplitArgs,
+    /// Zero Q where the sensor has no depth (perception's `zero_q_on_holes`).
+    #[arg(long, default_value_t = ugrasp_model::PostParams::default().zero_q_on_holes, action = clap::ArgAction::Set)]
+    pub zero_q_on_holes: bool,
     /// Score at most this many samples.
     #[arg(long)]
     pub max: Option<usize>,
@@ -73,7 +70,10 @@ impl EvalArgs {
         let device = ugrasp_model::open_device(&self.device)?;
         let mut indices: Vec<usize> = match self.samples {
             Samples::All => (0..dataset.len()).collect(),
-            Samples::Val => split(dataset.as_ref(), self.train_fraction, self.split.into(), self.seed).val,
+            Samples::Val => {
+                let s = &self.split;
+                split(dataset.as_ref(), s.train_fraction, s.by.into(), s.seed).val
+            }
         };
         if let Some(m) = self.max {
             indices.truncate(m);
@@ -83,12 +83,22 @@ impl EvalArgs {
         for path in &self.model {
             let net = ugrasp_model::load(path, &device)?;
             let bar = (!self.json).then(|| progress_bar(indices.len(), &path.display().to_string()));
-            let e =
-                evaluate(&net, dataset.as_ref(), &indices, Stage::Main, &Lambdas::default(), &device, &mut |done| {
-                    if let Some(b) = &bar {
-                        b.set_position(done as u64);
-                    }
-                })?;
+            let post = ugrasp_model::PostParams { zero_q_on_holes: self.zero_q_on_holes, ..Default::default() };
+            let mut progress = |done: usize| {
+                if let Some(b) = &bar {
+                    b.set_position(done as u64);
+                }
+            };
+            let e = evaluate(
+                &net,
+                dataset.as_ref(),
+                &indices,
+                Stage::Main,
+                &Lambdas::default(),
+                &post,
+                &device,
+                &mut progress,
+            )?;
             if let Some(b) = bar {
                 b.finish_and_clear();
             }
@@ -108,6 +118,7 @@ impl EvalArgs {
                 "data": self.data.display().to_string(),
                 "samples": format!("{:?}", self.samples).to_lowercase(),
                 "metric": "top-1 rectangle: IoU > 0.25 and angle within 30°",
+                "zero_q_on_holes": self.zero_q_on_holes,
                 "rows": rows,
             });
             println!("{}", serde_json::to_string_pretty(&report)?);

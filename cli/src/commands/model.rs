@@ -1,5 +1,8 @@
 //! `ugrasp model …`: what the networks are.
 
+use std::path::{Path, PathBuf};
+
+use candle_core::{DType, Device};
 use clap::{Args, Subcommand};
 use ugrasp_model::{Config, UgNet, Variant};
 
@@ -20,12 +23,28 @@ pub enum ModelCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Store trained weights for shipping: checked against their network, in 16-bit floats
+    /// (loaded back as 32-bit), with the configuration beside them.
+    Pack {
+        /// A trained model (`ugrasp train`'s model.safetensors, model.json beside it).
+        #[arg(long)]
+        from: PathBuf,
+        /// Where to write it (`NAME.safetensors`; `NAME.json` beside it).
+        #[arg(long)]
+        to: PathBuf,
+        /// f16 (half the size), bf16 or f32.
+        #[arg(long, default_value = "f16")]
+        dtype: String,
+    },
 }
 
 impl ModelArgs {
     /// Runs the command.
     pub fn execute(self) -> anyhow::Result<()> {
-        let ModelCommand::Info { json } = self.what;
+        let json = match self.what {
+            ModelCommand::Info { json } => json,
+            ModelCommand::Pack { from, to, dtype } => return pack(&from, &to, &dtype),
+        };
         let mut rows = Vec::new();
         for variant in Variant::ALL {
             let config = Config::paper(variant);
@@ -57,4 +76,40 @@ impl ModelArgs {
         println!("(float32, 336×336 input; the paper reports 19.6 MB for the full model; see docs/model.md)");
         Ok(())
     }
+}
+
+/// Converts a trained model's tensors to `dtype` and saves them with its configuration; prints
+/// the size and the largest change to any weight.
+fn pack(from: &Path, to: &Path, dtype: &str) -> anyhow::Result<()> {
+    let dtype = match dtype {
+        "f16" => DType::F16,
+        "bf16" => DType::BF16,
+        "f32" => DType::F32,
+        other => anyhow::bail!("--dtype {other}: expected f16, bf16 or f32"),
+    };
+    // Loading checks every tensor against the network of its configuration.
+    let net = ugrasp_model::load(from, &Device::Cpu)?;
+    let tensors = candle_core::safetensors::load(from, &Device::Cpu)?;
+    let mut packed = std::collections::HashMap::new();
+    let mut worst = 0f32;
+    for (name, t) in tensors {
+        let p = t.to_dtype(dtype)?;
+        let back = p.to_dtype(DType::F32)?;
+        worst = worst.max((back - t.to_dtype(DType::F32)?)?.abs()?.max_all()?.to_scalar::<f32>()?);
+        packed.insert(name, p);
+    }
+    if let Some(dir) = to.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    ugrasp_model::save(to, &net.config, &packed)?;
+    ugrasp_model::load(to, &Device::Cpu)?;
+    let size = std::fs::metadata(to)?.len() as f64 / 1e6;
+    println!(
+        "{} → {} ({:?}, {size:.1} MB; largest weight change {worst:.2e}), {} beside it",
+        from.display(),
+        to.display(),
+        dtype,
+        ugrasp_model::config_path(to).display()
+    );
+    Ok(())
 }

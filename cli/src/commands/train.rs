@@ -38,6 +38,21 @@ impl From<SplitArg> for SplitBy {
     }
 }
 
+/// A training run's seed and how it splits the dataset (the same flags score its validation
+/// samples in `ugrasp eval`).
+#[derive(Debug, Clone, Args)]
+pub struct SplitArgs {
+    /// Seed of the weights, split, order and augmentation.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Share of samples for training (the rest validates).
+    #[arg(long, default_value_t = 0.8)]
+    pub train_fraction: f64,
+    /// How the split is drawn.
+    #[arg(long = "split", value_name = "SPLIT", value_enum, default_value = "image")]
+    pub by: SplitArg,
+}
+
 /// Train UG-Net V3 (a variant) on a dataset.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
@@ -56,6 +71,10 @@ pub struct TrainArgs {
     /// The pretrained background module (a background-stage run's model.safetensors).
     #[arg(long)]
     pub background: Option<PathBuf>,
+    /// Start from these weights (a model of the same configuration, e.g. models/full.safetensors)
+    /// with a fresh optimizer: to go on where a run's checkpoint is not at hand, or to fine-tune.
+    #[arg(long)]
+    pub init: Option<PathBuf>,
     /// Epochs.
     #[arg(long, default_value_t = 20)]
     pub epochs: usize,
@@ -65,15 +84,9 @@ pub struct TrainArgs {
     /// Adam's learning rate.
     #[arg(long, default_value_t = 1e-3)]
     pub lr: f64,
-    /// Seed of the weights, split, order and augmentation.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Share of samples for training (the rest validates).
-    #[arg(long, default_value_t = 0.8)]
-    pub train_fraction: f64,
-    /// How the split is drawn.
-    #[arg(long, value_enum, default_value = "image")]
-    pub split: SplitArg,
+    /// The run's seed and its split of the dataset.
+    #[command(flatten)]
+    pub split: SplitArgs,
     /// λ_d.
     #[arg(long, default_value_t = 1.0)]
     pub lambda_depth: f64,
@@ -137,12 +150,13 @@ impl TrainArgs {
                 sin: self.lambda_sin,
                 width: self.lambda_width,
             },
-            seed: self.seed,
-            train_fraction: self.train_fraction,
-            split_by: self.split.into(),
+            seed: self.split.seed,
+            train_fraction: self.split.train_fraction,
+            split_by: self.split.by.into(),
             augment: if self.no_augment { Augment::NONE } else { Augment::default() },
             workers: self.workers,
             background: self.background.clone(),
+            init: self.init.clone(),
             max_val: self.max_val,
         }
     }

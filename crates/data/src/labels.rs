@@ -135,18 +135,33 @@ const STEPS: usize = 720;
 /// The labels of every object of an object-index mask (0 the background, else index + 1),
 /// ordered by mask value. Objects smaller than `min_area_px` pixels are left out.
 pub fn label_objects(mask: &[u8], width: usize, height: usize, min_area_px: usize) -> Vec<ObjectLabel> {
+    label_objects_with_fields(mask, width, height, min_area_px).into_iter().map(|(l, _)| l).collect()
+}
+
+/// [`label_objects`], each label with the object's field (for chords through other points).
+pub fn label_objects_with_fields(
+    mask: &[u8],
+    width: usize,
+    height: usize,
+    min_area_px: usize,
+) -> Vec<(ObjectLabel, ObjectField)> {
     let mut area = [0usize; 256];
     for &m in mask {
         area[m as usize] += 1;
     }
     (1..=255u8)
         .filter(|&v| area[v as usize] >= min_area_px.max(1))
-        .filter_map(|v| label_object(mask, width, height, v))
+        .filter_map(|v| label_object_with_field(mask, width, height, v))
         .collect()
 }
 
 /// The label of the object with mask value `index`, or `None` if it has no pixel.
 pub fn label_object(mask: &[u8], width: usize, height: usize, index: u8) -> Option<ObjectLabel> {
+    label_object_with_field(mask, width, height, index).map(|(l, _)| l)
+}
+
+/// [`label_object`] with the object's field.
+fn label_object_with_field(mask: &[u8], width: usize, height: usize, index: u8) -> Option<(ObjectLabel, ObjectField)> {
     if mask.len() != width * height {
         return None;
     }
@@ -202,7 +217,7 @@ pub fn label_object(mask: &[u8], width: usize, height: usize, index: u8) -> Opti
     let middle = best_k as f64 + (hi as f64 - lo as f64) / 2.0;
     let angle = wrap_angle(-FRAC_PI_2 + PI * middle / STEPS as f64);
     let (ends, width_px) = field.span(centre, angle);
-    Some(ObjectLabel { index, area_px, rect_centre, min_rect, centre, angle, width_px, ends })
+    Some((ObjectLabel { index, area_px, rect_centre, min_rect, centre, angle, width_px, ends }, field))
 }
 
 /// σ of the blur that smooths an object's edges (px), and the kernel's reach.

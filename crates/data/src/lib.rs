@@ -17,7 +17,9 @@ mod sample;
 pub mod training;
 
 pub use folder::{DatasetIndex, FolderDataset, SampleInfo};
-pub use labels::{grasp_maps, label_object, label_objects, GraspMaps, ObjectField, ObjectLabel, Window};
+pub use labels::{
+    grasp_maps, label_object, label_objects, label_objects_with_fields, GraspMaps, ObjectField, ObjectLabel, Window,
+};
 pub use rect::{angle_difference, wrap_angle, GraspRect, RectMetric};
 pub use sample::{open, Dataset, DatasetError, LoadSummary, ObjectInfo, Sample, SampleError};
 pub use training::{Augment, Batch, LoaderConfig, Split, SplitBy, Targets, TrainingSample};

@@ -4,21 +4,10 @@
 //! right, y down; an angle φ is anticlockwise as seen, so the closing line points along
 //! (cos φ, −sin φ); angles are kept in [−π/2, π/2).
 
-use std::f64::consts::{FRAC_PI_2, PI};
-
 use geo::{Area, BooleanOps, Coord, LineString, Polygon};
 use serde::{Deserialize, Serialize};
 
-/// An angle of a closing line folded into [−π/2, π/2) (a line has no direction).
-pub fn wrap_angle(a: f64) -> f64 {
-    let w = (a + FRAC_PI_2).rem_euclid(PI) - FRAC_PI_2;
-    // rem_euclid can return PI itself for inputs a hair below a multiple of PI.
-    if w >= FRAC_PI_2 {
-        w - PI
-    } else {
-        w
-    }
-}
+pub use ugrasp_model::wrap_angle;
 
 /// The difference of two line angles, in [0, π/2] (the metric's angle wrap).
 pub fn angle_difference(a: f64, b: f64) -> f64 {
@@ -130,6 +119,7 @@ impl RectMetric {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::PI;
 
     #[test]
     fn corners_round_trip_and_angles_wrap() {

@@ -14,14 +14,16 @@ pub use device::{device_name, open_device, DeviceChoice, DeviceError};
 pub use layers::{max_pool2, upsample2, Conv, DoubleConv, LayerCost, Up};
 pub use nhwc::{force_kernel, FastConv, FastUp, Kernel, LayerGrads, Nhwc};
 pub use ops::{CandleOps, FastOps, Ops};
-pub use postprocess::{decode_angle, gaussian_blur, grasps, peaks, Grasp, Maps, PostParams};
+pub use postprocess::{decode_angle, gaussian_blur, grasps, peaks, wrap_angle, Grasp, Maps, PostParams};
 pub use preprocess::{
     inpaint, is_missing, on_image, prepare, prepare_with, resize_bilinear, resize_nearest, CropResize, CropSteps,
     Frame, PrepareError, Prepared,
 };
 pub use tape::{Gradients, Tape, Value};
 pub use ugnet::{Background, ConfidenceNet, Config, Fusion, Heads, Outputs, UNet, UgNet, Variant};
-pub use weights::{build, config_path, expected_shapes, load, random_weights, save, WeightsError};
+pub use weights::{
+    build, config_path, expected_shapes, find_file, load, random_weights, save, WeightsError, DEFAULT_MODEL,
+};
 
 /// Runs the network on prepared input and returns its maps (batch of one): on the CPU through
 /// the channels-last fast path, elsewhere through candle's layers.

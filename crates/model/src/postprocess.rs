@@ -21,8 +21,9 @@ pub struct PostParams {
     pub top_k: usize,
     /// Width of the network's width output 1.0 (input px).
     pub width_scale_px: f32,
-    /// Zero Q where the raw depth was missing (GG-CNN's rule). Off, a grasp on a hole takes
-    /// the network's depth estimate (the paper's auxiliary depth head, its Algorithm 1).
+    /// Zero Q where the raw depth was missing (GG-CNN's rule). Off (the default), a grasp on a
+    /// hole takes the network's depth estimate (the paper's auxiliary depth head, its
+    /// Algorithm 1); chosen by measurement (`models/README.md`).
     pub zero_q_on_holes: bool,
 }
 
@@ -36,7 +37,7 @@ impl Default for PostParams {
             threshold: 0.2,
             top_k: 5,
             width_scale_px: 150.0,
-            zero_q_on_holes: true,
+            zero_q_on_holes: false,
         }
     }
 }
@@ -148,19 +149,29 @@ pub fn peaks(map: &[f32], size: usize, min_distance: usize, threshold: f32, top_
     kept
 }
 
+/// An angle of a closing line folded into [−π/2, π/2) (a line has no direction).
+pub fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let w = (a + FRAC_PI_2).rem_euclid(PI) - FRAC_PI_2;
+    // rem_euclid can return PI itself for inputs a hair below a multiple of PI.
+    if w >= FRAC_PI_2 {
+        w - PI
+    } else {
+        w
+    }
+}
+
 /// An input angle in the original image: a turned crop turns it back.
 fn original_angle(input: f32, crop_angle: f64) -> f32 {
     if crop_angle == 0.0 {
         return input;
     }
-    let half_turn = std::f64::consts::FRAC_PI_2;
-    ((f64::from(input) - crop_angle + half_turn).rem_euclid(std::f64::consts::PI) - half_turn) as f32
+    wrap_angle(f64::from(input) - crop_angle) as f32
 }
 
-/// Ranked grasps from the maps. Q is zeroed where the raw depth was missing (unless
-/// `zero_q_on_holes` is off); a grasp's depth
-/// is the raw depth at its original pixel, or the network's estimate where there is none
-/// (flagged); its width is converted to original pixels and, with `fx` and the depth, to metres.
+/// Ranked grasps from the maps. With `zero_q_on_holes` Q is zeroed where the raw depth was
+/// missing; a grasp's depth is the raw depth at its original pixel, or the network's estimate
+/// where there is none (flagged); its width is converted to original pixels and, with `fx` and the depth, to metres.
 pub fn grasps(
     maps: &Maps,
     prepared: &Prepared,

@@ -147,6 +147,24 @@ pub fn build(
     UgNet::new(config, vb).map_err(candle(format!("building the network from {file}")))
 }
 
+/// The model perception loads unless told otherwise (repository-relative, see [`find_file`]).
+pub const DEFAULT_MODEL: &str = "models/full.safetensors";
+
+/// A file by a repository-relative path: as given (absolute, or from the working directory),
+/// else under the nearest ancestor of the working directory or of the running program that
+/// has it — so that `models/full.safetensors` is found from a crate's tests and by
+/// `target/release/ugrasp` started elsewhere. `None` if nowhere.
+pub fn find_file(path: &Path) -> Option<PathBuf> {
+    if path.is_file() {
+        return Some(path.to_path_buf());
+    }
+    if path.is_absolute() {
+        return None;
+    }
+    let starts = [std::env::current_dir().ok(), std::env::current_exe().ok()];
+    starts.into_iter().flatten().find_map(|start| start.ancestors().map(|a| a.join(path)).find(|p| p.is_file()))
+}
+
 /// The configuration file that goes with a weights file: `model.safetensors` → `model.json`.
 pub fn config_path(weights: &Path) -> PathBuf {
     weights.with_extension("json")

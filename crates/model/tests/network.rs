@@ -41,14 +41,33 @@ fn every_head_of_every_variant_has_the_input_size_at_a_small_size() {
 }
 
 #[test]
-fn the_full_network_at_336_gives_336_maps() {
+fn the_full_network_at_336_gives_336_maps_and_both_paths_agree() {
+    let d = Device::Cpu;
     let config = Config::paper(Variant::Full);
-    let net = zeros_net(&config);
-    let (rgb, depth, conf) = inputs(336);
+    let net = build(&config, random_weights(&config, 5, &d).unwrap(), "random", &d).unwrap();
+    // Inputs that vary, so that every layer's output does.
+    let ramp = |c: usize, k: f32| {
+        let v: Vec<f32> = (0..c * 336 * 336).map(|i| ((i as f32 * k).sin() + 1.0) / 2.0).collect();
+        Tensor::from_vec(v, (1, c, 336, 336), &d).unwrap()
+    };
+    let (rgb, depth, conf) = (ramp(3, 0.013), ramp(1, 0.007), ramp(2, 0.011));
     let out = net.forward(&rgb, &depth, &conf).unwrap();
     assert_eq!(out.q.dims(), &[1, 1, 336, 336]);
-    assert_eq!(out.mask.unwrap().dims(), &[1, 1, 336, 336]);
+    assert_eq!(out.mask.as_ref().unwrap().dims(), &[1, 1, 336, 336]);
     assert_eq!(out.depth.dims(), &[1, 1, 336, 336]);
+    let nhwc = |t: &Tensor| ugrasp_model::Nhwc::from_nchw(t).unwrap();
+    let fast = net.forward_nhwc(&nhwc(&rgb), &nhwc(&depth), &nhwc(&conf)).unwrap();
+    for (name, reference, ours) in
+        [("q", &out.q, &fast.q), ("width", &out.width, &fast.width), ("depth", &out.depth, &fast.depth)]
+    {
+        let a = reference.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let scale = a.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let spread =
+            a.iter().fold(f32::INFINITY, |m, v| m.min(*v)) < a.iter().fold(f32::NEG_INFINITY, |m, v| m.max(*v));
+        assert!(spread, "{name}: a constant map tells nothing");
+        let worst = a.iter().zip(ours).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+        assert!(worst <= 1e-4 * scale.max(1e-3), "{name} at 336²: the fast path differs by {worst} (scale {scale})");
+    }
 }
 
 #[test]

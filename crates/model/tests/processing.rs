@@ -206,7 +206,7 @@ fn a_peak_on_a_depth_hole_is_dropped_or_takes_the_estimated_depth_as_asked() {
         }
     }
     m.depth = vec![0.25; n * n];
-    let zeroed = PostParams { min_distance: 4, ..PostParams::default() };
+    let zeroed = PostParams { min_distance: 4, zero_q_on_holes: true, ..PostParams::default() };
     let kept = PostParams { zero_q_on_holes: false, ..zeroed };
     // Zeroed: the best grasp left is off the hole, with measured depth.
     for g in grasps(&m, &prepared, &depth, w, 600.0, &zeroed) {

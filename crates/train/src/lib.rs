@@ -68,6 +68,10 @@ pub struct TrainOptions {
     pub workers: usize,
     /// The pretrained background module (`Stage::Main` of a variant with one).
     pub background: Option<PathBuf>,
+    /// Start from these weights (every tensor of the network, e.g. a shipped model), with a
+    /// fresh optimizer: to continue a run whose checkpoint is not at hand, or to fine-tune.
+    #[serde(default)]
+    pub init: Option<PathBuf>,
     /// Validate on at most this many samples (all if `None`).
     pub max_val: Option<usize>,
 }
@@ -88,6 +92,7 @@ impl TrainOptions {
             augment: Augment::default(),
             workers: 1,
             background: None,
+            init: None,
             max_val: None,
         }
     }
@@ -191,6 +196,10 @@ impl RunFiles {
     /// The trained weights (`model.json` beside them).
     pub fn model(&self) -> PathBuf {
         self.dir.join("model.safetensors")
+    }
+    /// The weights of the epoch with the best validation so far (`best.json` beside them).
+    pub fn best(&self) -> PathBuf {
+        self.dir.join("best.safetensors")
     }
     /// The checkpoint's tensors: weights `w.NAME`, Adam's `m.NAME`, `v.NAME`.
     pub fn checkpoint(&self) -> PathBuf {
@@ -400,6 +409,16 @@ pub fn train(
     } else {
         let mut w = ugrasp_model::random_weights(config, options.seed, device)
             .map_err(|e| TrainError::Options(e.to_string()))?;
+        if let Some(path) = &options.init {
+            let net = ugrasp_model::load(path, device).map_err(|e| file_err(path, e))?;
+            if net.config != *config {
+                return Err(file_err(path, format!("is a {:?}, not the {:?} being trained", net.config, config)));
+            }
+            // `load` checked every name and shape against the network.
+            for (k, t) in candle_core::safetensors::load(path, device).map_err(|e| file_err(path, e))? {
+                w.insert(k, t.to_dtype(DType::F32).map_err(candle("initial weights"))?);
+            }
+        }
         if let Some(path) = &options.background {
             let pre = candle_core::safetensors::load(path, device).map_err(|e| file_err(path, e))?;
             let mut found = 0;
@@ -440,7 +459,8 @@ pub fn train(
         ..LoaderConfig::default()
     };
     let batches_per_epoch = parts.train.len().div_ceil(options.batch);
-    for epoch in info.epochs_done + 1..=options.epochs {
+    let first_epoch = info.epochs_done + 1;
+    for epoch in first_epoch..=options.epochs {
         let started = Instant::now();
         let (mut sum, mut count, mut seen) = (0.0f64, 0usize, 0usize);
         let mut term_sums: Vec<(String, f64)> = Vec::new();
@@ -471,7 +491,16 @@ pub fn train(
         }
         let train_seconds = started.elapsed().as_secs_f64();
         let weights = snapshot(&varmap)?;
-        let validation = evaluate(&net, dataset.as_ref(), &val, options.stage, &options.lambdas, device, &mut |_| {})?;
+        let validation = evaluate(
+            &net,
+            dataset.as_ref(),
+            &val,
+            options.stage,
+            &options.lambdas,
+            &PostParams::default(),
+            device,
+            &mut |_| {},
+        )?;
         skipped.extend(validation.skipped.iter().cloned());
         let (val_loss, val_accuracy) = (validation.loss, validation.accuracy());
         let log = EpochLog {
@@ -490,9 +519,18 @@ pub fn train(
         info.adam_steps = adam.steps;
         save_checkpoint(&files, &weights, &adam, &info)?;
         ugrasp_model::save(&files.model(), config, &weights).map_err(|e| file_err(&files.model(), e))?;
-        write_csv(&files.log_csv(), &info.log)?;
-        let title = format!("{} ({:?} stage)", config.variant.name(), options.stage).to_lowercase();
-        plot::write(&info.log, &title, &files.plot()).map_err(|e| file_err(&files.plot(), e))?;
+        // The best epoch so far by validation (accuracy, else loss) is kept beside the last.
+        let log = info.log.last().expect("just pushed");
+        let score = log.val_accuracy.unwrap_or(-log.val_loss);
+        let best_so_far = info.log[..info.log.len() - 1].iter().all(|l| l.val_accuracy.unwrap_or(-l.val_loss) < score);
+        if best_so_far {
+            ugrasp_model::save(&files.best(), config, &weights).map_err(|e| file_err(&files.best(), e))?;
+        }
+        write_report(&files, options, &info.log)?;
+    }
+    if first_epoch > options.epochs {
+        // A finished run resumed: nothing to train, its log and curves written again.
+        write_report(&files, options, &info.log)?;
     }
     Ok(info.log)
 }
@@ -511,6 +549,13 @@ fn save_checkpoint(
     std::fs::rename(&tmp, files.checkpoint()).map_err(|e| file_err(&files.checkpoint(), e))?;
     let text = serde_json::to_string_pretty(info).map_err(|e| file_err(&files.checkpoint_info(), e))?;
     std::fs::write(files.checkpoint_info(), text).map_err(|e| file_err(&files.checkpoint_info(), e))
+}
+
+/// The run's CSV log and its curves.
+fn write_report(files: &RunFiles, options: &TrainOptions, log: &[EpochLog]) -> Result<(), TrainError> {
+    write_csv(&files.log_csv(), log)?;
+    let title = format!("{} ({:?} stage)", options.model.variant.name(), options.stage).to_lowercase();
+    plot::write(log, &title, &files.plot()).map_err(|e| file_err(&files.plot(), e))
 }
 
 fn write_csv(path: &Path, log: &[EpochLog]) -> Result<(), TrainError> {
@@ -573,21 +618,27 @@ impl Evaluation {
 }
 
 /// The stage's loss and, in the main stage, the top-1 rectangle accuracy (IoU > 0.25, angle
-/// within 30°) of `net` as perception runs it — its fast path on the CPU, the same
-/// post-processing — on the samples `indices` of `dataset`. Bad samples are skipped with their
+/// within 30°) of `net` as perception runs it — its fast path on the CPU, the post-processing
+/// `post` (its width scale, top-k and threshold set for the network and the metric: the best
+/// peak, whatever its quality) — on the samples `indices` of `dataset`. Bad samples are skipped with their
 /// file and reason.
+#[allow(clippy::too_many_arguments)] // each is one of the scoring's independent inputs
 pub fn evaluate(
     net: &UgNet,
     dataset: &dyn Dataset,
     indices: &[usize],
     stage: Stage,
     lambdas: &Lambdas,
+    post: &PostParams,
     device: &Device,
     progress: &mut dyn FnMut(usize),
 ) -> Result<Evaluation, TrainError> {
     let config = &net.config;
     let min_area_px = LoaderConfig::default().min_area_px;
-    let post = PostParams { width_scale_px: config.width_scale_px as f32, top_k: 1, ..PostParams::default() };
+    // The metric scores the top-1 grasp whatever its quality (as GG-CNN's and the paper's
+    // evaluations do): perception's threshold decides whether to act, not what the best is.
+    let post =
+        PostParams { width_scale_px: config.width_scale_px as f32, top_k: 1, threshold: f32::NEG_INFINITY, ..*post };
     let metric = RectMetric::default();
     let mut e = Evaluation::default();
     let mut loss_sum = 0.0f64;

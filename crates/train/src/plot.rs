@@ -68,6 +68,16 @@ fn draw(log: &[EpochLog], title: &str) -> Result<Vec<u8>, String> {
         acc.configure_mesh().x_desc("epoch").y_desc("%").draw().map_err(|e| e.to_string())?;
         let points: Vec<(f64, f64)> =
             log.iter().filter_map(|l| Some((l.epoch as f64, 100.0 * l.val_accuracy?))).collect();
+        if points.is_empty() {
+            // The background step has no grasp output to score: say so rather than leave a blank.
+            let style = ("sans-serif", 15).into_font().color(&BLACK.mix(0.6));
+            acc.draw_series(std::iter::once(Text::new(
+                "no grasp output in this step",
+                (epochs * 0.3 + 0.5, 52.0),
+                style,
+            )))
+            .map_err(|e| e.to_string())?;
+        }
         acc.draw_series(LineSeries::new(points.clone(), GREEN.stroke_width(2))).map_err(|e| e.to_string())?;
         acc.draw_series(points.iter().map(|&p| Circle::new(p, 3, GREEN.filled()))).map_err(|e| e.to_string())?;
         root.present().map_err(|e| e.to_string())?;

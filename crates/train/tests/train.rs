@@ -106,6 +106,15 @@ fn write_bars(root: &Path, n: usize) {
     write_index(root, &index).unwrap();
 }
 
+/// `n` bar samples in `root/data`, opened.
+fn bars_dataset(root: &Path, n: usize) -> (std::path::PathBuf, Arc<dyn Dataset>) {
+    let data = root.join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    write_bars(&data, n);
+    let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&data).unwrap());
+    (data, dataset)
+}
+
 fn small(variant: Variant, epochs: usize) -> TrainOptions {
     TrainOptions {
         model: Config { variant, base_channels: 4, input_size: 32, width_scale_px: 40.0 },
@@ -122,10 +131,7 @@ fn small(variant: Variant, epochs: usize) -> TrainOptions {
 #[test]
 fn a_small_network_overfits_a_handful_of_samples() {
     let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data");
-    std::fs::create_dir_all(&data).unwrap();
-    write_bars(&data, 4);
-    let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&data).unwrap());
+    let (_, dataset) = bars_dataset(dir.path(), 4);
     let log =
         train(dataset, &small(Variant::Full, 100), &dir.path().join("run"), false, &Device::Cpu, &mut |_| {}).unwrap();
     let (first, last) = (log[0].train_loss, log.last().unwrap().train_loss);
@@ -134,6 +140,8 @@ fn a_small_network_overfits_a_handful_of_samples() {
     // The run's files: the model (loadable), the checkpoint, the log.
     let run = dir.path().join("run");
     ugrasp_model::load(&run.join("model.safetensors"), &Device::Cpu).unwrap();
+    // The best epoch by validation is kept too (validation is empty here: all tie, the first stays).
+    ugrasp_model::load(&run.join("best.safetensors"), &Device::Cpu).unwrap();
     let csv = std::fs::read_to_string(run.join("log.csv")).unwrap();
     assert_eq!(csv.lines().count(), 101);
     assert!(csv.starts_with("epoch,train_loss,q,cos,sin,width,depth,depth_grad,val_loss"));
@@ -147,10 +155,7 @@ fn a_small_network_overfits_a_handful_of_samples() {
 #[test]
 fn a_resumed_run_continues_to_the_same_loss() {
     let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data");
-    std::fs::create_dir_all(&data).unwrap();
-    write_bars(&data, 4);
-    let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&data).unwrap());
+    let (data, dataset) = bars_dataset(dir.path(), 4);
     let options = TrainOptions { augment: Augment::default(), ..small(Variant::Baseline, 4) };
     let whole = train(dataset.clone(), &options, &dir.path().join("whole"), false, &Device::Cpu, &mut |_| {}).unwrap();
     // Stopped after two epochs (a run with epochs = 2 writes the same checkpoint), then resumed
@@ -158,7 +163,7 @@ fn a_resumed_run_continues_to_the_same_loss() {
     let part = dir.path().join("part");
     train(dataset.clone(), &TrainOptions { epochs: 2, ..options.clone() }, &part, false, &Device::Cpu, &mut |_| {})
         .unwrap();
-    let resumed = train(dataset, &options, &part, true, &Device::Cpu, &mut |_| {}).unwrap();
+    let resumed = train(dataset.clone(), &options, &part, true, &Device::Cpu, &mut |_| {}).unwrap();
     assert_eq!(resumed.len(), 4);
     for (a, b) in whole.iter().zip(&resumed) {
         assert!(
@@ -169,6 +174,16 @@ fn a_resumed_run_continues_to_the_same_loss() {
             b.train_loss
         );
     }
+    // A finished run resumed trains nothing and writes its log and curves again.
+    std::fs::remove_file(part.join("log.csv")).unwrap();
+    std::fs::remove_file(part.join("losses.png")).unwrap();
+    let again = train(dataset.clone(), &options, &part, true, &Device::Cpu, &mut |_| {}).unwrap();
+    assert_eq!(
+        again.iter().map(|l| l.train_loss).collect::<Vec<_>>(),
+        resumed.iter().map(|l| l.train_loss).collect::<Vec<_>>()
+    );
+    assert_eq!(std::fs::read_to_string(part.join("log.csv")).unwrap().lines().count(), 5);
+    assert!(part.join("losses.png").is_file());
     // Resuming with other options is refused, naming the checkpoint.
     let other = TrainOptions { seed: 9, ..options };
     let err = train(Arc::from(ugrasp_data::open(&data).unwrap()), &other, &part, true, &Device::Cpu, &mut |_| {})
@@ -179,10 +194,7 @@ fn a_resumed_run_continues_to_the_same_loss() {
 #[test]
 fn the_two_steps_train_what_the_paper_says() {
     let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data");
-    std::fs::create_dir_all(&data).unwrap();
-    write_bars(&data, 4);
-    let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&data).unwrap());
+    let (_, dataset) = bars_dataset(dir.path(), 4);
     // Step 1: the background module alone learns the masks.
     let bem = TrainOptions { stage: Stage::Background, ..small(Variant::Full, 30) };
     let log = train(dataset.clone(), &bem, &dir.path().join("bem"), false, &Device::Cpu, &mut |_| {}).unwrap();
@@ -204,4 +216,27 @@ fn the_two_steps_train_what_the_paper_says() {
         let expect = !name.starts_with("background.") || name.starts_with("background.dec.2.");
         assert_eq!(moved, expect, "`{name}` after the main step");
     }
+}
+
+#[test]
+fn a_run_can_start_from_a_models_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, dataset) = bars_dataset(dir.path(), 2);
+    let first = small(Variant::Baseline, 2);
+    train(dataset.clone(), &first, &dir.path().join("a"), false, &Device::Cpu, &mut |_| {}).unwrap();
+    let model = dir.path().join("a/model.safetensors");
+    // Started from it with a negligible step, the new run's weights are its weights.
+    let tiny = AdamConfig { lr: 1e-12, ..AdamConfig::default() };
+    let options = TrainOptions { init: Some(model.clone()), adam: tiny, seed: 8, ..small(Variant::Baseline, 1) };
+    train(dataset.clone(), &options, &dir.path().join("b"), false, &Device::Cpu, &mut |_| {}).unwrap();
+    let a = candle_core::safetensors::load(&model, &Device::Cpu).unwrap();
+    let b = candle_core::safetensors::load(dir.path().join("b/model.safetensors"), &Device::Cpu).unwrap();
+    for (name, t) in &a {
+        let diff = (t - &b[name]).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(diff < 1e-6, "`{name}` moved by {diff}");
+    }
+    // Weights of another network are refused, naming the file.
+    let other = TrainOptions { init: Some(model), ..small(Variant::Full, 1) };
+    let err = train(dataset, &other, &dir.path().join("c"), false, &Device::Cpu, &mut |_| {}).unwrap_err();
+    assert!(err.to_string().contains("model.safetensors") && err.to_string().contains("Baseline"), "{err}");
 }

@@ -23,6 +23,9 @@ use ugrasp_msgs::{encodings, CameraInfo, GraspCandidates, Image, Time};
 
 pub use detector::{map_image, to_candidate, Detection, Detector, StageTimes, Weights};
 
+/// The `weights` value that asks for untrained random weights.
+pub const RANDOM: &str = "random";
+
 /// The node kind.
 pub const KIND: &str = "perception";
 
@@ -32,9 +35,10 @@ pub const KIND: &str = "perception";
 pub struct Params {
     /// Largest stamp difference between a color and a depth frame of one pair (s).
     pub pair_tolerance_s: f64,
-    /// Trained weights (safetensors, with its .json beside it); empty for random weights.
+    /// Trained weights (safetensors, with its .json beside it; a relative path is also looked
+    /// for above the working directory and the program), or `random` for untrained random weights.
     pub weights: String,
-    /// Variant of the random network when no weights are given.
+    /// Variant of the random network (`weights = "random"`).
     pub variant: Variant,
     /// Input side of the random network (px, a multiple of 16).
     pub input_size: usize,
@@ -60,7 +64,7 @@ impl Default for Params {
         let post = PostParams::default();
         Self {
             pair_tolerance_s: 0.02,
-            weights: String::new(),
+            weights: ugrasp_model::DEFAULT_MODEL.into(),
             variant: Variant::Full,
             input_size: 336,
             seed: 2026,
@@ -88,10 +92,11 @@ impl NodeParams for Params {
         );
         anyhow::ensure!(self.top_k >= 1, "top_k must be at least 1");
         ugrasp_model::DeviceChoice::parse(&self.device)?.check(&self.device)?;
-        if !self.weights.is_empty() {
+        if self.weights != RANDOM {
             anyhow::ensure!(
-                std::path::Path::new(&self.weights).is_file(),
-                "weights file {} does not exist",
+                ugrasp_model::find_file(std::path::Path::new(&self.weights)).is_some(),
+                "weights file {} not found (from the working directory, its parents or the program's); \
+                 pass --param weights=FILE, or weights=random for untrained random weights",
                 self.weights
             );
         }
@@ -102,13 +107,14 @@ impl NodeParams for Params {
 impl Params {
     /// The weights these parameters name.
     pub fn weights(&self) -> Weights {
-        if self.weights.is_empty() {
+        if self.weights == RANDOM {
             Weights::Random {
                 config: Config { input_size: self.input_size, ..Config::paper(self.variant) },
                 seed: self.seed,
             }
         } else {
-            Weights::File(PathBuf::from(&self.weights))
+            let path = PathBuf::from(&self.weights);
+            Weights::File(ugrasp_model::find_file(&path).unwrap_or(path))
         }
     }
 
@@ -162,7 +168,7 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     let detector = Arc::new(Detector::new(&params.weights(), params.post(), params.open_device()?)?);
     let on = ugrasp_model::device_name(detector.device());
     if detector.untrained {
-        warn!("*** perception runs UNTRAINED random weights ({}) on {on}: its grasps are meaningless. Pass --param weights=FILE. ***", detector.model);
+        warn!("*** perception runs UNTRAINED random weights ({}) on {on}: its grasps are meaningless. Drop weights=random, or pass --param weights=FILE. ***", detector.model);
     } else {
         info!("perception runs {} on {on}", detector.model);
     }

@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 use ugrasp_data::folder::{write_index, write_sample, DatasetIndex};
-use ugrasp_data::{label_objects, GraspRect, ObjectField, ObjectInfo, Sample};
+use ugrasp_data::{label_objects_with_fields, GraspRect, ObjectInfo, Sample};
 use ugrasp_robot::nalgebra::Vector3;
 use ugrasp_robot::{Camera, ImageGrasp, PlanConfig, SplitMix};
 
@@ -211,7 +211,7 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
     let depth = DepthSensor::default().measure(&view, noise_seed);
     let t1 = Instant::now();
     let (w, h) = (view.width, view.height);
-    let labels = label_objects(&view.mask, w, h, config.min_area_px);
+    let labels = label_objects_with_fields(&view.mask, w, h, config.min_area_px);
     let t2 = Instant::now();
 
     let (gripper, plan) = (Gripper::default(), PlanConfig::default());
@@ -233,7 +233,7 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
     let mut rects = Vec::new();
     let mut checks = Vec::new();
     let mut sampled = [0usize; 2];
-    for label in &labels {
+    for (label, field) in &labels {
         let object = &scene.objects[label.index as usize - 1];
         let (holds, reason) = try_grasp(label.centre[0], label.centre[1], label.angle, label.width_px);
         checks.push(LabelCheck { object: object.name.clone(), family, holds, reason });
@@ -241,7 +241,6 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
         // Grasps sampled over the object: a random pixel of it, a random angle, the chord there.
         let pixels: Vec<usize> = (0..w * h).filter(|&p| view.mask[p] == label.index).collect();
         let mut kept = 0;
-        let Some(field) = ObjectField::new(&view.mask, w, h, label.index) else { continue };
         for _ in 0..config.candidates_per_object {
             if kept >= config.rects_per_object {
                 break;

@@ -1,0 +1,55 @@
+//! The shipped full model is what its card says: perception loads it by default, and on a
+//! held-out synthetic set it never saw (scenes of another seed) `ugrasp eval` reproduces the
+//! card's figure (`models/README.md`, "Held-out check").
+
+use std::process::Command;
+
+/// The card's held-out figure: `ugrasp synth --n 40 --seed 77` scored by `ugrasp eval
+/// --samples all` (top-1 rectangle accuracy, image-wise), on the development VM (AVX-512).
+const HELD_OUT_SAMPLES: u64 = 40;
+const HELD_OUT_HITS: u64 = 13;
+/// Another CPU's kernels (AVX2, portable) round differently in the last bits, which can tip
+/// a sample whose top peak is a near tie: one sample either way is the same model.
+const HELD_OUT_SLACK: u64 = 1;
+
+#[test]
+fn perception_loads_the_shipped_model_unless_told_otherwise() {
+    use ugrasp_bus::NodeParams;
+    let params = ugrasp_perception::Params::default();
+    params.validate().unwrap();
+    let ugrasp_perception::Weights::File(path) = params.weights() else { panic!("default weights are not a file") };
+    assert!(path.ends_with("models/full.safetensors") && path.is_file(), "{}", path.display());
+    let net = ugrasp_model::load(&path, &candle_core::Device::Cpu).unwrap();
+    assert_eq!(net.config.variant, ugrasp_model::Variant::Full);
+    // Asking for random weights is explicit, and a missing file says what to do.
+    let random = ugrasp_perception::Params { weights: "random".into(), ..Default::default() };
+    assert!(matches!(random.weights(), ugrasp_perception::Weights::Random { .. }));
+    let missing = ugrasp_perception::Params { weights: "models/nothing.safetensors".into(), ..Default::default() };
+    let err = missing.validate().unwrap_err().to_string();
+    assert!(err.contains("models/nothing.safetensors") && err.contains("weights=random"), "{err}");
+}
+
+#[test]
+fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("heldout");
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_ugrasp")).args(args).output().unwrap();
+        assert!(out.status.success(), "ugrasp {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let n = HELD_OUT_SAMPLES.to_string();
+    run(&["synth", "--n", &n, "--seed", "77", "--out", data.to_str().unwrap()]);
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/full.safetensors");
+    let report = run(&["eval", "--data", data.to_str().unwrap(), "--model", model, "--samples", "all", "--json"]);
+    let report: serde_json::Value = serde_json::from_str(&report).unwrap();
+    let row = &report["rows"][0];
+    assert_eq!(row["variant"], "full");
+    assert_eq!(row["scored"], HELD_OUT_SAMPLES, "{row}");
+    assert!(row["skipped"].as_array().unwrap().is_empty(), "{row}");
+    let hits = row["hits"].as_u64().unwrap();
+    assert!(
+        hits.abs_diff(HELD_OUT_HITS) <= HELD_OUT_SLACK,
+        "held-out accuracy differs from the card ({HELD_OUT_HITS}/{HELD_OUT_SAMPLES}): {row}"
+    );
+}
