@@ -1,5 +1,6 @@
 //! The run's curves as a PNG (plotters, with a bundled font so no system font is needed):
-//! training and validation loss per epoch (log scale), and validation accuracy.
+//! training and validation loss per epoch (log scale) with each term of the training loss, and
+//! validation accuracy.
 
 use std::path::Path;
 use std::sync::Once;
@@ -30,7 +31,11 @@ fn draw(log: &[EpochLog], title: &str) -> Result<Vec<u8>, String> {
         let root = root.titled(title, ("sans-serif", 20)).map_err(|e| e.to_string())?;
         let (left, right) = root.split_horizontally(W / 2);
         let epochs = log.len().max(1) as f64;
-        let losses: Vec<f64> = log.iter().flat_map(|l| [l.train_loss, l.val_loss]).filter(|v| *v > 0.0).collect();
+        let losses: Vec<f64> = log
+            .iter()
+            .flat_map(|l| [l.train_loss, l.val_loss].into_iter().chain(l.terms.iter().map(|(_, v)| *v)))
+            .filter(|v| *v > 0.0)
+            .collect();
         let lo = losses.iter().copied().fold(f64::INFINITY, f64::min).min(1.0) * 0.8;
         let hi = losses.iter().copied().fold(0.0, f64::max).max(lo * 10.0) * 1.25;
         let mut chart = ChartBuilder::on(&left)
@@ -52,6 +57,20 @@ fn draw(log: &[EpochLog], title: &str) -> Result<Vec<u8>, String> {
             .map_err(|e| e.to_string())?
             .label("validation")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RED));
+        // Each term of the training loss, thin: which part of the total moves and which does not.
+        let names: Vec<&str> = log.first().map_or(Vec::new(), |l| l.terms.iter().map(|(n, _)| n.as_str()).collect());
+        if names.len() > 1 {
+            for (i, name) in names.iter().enumerate() {
+                let colour = Palette99::pick(i + 2).mix(0.9);
+                let points =
+                    log.iter().filter_map(move |l| Some((l.epoch as f64, l.terms.get(i)?.1))).filter(|p| p.1 > 0.0);
+                chart
+                    .draw_series(LineSeries::new(points, colour.stroke_width(1)))
+                    .map_err(|e| e.to_string())?
+                    .label(format!("training: {name}"))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour));
+            }
+        }
         chart
             .configure_series_labels()
             .border_style(BLACK)
