@@ -31,10 +31,7 @@ pub fn run(net: &UgNet, prepared: &Prepared, device: &candle_core::Device) -> ca
     use candle_core::Tensor;
     let n = prepared.size;
     if device.is_cpu() {
-        let plane = |i: usize| &prepared.rgb[i * n * n..(i + 1) * n * n];
-        let rgb = Nhwc::from_planes(n, n, &[plane(0), plane(1), plane(2)]);
-        let depth = Nhwc::from_planes(n, n, &[&prepared.depth]);
-        let conf = Nhwc::from_planes(n, n, &[&prepared.raw_depth, &prepared.valid]);
+        let [rgb, depth, conf] = prepared.nhwc();
         return net.forward_nhwc(&rgb, &depth, &conf);
     }
     let rgb = Tensor::from_slice(&prepared.rgb, (1, 3, n, n), device)?;

@@ -157,6 +157,18 @@ pub struct Prepared {
 }
 
 impl Prepared {
+    /// The network's three inputs as channels-last maps (the CPU fast path's): RGB, depth, and
+    /// the confidence net's (raw depth, valid).
+    pub fn nhwc(&self) -> [crate::Nhwc; 3] {
+        let n = self.size;
+        let plane = |i: usize| &self.rgb[i * n * n..(i + 1) * n * n];
+        [
+            crate::Nhwc::from_planes(n, n, &[plane(0), plane(1), plane(2)]),
+            crate::Nhwc::from_planes(n, n, &[&self.depth]),
+            crate::Nhwc::from_planes(n, n, &[&self.raw_depth, &self.valid]),
+        ]
+    }
+
     /// Metres of a scaled depth value.
     pub fn depth_m(&self, scaled: f32) -> f32 {
         self.depth_range.0 + scaled * (self.depth_range.1 - self.depth_range.0)

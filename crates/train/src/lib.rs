@@ -302,16 +302,12 @@ pub fn fast_gradients(
     let mut runs = Vec::with_capacity(samples.len());
     for s in samples {
         let mut tape = Tape::new(layer_trains);
-        let n = s.input.size;
-        let plane = |i: usize| &s.input.rgb[i * n * n..(i + 1) * n * n];
-        let rgb = tape.input(Nhwc::from_planes(n, n, &[plane(0), plane(1), plane(2)]));
-        let depth = tape.input(Nhwc::from_planes(n, n, &[&s.input.depth]));
+        let [rgb, depth, conf] = s.input.nhwc().map(|m| tape.input(m));
         let outputs: Vec<(&str, Value)> = if stage == Stage::Background {
             // The pretraining step needs the module alone.
             let mask = net.run_background(&mut tape, &rgb, &depth)?;
             vec![("mask", mask.ok_or_else(|| candle_core::Error::Msg("this variant has no background module".into()))?)]
         } else {
-            let conf = tape.input(Nhwc::from_planes(n, n, &[&s.input.raw_depth, &s.input.valid]));
             net.run(&mut tape, &rgb, &depth, &conf)?.named().into_iter().map(|(k, v)| (k, *v)).collect()
         };
         runs.push((tape, outputs));
