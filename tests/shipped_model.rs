@@ -41,7 +41,23 @@ fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
     let n = HELD_OUT_SAMPLES.to_string();
     run(&["synth", "--n", &n, "--seed", "77", "--out", data.to_str().unwrap()]);
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/full.safetensors");
-    let report = run(&["eval", "--data", data.to_str().unwrap(), "--model", model, "--samples", "all", "--json"]);
+    let (csv, figures) = (dir.path().join("eval.csv"), dir.path().join("figures"));
+    let report = run(&[
+        "eval",
+        "--data",
+        data.to_str().unwrap(),
+        "--model",
+        model,
+        "--samples",
+        "all",
+        "--json",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--figures",
+        figures.to_str().unwrap(),
+        "--figures-max",
+        "5",
+    ]);
     let report: serde_json::Value = serde_json::from_str(&report).unwrap();
     let row = &report["rows"][0];
     assert_eq!(row["variant"], "full");
@@ -52,4 +68,17 @@ fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
         hits.abs_diff(HELD_OUT_HITS) <= HELD_OUT_SLACK,
         "held-out accuracy differs from the card ({HELD_OUT_HITS}/{HELD_OUT_SAMPLES}): {row}"
     );
+    // The per-sample table says the same as the summary, one row per scored sample.
+    let table = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = table.lines();
+    assert_eq!(lines.next().unwrap(), "model,sample,truth_rects,hit,u,v,angle_deg,width_px,quality,best_iou");
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len() as u64, HELD_OUT_SAMPLES);
+    assert_eq!(rows.iter().filter(|r| r.split(',').nth(3) == Some("true")).count() as u64, hits);
+    // Five pictures, each the image and its Q map side by side.
+    let pictures: Vec<_> = std::fs::read_dir(figures.join("full")).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(pictures.len(), 5, "{pictures:?}");
+    let picture = ugrasp_data::codec::read_rgb8(&pictures[0]).unwrap();
+    let sample = ugrasp_data::codec::read_rgb8(&data.join("000000_color.png")).unwrap();
+    assert_eq!((picture.width, picture.height), (2 * sample.width, sample.height));
 }

@@ -4,10 +4,11 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use anyhow::Context;
 use clap::{Args, ValueEnum};
 use serde::Serialize;
-use ugrasp_data::{training::split, Dataset};
-use ugrasp_train::{evaluate, Lambdas, Stage};
+use ugrasp_data::{codec::write_rgb8, overlay, training::split, Dataset};
+use ugrasp_train::{evaluate, Lambdas, Scored, Stage};
 
 use super::data::progress_bar;
 use super::train::SplitArgs;
@@ -43,6 +44,16 @@ pub struct EvalArgs {
     /// Score at most this many samples.
     #[arg(long)]
     pub max: Option<usize>,
+    /// Write a picture per scored sample here (image with truth and top grasp, beside the Q
+    /// map; like the paper's Fig. 5): `MODEL/NAME.png`.
+    #[arg(long)]
+    pub figures: Option<PathBuf>,
+    /// Pictures per model at most (the first samples scored).
+    #[arg(long, default_value_t = 24)]
+    pub figures_max: usize,
+    /// Write every scored sample's top grasp and outcome to this CSV (all models).
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
     /// Where the networks run: auto, cpu, cuda, cuda:N.
     #[arg(long, default_value = "auto")]
     pub device: String,
@@ -63,6 +74,49 @@ struct Row {
     skipped: Vec<String>,
 }
 
+/// One scored sample, a CSV row.
+#[derive(Debug, Serialize)]
+struct CsvRow {
+    model: String,
+    sample: String,
+    truth_rects: usize,
+    hit: bool,
+    u: Option<f32>,
+    v: Option<f32>,
+    angle_deg: Option<f32>,
+    width_px: Option<f32>,
+    quality: Option<f32>,
+    best_iou: Option<f64>,
+}
+
+impl CsvRow {
+    fn new(model: &str, s: &Scored<'_>) -> Self {
+        let g = s.top.map(|t| t.grasp);
+        let best_iou = s.top.map(|t| s.truth.iter().map(|r| t.rect.iou(r)).fold(0.0, f64::max));
+        Self {
+            model: model.to_owned(),
+            sample: s.sample.name.clone(),
+            truth_rects: s.truth.len(),
+            hit: s.top.is_some_and(|t| t.hit),
+            u: g.map(|g| g.u),
+            v: g.map(|g| g.v),
+            angle_deg: g.map(|g| g.angle.to_degrees()),
+            width_px: g.map(|g| g.width_px),
+            quality: g.map(|g| g.quality),
+            best_iou,
+        }
+    }
+}
+
+fn write_csv(file: &std::path::Path, rows: &[CsvRow]) -> anyhow::Result<()> {
+    let mut w = csv::Writer::from_path(file).with_context(|| format!("{}: cannot create", file.display()))?;
+    for r in rows {
+        w.serialize(r).with_context(|| format!("{}: cannot write", file.display()))?;
+    }
+    w.flush().with_context(|| format!("{}: cannot write", file.display()))?;
+    Ok(())
+}
+
 impl EvalArgs {
     /// Scores each model, with a progress bar per model.
     pub fn execute(self) -> anyhow::Result<()> {
@@ -80,6 +134,7 @@ impl EvalArgs {
         }
         anyhow::ensure!(!indices.is_empty(), "{}: no samples to score", self.data.display());
         let mut rows = Vec::new();
+        let mut csv = self.csv.as_ref().map(|_| Vec::new());
         for path in &self.model {
             let net = ugrasp_model::load(path, &device)?;
             let bar = (!self.json).then(|| progress_bar(indices.len(), &path.display().to_string()));
@@ -87,6 +142,33 @@ impl EvalArgs {
             let mut progress = |done: usize| {
                 if let Some(b) = &bar {
                     b.set_position(done as u64);
+                }
+            };
+            let figures = match &self.figures {
+                Some(root) => {
+                    let stem = path.file_stem().map_or("model".into(), |s| s.to_string_lossy().into_owned());
+                    let dir = root.join(stem);
+                    std::fs::create_dir_all(&dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+                    Some(dir)
+                }
+                None => None,
+            };
+            let (mut drawn, mut figure_errors) = (0usize, Vec::new());
+            let mut on_scored = |s: Scored<'_>| {
+                if let Some(csv) = csv.as_mut() {
+                    let model = path.display().to_string();
+                    csv.push(CsvRow::new(&model, &s));
+                }
+                let Some(dir) = &figures else { return };
+                if drawn >= self.figures_max {
+                    return;
+                }
+                drawn += 1;
+                let top = s.top.as_ref().map(|t| (&t.rect, t.hit));
+                let px = overlay::draw_prediction(s.sample, s.crop, &s.maps.q, s.truth, top);
+                let file = dir.join(format!("{}.png", s.sample.name.replace(['/', '\\'], "_")));
+                if let Err(e) = write_rgb8(&file, 2 * s.sample.width, s.sample.height, &px) {
+                    figure_errors.push(format!("{}: {e}", file.display()));
                 }
             };
             let e = evaluate(
@@ -98,6 +180,7 @@ impl EvalArgs {
                 &post,
                 &device,
                 &mut progress,
+                &mut on_scored,
             )?;
             if let Some(b) = bar {
                 b.finish_and_clear();
@@ -110,8 +193,14 @@ impl EvalArgs {
                 hits: e.hits,
                 accuracy: e.accuracy(),
                 loss: e.loss,
-                skipped: e.skipped,
+                skipped: e.skipped.into_iter().chain(figure_errors).collect(),
             });
+            if let (Some(dir), false) = (&figures, self.json) {
+                eprintln!("{} pictures in {}", drawn, dir.display());
+            }
+        }
+        if let (Some(file), Some(rows)) = (&self.csv, &csv) {
+            write_csv(file, rows)?;
         }
         if self.json {
             let report = serde_json::json!({

@@ -103,3 +103,73 @@ pub fn draw(sample: &Sample, labels: &[ObjectLabel], truth: &[GraspRect]) -> Vec
     }
     canvas.px
 }
+
+/// A heat-map colour for `t` in [0, 1]: dark blue through red to yellow (an "inferno"-like ramp
+/// that stays readable in grey print).
+fn heat(t: f32) -> [u8; 3] {
+    const STOPS: [[f32; 3]; 5] =
+        [[0.0, 0.0, 0.05], [0.35, 0.05, 0.45], [0.8, 0.15, 0.3], [0.98, 0.55, 0.05], [1.0, 1.0, 0.65]];
+    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 } * (STOPS.len() - 1) as f32;
+    let k = (t as usize).min(STOPS.len() - 2);
+    let f = t - k as f32;
+    let mut c = [0u8; 3];
+    for (i, c) in c.iter_mut().enumerate() {
+        *c = ((STOPS[k][i] * (1.0 - f) + STOPS[k + 1][i] * f) * 255.0).round() as u8;
+    }
+    c
+}
+
+const HIT: [u8; 3] = [40, 230, 60];
+const MISS: [u8; 3] = [255, 40, 40];
+
+/// A network's prediction for people, like the paper's Fig. 5: on the left the image with the
+/// ground-truth rectangles (cyan) and the top grasp (green where the rectangle metric counts it,
+/// red where not); on the right the Q map over the crop the network saw (`q` is `crop.size`²,
+/// coloured over [0, max(1, max Q)]), blended over the image in grey. rgb8, 2·width × height.
+pub fn draw_prediction(
+    sample: &Sample,
+    crop: &ugrasp_model::CropResize,
+    q: &[f32],
+    truth: &[GraspRect],
+    top: Option<(&GraspRect, bool)>,
+) -> Vec<u8> {
+    let (w, h) = (sample.width, sample.height);
+    let mut left = Canvas { w, h, px: sample.color.clone() };
+    for r in truth {
+        left.polygon(&r.corners(), TRUTH);
+    }
+    if let Some((r, hit)) = top {
+        let c = if hit { HIT } else { MISS };
+        let corners = r.corners();
+        left.polygon(&corners, c);
+        // Thick jaws (the rectangle's two short sides) so the choice reads at a glance.
+        left.line(corners[1], corners[2], c, true);
+        left.line(corners[3], corners[0], c, true);
+    }
+    let n = crop.size;
+    let top_q = q.iter().copied().filter(|v| v.is_finite()).fold(1.0f32, f32::max);
+    let mut right = Canvas { w, h, px: vec![0; w * h * 3] };
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            let grey = sample.color[i * 3..i * 3 + 3].iter().map(|&v| u32::from(v)).sum::<u32>() / 3;
+            let grey = (grey / 2) as u8;
+            right.px[i * 3..i * 3 + 3].copy_from_slice(&[grey; 3]);
+            let (u, v) = crop.to_input(x as f64, y as f64);
+            let (u, v) = (u.round(), v.round());
+            if u >= 0.0 && v >= 0.0 && (u as usize) < n && (v as usize) < n {
+                let value = q[v as usize * n + u as usize];
+                right.blend(i, heat(value / top_q), 0.8);
+            }
+        }
+    }
+    if let Some((r, hit)) = top {
+        right.polygon(&r.corners(), if hit { HIT } else { MISS });
+    }
+    let mut px = Vec::with_capacity(w * h * 6);
+    for y in 0..h {
+        px.extend_from_slice(&left.px[y * w * 3..(y + 1) * w * 3]);
+        px.extend_from_slice(&right.px[y * w * 3..(y + 1) * w * 3]);
+    }
+    px
+}

@@ -22,10 +22,10 @@ use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 use ugrasp_data::training::{batches, split, training_sample};
 use ugrasp_data::{
-    label_objects, Augment, Dataset, GraspRect, LoaderConfig, RectMetric, SampleError, SplitBy, TrainingSample,
+    label_objects, Augment, Dataset, GraspRect, LoaderConfig, RectMetric, Sample, SampleError, SplitBy, TrainingSample,
 };
 use ugrasp_model::{
-    grasps, Config, CropResize, Gradients, Maps, Nhwc, Outputs, PostParams, Tape, UgNet, Value, Variant,
+    grasps, Config, CropResize, Gradients, Grasp, Maps, Nhwc, Outputs, PostParams, Tape, UgNet, Value, Variant,
 };
 
 pub use adam::{Adam, AdamConfig};
@@ -496,6 +496,7 @@ pub fn train(
             &PostParams::default(),
             device,
             &mut |_| {},
+            &mut |_| {},
         )?;
         skipped.extend(validation.skipped.iter().cloned());
         let (val_loss, val_accuracy) = (validation.loss, validation.accuracy());
@@ -613,11 +614,37 @@ impl Evaluation {
     }
 }
 
+/// One sample as `evaluate` scored it, for pictures and per-sample tables.
+pub struct Scored<'a> {
+    /// The sample as loaded.
+    pub sample: &'a Sample,
+    /// The crop the network saw.
+    pub crop: &'a CropResize,
+    /// The network's output maps.
+    pub maps: &'a Maps,
+    /// The ground-truth rectangles it was scored against.
+    pub truth: &'a [GraspRect],
+    /// The top grasp, if there was one.
+    pub top: Option<TopGrasp>,
+}
+
+/// The grasp a sample was scored by.
+#[derive(Debug, Clone, Copy)]
+pub struct TopGrasp {
+    /// As post-processing gave it.
+    pub grasp: Grasp,
+    /// Its rectangle in the original image.
+    pub rect: GraspRect,
+    /// Whether the rectangle metric counts it.
+    pub hit: bool,
+}
+
 /// The stage's loss and, in the main stage, the top-1 rectangle accuracy (IoU > 0.25, angle
 /// within 30°) of `net` as perception runs it — its fast path on the CPU, the post-processing
 /// `post` (its width scale, top-k and threshold set for the network and the metric: the best
 /// peak, whatever its quality) — on the samples `indices` of `dataset`. Bad samples are skipped with their
-/// file and reason.
+/// file and reason. `progress` hears the number of samples done before each; `on_scored` each
+/// scored sample.
 #[allow(clippy::too_many_arguments)] // each is one of the scoring's independent inputs
 pub fn evaluate(
     net: &UgNet,
@@ -628,6 +655,7 @@ pub fn evaluate(
     post: &PostParams,
     device: &Device,
     progress: &mut dyn FnMut(usize),
+    on_scored: &mut dyn FnMut(Scored<'_>),
 ) -> Result<Evaluation, TrainError> {
     let config = &net.config;
     let min_area_px = LoaderConfig::default().min_area_px;
@@ -680,10 +708,13 @@ pub fn evaluate(
         let fx = sample.camera.map_or(1.0, |c| c.fx as f32);
         let top = grasps(&maps, &t.input, &sample.depth, sample.width, fx, &post);
         e.scored += 1;
-        if let Some(g) = top.first() {
+        let top = top.first().map(|&grasp| {
+            let g = grasp;
             let rect = GraspRect::from_grasp(f64::from(g.u), f64::from(g.v), f64::from(g.angle), f64::from(g.width_px));
-            e.hits += usize::from(metric.matches(&rect, &truth));
-        }
+            TopGrasp { grasp, rect, hit: metric.matches(&rect, &truth) }
+        });
+        e.hits += usize::from(top.as_ref().is_some_and(|t| t.hit));
+        on_scored(Scored { sample: &sample, crop: &crop, maps: &maps, truth: &truth, top });
     }
     e.loss = loss_sum / e.samples.max(1) as f64;
     Ok(e)
