@@ -9,6 +9,22 @@ use std::time::Duration;
 
 use common::*;
 
+/// `ugrasp launch FILE --attempts N`, its exit and everything it printed.
+fn launch_attempts(file: &std::path::Path, attempts: u32, limit_s: u64) -> (std::process::ExitStatus, String) {
+    let mut cmd = ugrasp();
+    cmd.arg("launch").arg(file).args(["--attempts", &attempts.to_string(), "--attempt-timeout", "60"]);
+    let mut launcher = spawn(cmd, "launch");
+    // Read as it comes, so a full pipe never stalls the launcher.
+    let mut stdout = launcher.child.stdout.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut out = String::new();
+        stdout.read_to_string(&mut out).unwrap();
+        out
+    });
+    let exit = launcher.wait_timeout(Duration::from_secs(limit_s)).expect("the loop did not finish");
+    (exit, reader.join().unwrap())
+}
+
 #[test]
 fn a_short_closed_loop_of_grasp_attempts_completes() {
     let (port, ns) = (free_port(), unique_namespace("loop"));
@@ -53,18 +69,7 @@ params = {{ speed_scale = 1.0 }}
 "#
         ),
     );
-    let mut cmd = ugrasp();
-    cmd.arg("launch").arg(&file).args(["--attempts", "2", "--attempt-timeout", "60"]);
-    let mut launcher = spawn(cmd, "launch");
-    // Read as it comes, so a full pipe never stalls the launcher.
-    let mut stdout = launcher.child.stdout.take().unwrap();
-    let reader = std::thread::spawn(move || {
-        let mut out = String::new();
-        stdout.read_to_string(&mut out).unwrap();
-        out
-    });
-    let exit = launcher.wait_timeout(Duration::from_secs(240)).expect("the loop did not finish");
-    let out = reader.join().unwrap();
+    let (exit, out) = launch_attempts(&file, 2, 240);
     let tail: String =
         out.lines().filter(|l| l.starts_with("[attempts]") || l.contains("[world")).collect::<Vec<_>>().join("\n");
     assert!(exit.success(), "exit {exit}\n{tail}");
@@ -83,4 +88,126 @@ params = {{ speed_scale = 1.0 }}
     assert!(out.contains("INFO attempt 1: "), "{tail}");
     assert!(out.contains("scene 4: "), "no reset after the first attempt:\n{tail}");
     assert!(out.contains("[launch] summary:"), "{tail}");
+}
+
+/// One run of the evaluation's mode: simulated time as fast as the nodes allow, the world
+/// holding time while the frame it showed is planned on, perception slowed by `latency_ms`.
+/// Returns each attempt's line without its stage times (wall-clock parts), and the output.
+fn simulated_attempts(seed: u64, latency_ms: u64, attempts: u32) -> (Vec<String>, String) {
+    let (port, ns) = (free_port(), unique_namespace("simtime"));
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_launch(
+        dir.path(),
+        &format!(
+            r#"
+namespace = "{ns}"
+sim_time = true
+[zenoh]
+connect = ["tcp/127.0.0.1:{port}"]
+
+[[node]]
+name = "router"
+kind = "router"
+zenoh = {{ listen = ["tcp/127.0.0.1:{port}"] }}
+
+[[node]]
+name = "world"
+kind = "sim-world"
+params = {{ rate_hz = 5.0, seed = {seed}, hold_for_plan = true, real_time_factor = 0.0, threads = 1, wait_for = ["camera/color/image_raw", "clock", "world/grasp_outcome", "perception/grasp_candidates"] }}
+
+[[node]]
+name = "arm"
+kind = "arm-driver"
+params = {{ start = "observation" }}
+
+[[node]]
+name = "perception"
+kind = "perception"
+params = {{ weights = "random", input_size = 96, threshold = 0.0, extra_latency_ms = {latency_ms} }}
+
+[[node]]
+name = "normals"
+kind = "normal-est"
+
+[[node]]
+name = "planner"
+kind = "planner"
+params = {{ speed_scale = 1.0 }}
+"#
+        ),
+    );
+    let (exit, out) = launch_attempts(&file, attempts, 400);
+    let tail: String =
+        out.lines().filter(|l| l.starts_with("[attempts]") || l.contains("WARN")).collect::<Vec<_>>().join("\n");
+    assert!(exit.success(), "exit {exit}\n{tail}");
+    let lines: Vec<String> = (1..=attempts)
+        .map(|a| {
+            let line = out
+                .lines()
+                .find(|l| l.starts_with(&format!("[attempts] attempt {a}/{attempts}: ")))
+                .unwrap_or_else(|| panic!("no line for attempt {a}:\n{tail}"));
+            line.split(" [").next().unwrap().to_owned()
+        })
+        .collect();
+    (lines, out)
+}
+
+/// Busy loops on every core until dropped.
+struct BusyCores(Vec<std::process::Child>);
+
+impl BusyCores {
+    fn start() -> Self {
+        let n = std::thread::available_parallelism().map_or(2, |n| n.get());
+        Self(
+            (0..n)
+                .map(|_| std::process::Command::new("sh").args(["-c", "while :; do :; done"]).spawn().unwrap())
+                .collect(),
+        )
+    }
+}
+
+impl Drop for BusyCores {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+#[test]
+fn under_simulated_time_a_slow_perception_and_busy_cores_abort_nothing_and_a_seed_repeats() {
+    let busy = BusyCores::start();
+    let (first, out) = simulated_attempts(3, 400, 2);
+    drop(busy);
+    // No attempt ran into the watchdog, however slow perception and busy the machine.
+    assert!(!out.contains("fell behind"), "the watchdog fired under simulated time:\n{out}");
+    for line in &first {
+        assert!(line.contains("HELD") || line.contains("FAILED"), "{line}");
+        assert!(!line.contains("timed out"), "{line}");
+    }
+    // The same seed again, unloaded and without the delay: the same outcomes, object by object.
+    let (second, _) = simulated_attempts(3, 0, 2);
+    assert_eq!(first, second, "two runs of seed 3 differ");
+}
+
+#[test]
+fn the_closed_loop_evaluation_writes_its_report_and_every_trial() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = ugrasp()
+        .args(["eval", "--sets", "household", "--trials", "2", "--orientation", "viewpoint", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    let csv = std::fs::read_to_string(dir.path().join("trials.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2, "{csv}");
+    assert!(rows.iter().all(|r| r.starts_with("full,viewpoint,household,")), "{csv}");
+    let held = rows.iter().filter(|r| r.split(',').nth(6) == Some("true")).count();
+    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    let line = format!("| full | viewpoint | household | 2 | {} % ({held}/2) |", held * 50);
+    assert!(report.contains(&line), "no `{line}` in\n{report}");
+    assert!(report.contains("| UG-Net V3 best (published) | 95 ± 1 % | 97 ± 1 % |"), "{report}");
 }

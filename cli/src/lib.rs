@@ -81,7 +81,7 @@ impl Command {
             Command::Synth(c) => c.execute(),
             Command::Label(c) => c.execute(),
             Command::Train(c) => c.execute(),
-            Command::Eval(c) => c.execute(),
+            Command::Eval(c) => c.execute().await,
             Command::Bench(c) => c.execute().await,
             Command::Model(c) => c.execute(),
         }

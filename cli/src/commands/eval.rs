@@ -23,15 +23,31 @@ pub enum Samples {
     All,
 }
 
-/// Score trained models on a dataset with the rectangle metric.
+/// Score trained models: on a dataset with the rectangle metric (`--data`), or, without
+/// `--data`, in closed-loop grasp trials in the simulated world.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// The dataset folder (ours, Cornell or Jacquard).
+    /// The dataset folder (ours, Cornell or Jacquard); without it, closed-loop trials.
     #[arg(long)]
-    pub data: PathBuf,
+    pub data: Option<PathBuf>,
     /// Trained models (`NAME.safetensors`, `NAME.json` beside it), comma-separated.
-    #[arg(long, value_delimiter = ',', required = true)]
+    #[arg(long, value_delimiter = ',', default_value = ugrasp_model::DEFAULT_MODEL)]
     pub model: Vec<PathBuf>,
+    /// Closed loop: a few minutes' check (household and adversarial, 4 trials each, viewpoint).
+    #[arg(long)]
+    pub quick: bool,
+    /// Closed loop: the test sets (adversarial, household, bottles).
+    #[arg(long, value_delimiter = ',', default_value = "adversarial,household,bottles")]
+    pub sets: Vec<String>,
+    /// Closed loop: trials per model, pose option and set.
+    #[arg(long, default_value_t = 20)]
+    pub trials: u32,
+    /// Closed loop: the planner's pose options (viewpoint, surface-normal).
+    #[arg(long, value_delimiter = ',', default_value = "viewpoint,surface-normal")]
+    pub orientation: Vec<String>,
+    /// Closed loop: where the report (`report.md`) and every trial (`trials.csv`) go.
+    #[arg(long, default_value = "runs/eval")]
+    pub out: PathBuf,
     /// Which samples.
     #[arg(long, value_enum, default_value = "val")]
     pub samples: Samples,
@@ -118,9 +134,90 @@ fn write_csv(file: &std::path::Path, rows: &[CsvRow]) -> anyhow::Result<()> {
 }
 
 impl EvalArgs {
+    /// Closed-loop trials of each model, pose option and set; writes the report and the CSV.
+    async fn closed_loop(self) -> anyhow::Result<()> {
+        use crate::launch::trials::{outputs, report, run_trials, write_rows, TrialPlan, TEST_SETS};
+        let (sets, trials, orientations) = if self.quick {
+            (vec!["household".to_owned(), "adversarial".to_owned()], 4, vec!["viewpoint".to_owned()])
+        } else {
+            (self.sets.clone(), self.trials, self.orientation.clone())
+        };
+        let sets: Vec<_> = sets
+            .iter()
+            .map(|name| {
+                TEST_SETS.iter().find(|s| s.name == name).copied().ok_or_else(|| {
+                    let known: Vec<&str> = TEST_SETS.iter().map(|s| s.name).collect();
+                    anyhow::anyhow!("--sets: unknown set `{name}`; known: {}", known.join(", "))
+                })
+            })
+            .collect::<anyhow::Result<_>>()?;
+        for o in &orientations {
+            anyhow::ensure!(
+                o == "viewpoint" || o == "surface-normal",
+                "--orientation: `{o}` is not viewpoint or surface-normal"
+            );
+        }
+        for m in &self.model {
+            anyhow::ensure!(
+                ugrasp_model::find_file(m).is_some(),
+                "{}: no such model (from the working directory, its parents or the program's)",
+                m.display()
+            );
+        }
+        std::fs::create_dir_all(&self.out).with_context(|| format!("{}: cannot create", self.out.display()))?;
+        let (csv, md) = outputs(&self.out);
+        let shutdown = ugrasp_bus::Shutdown::on_signals()?;
+        let runs = self.model.len() * orientations.len() * sets.len();
+        let started = std::time::Instant::now();
+        let mut rows = Vec::new();
+        let mut done = 0;
+        for model in &self.model {
+            for orientation in &orientations {
+                for set in &sets {
+                    done += 1;
+                    let plan = TrialPlan {
+                        weights: model.display().to_string(),
+                        orientation: orientation.clone(),
+                        set: *set,
+                        trials,
+                        // Scenes 1000·seed onwards: not any dataset's (`ugrasp synth` hashes its seeds).
+                        seed: 1000 * self.split.seed,
+                        trial_timeout_s: 120.0,
+                    };
+                    let left = if done > 1 {
+                        let per = started.elapsed().as_secs_f64() / (done - 1) as f64;
+                        format!(", about {:.0} min left", per * (runs - done + 1) as f64 / 60.0)
+                    } else {
+                        String::new()
+                    };
+                    println!(
+                        "[eval] run {done}/{runs}: {} {orientation} on {} ({trials} trials){left}",
+                        model.display(),
+                        set.name
+                    );
+                    rows.extend(run_trials(&plan, &shutdown).await?);
+                    write_rows(&csv, &rows)?;
+                }
+            }
+        }
+        let command: Vec<String> = std::env::args().collect();
+        let text = report(&rows, &command.join(" "), &csv);
+        std::fs::write(&md, &text).with_context(|| format!("{}: cannot write", md.display()))?;
+        println!("{text}");
+        println!(
+            "[eval] {} trials in {:.1} min: {} and {}",
+            rows.len(),
+            started.elapsed().as_secs_f64() / 60.0,
+            md.display(),
+            csv.display()
+        );
+        Ok(())
+    }
+
     /// Scores each model, with a progress bar per model.
-    pub fn execute(self) -> anyhow::Result<()> {
-        let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&self.data)?);
+    pub async fn execute(self) -> anyhow::Result<()> {
+        let Some(data) = self.data.clone() else { return self.closed_loop().await };
+        let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&data)?);
         let device = ugrasp_model::open_device(&self.device)?;
         let mut indices: Vec<usize> = match self.samples {
             Samples::All => (0..dataset.len()).collect(),
@@ -132,7 +229,7 @@ impl EvalArgs {
         if let Some(m) = self.max {
             indices.truncate(m);
         }
-        anyhow::ensure!(!indices.is_empty(), "{}: no samples to score", self.data.display());
+        anyhow::ensure!(!indices.is_empty(), "{}: no samples to score", data.display());
         let mut rows = Vec::new();
         let mut csv = self.csv.as_ref().map(|_| Vec::new());
         for path in &self.model {
@@ -204,7 +301,7 @@ impl EvalArgs {
         }
         if self.json {
             let report = serde_json::json!({
-                "data": self.data.display().to_string(),
+                "data": data.display().to_string(),
                 "samples": format!("{:?}", self.samples).to_lowercase(),
                 "metric": "top-1 rectangle: IoU > 0.25 and angle within 30°",
                 "zero_q_on_holes": self.zero_q_on_holes,
@@ -213,7 +310,7 @@ impl EvalArgs {
             println!("{}", serde_json::to_string_pretty(&report)?);
             return Ok(());
         }
-        println!("{} ({} samples, {:?}): top-1 rectangle accuracy", self.data.display(), indices.len(), self.samples);
+        println!("{} ({} samples, {:?}): top-1 rectangle accuracy", data.display(), indices.len(), self.samples);
         println!("{:<40} {:<11} {:>8} {:>10} {:>9}", "model", "variant", "scored", "accuracy", "loss");
         for r in &rows {
             let acc = r.accuracy.map_or("–".to_owned(), |a| format!("{:.1} %", 100.0 * a));

@@ -25,16 +25,29 @@ pub struct LaunchArgs {
     /// success rate, then stop the graph and exit.
     #[arg(long, value_name = "N")]
     pub attempts: Option<u32>,
-    /// Longest one grasp cycle may take before it counts as failed (s).
+    /// Longest one grasp cycle may take before it counts as failed (s, on the graph's clock).
     #[arg(long, default_value_t = 120.0, value_name = "S")]
     pub attempt_timeout: f64,
+    /// Under simulated time: simulated seconds per wall second at most (0: as fast as the
+    /// nodes allow); sets every sim-world node's `real_time_factor`.
+    #[arg(long, value_name = "X")]
+    pub real_time_factor: Option<f64>,
 }
 
 impl LaunchArgs {
     /// Runs the command; an error exit if the file is wrong or a node failed.
     pub async fn execute(self) -> anyhow::Result<()> {
         let file = LaunchFile::load(&self.file)?;
-        let nodes = file.nodes_for_host(self.host.as_deref())?;
+        let mut nodes = file.nodes_for_host(self.host.as_deref())?;
+        if let Some(factor) = self.real_time_factor {
+            anyhow::ensure!(
+                factor >= 0.0 && factor.is_finite(),
+                "--real-time-factor must be 0 or positive, got {factor}"
+            );
+            for n in nodes.iter_mut().filter(|n| n.kind == NodeKind::SimWorld) {
+                n.params.insert("real_time_factor".into(), toml::Value::Float(factor));
+            }
+        }
         let names: Vec<&str> = nodes.iter().map(|n| n.name.as_str()).collect();
         println!(
             "[launch] {}: {} node(s) in namespace '{}'{}: {}",
@@ -106,6 +119,7 @@ async fn run_with_cycles(
         .find(|n| n.kind != NodeKind::Router)
         .ok_or_else(|| anyhow::anyhow!("--attempts needs nodes besides the router"))?;
     let names: Vec<String> = nodes.iter().filter(|n| n.kind != NodeKind::Router).map(|n| n.name.clone()).collect();
+    let nodes_sim_time = nodes.iter().any(|n| n.sim_time);
     let args = ugrasp_bus::BusArgs {
         namespace: namespace.as_str().to_owned(),
         config: client.zenoh.config.clone(),
@@ -119,10 +133,18 @@ async fn run_with_cycles(
     let mut graph = tokio::spawn(run_graph(nodes, namespace.clone(), graph_stop));
     let session = ugrasp_bus::open_session(&args, ugrasp_bus::Role::Node).await?;
     let bus = ugrasp_bus::Bus::new(session, namespace.clone());
+    // The cycles read the graph's clock: simulated time when its nodes do.
+    let clock = if nodes_sim_time {
+        let (clock, setter) = ugrasp_bus::Clock::simulated(ugrasp_msgs::Time::default());
+        ugrasp_bus::follow_clock(&bus, std::sync::Arc::new(setter)).await?;
+        clock
+    } else {
+        ugrasp_bus::Clock::wall()
+    };
     let cycles = async {
         wait_for_nodes(&bus, &names, Duration::from_secs(60)).await?;
         println!("[attempts] all {} nodes up; running {} grasp cycles", names.len(), config.attempts);
-        run_cycles(&bus, config, &shutdown).await
+        run_cycles(&bus, &clock, config, &shutdown).await
     };
     let (reports, outcomes) = tokio::select! {
         reports = cycles => {
@@ -136,7 +158,7 @@ async fn run_with_cycles(
 }
 
 /// Waits until every named node's liveliness token is up.
-async fn wait_for_nodes(bus: &ugrasp_bus::Bus, names: &[String], timeout: Duration) -> anyhow::Result<()> {
+pub(crate) async fn wait_for_nodes(bus: &ugrasp_bus::Bus, names: &[String], timeout: Duration) -> anyhow::Result<()> {
     let deadline = std::time::Instant::now() + timeout;
     loop {
         let up =

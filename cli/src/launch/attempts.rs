@@ -7,10 +7,11 @@
 //! when an attempt went astray, and resets the world when an attempt could not finish.
 
 use std::collections::HashMap;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use ugrasp_bus::{
-    Buffering, Bus, EXECUTION_STATUS, GRASP_CANDIDATES, GRASP_OUTCOME, JOINT_STATES, PLAN_STATUS, TRAJECTORY,
+    seconds_between, Buffering, Bus, Clock, EXECUTION_STATUS, GRASP_CANDIDATES, GRASP_OUTCOME, JOINT_STATES,
+    PLAN_STATUS, TRAJECTORY,
 };
 use ugrasp_msgs::{ExecutionStatus, Header, ResetWorld, Time};
 use ugrasp_robot::{time_path, to_joint_trajectory, IkConfig, Jaco, MotionLimits, BASE_LINK, OBSERVATION};
@@ -43,6 +44,8 @@ pub struct CycleReport {
     pub reason: String,
     /// Seconds in each of [`STAGES`]; `None` where the cycle did not get there.
     pub stages: [Option<f64>; 6],
+    /// The candidate the planner chose, where a plan was made.
+    pub chosen: Option<ugrasp_msgs::GraspCandidate>,
 }
 
 impl CycleReport {
@@ -118,10 +121,10 @@ impl Events {
         })
     }
 
-    async fn next(&self, until: Instant, stop: &ugrasp_bus::Shutdown) -> Event {
+    async fn next(&self, clock: &Clock, until: Time, stop: &ugrasp_bus::Shutdown) -> Event {
         tokio::select! {
             _ = stop.wait() => Event::Stop,
-            _ = tokio::time::sleep_until(until.into()) => Event::Timeout,
+            _ = clock.sleep_until(until) => Event::Timeout,
             Some(m) = self.joints.recv() => Event::Joints(m.msg),
             Some(m) = self.candidates.recv() => Event::Candidates(m.msg),
             Some(m) = self.plans.recv() => Event::Plan(m.msg),
@@ -140,21 +143,28 @@ enum Cut {
 }
 
 /// Runs the cycles over `bus` until they are done or `stop` fires; returns every report.
+/// Timeouts and stage times are on `clock` (the graph's: simulated time under `sim_time`).
 pub async fn run_cycles(
     bus: &Bus,
+    clock: &Clock,
     config: &CycleConfig,
     stop: &ugrasp_bus::Shutdown,
 ) -> anyhow::Result<Vec<CycleReport>> {
-    let arm = Jaco::new(IkConfig::default())?;
-    let events = Events::open(bus).await?;
-    let moves = bus.publisher(TRAJECTORY).await?;
+    let graph = Graph {
+        arm: Jaco::new(IkConfig::default())?,
+        events: Events::open(bus).await?,
+        moves: bus.publisher(TRAJECTORY).await?,
+        clock,
+        stop,
+    };
     let mut reports = Reports { list: Vec::new(), of: config.attempts };
     for attempt in 1..=config.attempts {
-        let started = Instant::now();
+        let started = clock.now();
         let mut stages = [None; 6];
-        let result = cycle(&arm, &events, &moves, config, stop, started, &mut stages).await;
-        stages[5] = Some(started.elapsed().as_secs_f64());
-        let report = |success, object, reason| CycleReport { attempt, success, object, reason, stages };
+        let mut chosen = None;
+        let result = cycle(&graph, config, started, &mut stages, &mut chosen).await;
+        stages[5] = Some(seconds_between(started, clock.now()));
+        let report = |success, object, reason| CycleReport { attempt, success, object, reason, stages, chosen };
         match result {
             Ok(o) => reports.add(report(o.success, o.object, o.reason)),
             Err(Cut::Stop) => break,
@@ -167,26 +177,37 @@ pub async fn run_cycles(
     Ok(reports.list)
 }
 
-/// One cycle: move, observe, perceive, plan, execute, outcome; fills in each stage's time.
+/// What the cycles talk to: the arm's model, the graph's topics and clock, Ctrl-C.
+struct Graph<'a> {
+    arm: Jaco,
+    events: Events,
+    moves: ugrasp_bus::Publisher<ugrasp_msgs::JointTrajectory>,
+    clock: &'a Clock,
+    stop: &'a ugrasp_bus::Shutdown,
+}
+
+/// One cycle: move, observe, perceive, plan, execute, outcome; fills in each stage's time and
+/// the chosen candidate.
 async fn cycle(
-    arm: &Jaco,
-    events: &Events,
-    moves: &ugrasp_bus::Publisher<ugrasp_msgs::JointTrajectory>,
+    graph: &Graph<'_>,
     config: &CycleConfig,
-    stop: &ugrasp_bus::Shutdown,
-    started: Instant,
+    started: Time,
     stages: &mut [Option<f64>; 6],
+    chosen: &mut Option<ugrasp_msgs::GraspCandidate>,
 ) -> Result<ugrasp_msgs::GraspOutcome, Cut> {
-    let deadline = started + config.timeout;
-    let cycle_start = Time::now();
+    let Graph { arm, events, moves, clock, stop } = graph;
+    let (clock, stop) = (*clock, *stop);
+    let deadline = ugrasp_bus::later(started, config.timeout);
+    let cycle_start = started;
+    let elapsed = |since: Time| seconds_between(since, clock.now());
     let failed = |why: &str| Cut::Failed(why.to_owned());
 
     // Move: wait for the arm to come to rest (an attempt under way finishes), then to the
     // observation pose if it is not there.
-    let mut still_since: Option<Instant> = None;
+    let mut still_since: Option<Time> = None;
     let mut moving_to: Option<u64> = None;
     loop {
-        match events.next(deadline, stop).await {
+        match events.next(clock, deadline, stop).await {
             Event::Stop => return Err(Cut::Stop),
             Event::Timeout => return Err(failed("timed out waiting for the arm to rest at the observation pose")),
             Event::Execution(e) if Some(e.goal_id) == moving_to && e.is_final() => {
@@ -202,19 +223,21 @@ async fn cycle(
                     still_since = None;
                     continue;
                 }
-                let since = *still_since.get_or_insert_with(Instant::now);
+                // Timed by the joint states' stamps, so that under simulated time the move
+                // starts at the same time in every run.
+                let since = *still_since.get_or_insert(js.header.stamp);
                 let far = q.iter().zip(OBSERVATION).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
                 if far <= 0.02 {
                     break;
                 }
                 // Still for longer than a grasp's close: nothing is running.
-                if since.elapsed() < Duration::from_secs_f64(1.5) {
+                if seconds_between(since, js.header.stamp) < 1.5 {
                     continue;
                 }
                 println!("[attempts] the arm rests {far:.2} rad from the observation pose: moving it there");
                 let limits = MotionLimits::for_arm(arm, 1.0, 0.5, 0.01);
                 let points = time_path(&[q.clone(), OBSERVATION.to_vec()], &limits, 0.0);
-                let start = Time::from_nanos(Time::now().as_nanos() + 200_000_000);
+                let start = ugrasp_bus::later(js.header.stamp, Duration::from_millis(200));
                 let trajectory = to_joint_trajectory(Header::new(start, BASE_LINK), arm.joint_names(), &points);
                 moving_to = Some(trajectory.header.stamp.as_nanos());
                 if let Err(e) = moves.put(&trajectory).await {
@@ -224,19 +247,19 @@ async fn cycle(
             _ => {}
         }
     }
-    stages[0] = Some(started.elapsed().as_secs_f64());
+    stages[0] = Some(elapsed(started));
 
     // Observe, perceive, plan: the first successful plan on a frame taken after this point.
-    let mut perception_s: HashMap<u64, f64> = HashMap::new();
+    let mut perceived: HashMap<u64, ugrasp_msgs::GraspCandidates> = HashMap::new();
     let mut failed_plans = 0;
     // The arm may hear of the plan's trajectory before we hear of the plan.
     let mut early: Vec<ExecutionStatus> = Vec::new();
     let plan = loop {
-        match events.next(deadline, stop).await {
+        match events.next(clock, deadline, stop).await {
             Event::Stop => return Err(Cut::Stop),
             Event::Timeout => return Err(failed("timed out waiting for a plan")),
             Event::Candidates(c) => {
-                perception_s.insert(c.header.stamp.as_nanos(), c.planning_time.as_secs_f64());
+                perceived.insert(c.header.stamp.as_nanos(), c);
             }
             Event::Execution(e) => early.push(e),
             Event::Plan(p) if p.header.stamp >= cycle_start => {
@@ -256,7 +279,9 @@ async fn cycle(
     };
     let frame = plan.header.stamp;
     stages[1] = Some((frame.as_secs_f64() - cycle_start.as_secs_f64() - stages[0].unwrap_or(0.0)).max(0.0));
-    stages[2] = perception_s.get(&frame.as_nanos()).copied();
+    let candidates = perceived.get(&frame.as_nanos());
+    stages[2] = candidates.map(|c| c.planning_time.as_secs_f64());
+    *chosen = candidates.and_then(|c| usize::try_from(plan.chosen).ok().and_then(|i| c.candidates.get(i)).cloned());
     stages[3] = Some(plan.planning_time.as_secs_f64());
 
     // Execute, and the outcome the world sends at the lift. Our plan's trajectory is the first
@@ -275,7 +300,7 @@ async fn cycle(
         }
         let event = match early.next() {
             Some(e) => Event::Execution(e),
-            None => events.next(until, stop).await,
+            None => events.next(clock, until, stop).await,
         };
         match event {
             Event::Stop => return Err(Cut::Stop),
@@ -298,11 +323,11 @@ async fn cycle(
                     continue;
                 }
                 if e.state == ExecutionStatus::ACCEPTED {
-                    accepted_at = Some(Instant::now());
+                    accepted_at = Some(clock.now());
                 } else if e.is_final() {
-                    stages[4] = accepted_at.map(|t| t.elapsed().as_secs_f64());
+                    stages[4] = accepted_at.map(elapsed);
                     // The outcome comes at the lift, before the end; allow a little for it.
-                    until = deadline.min(Instant::now() + Duration::from_secs(2));
+                    until = deadline.min(clock.after(Duration::from_secs(2)));
                     ended = Some(e);
                 }
             }

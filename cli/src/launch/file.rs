@@ -22,6 +22,9 @@ struct RawLaunch {
     /// Environment for every node.
     #[serde(default)]
     env: BTreeMap<String, String>,
+    /// Every node reads simulated time from the `clock` topic (ROS 2's `use_sim_time`).
+    #[serde(default)]
+    sim_time: bool,
     /// The nodes, in start order.
     #[serde(rename = "node", default)]
     nodes: Vec<RawNode>,
@@ -108,6 +111,8 @@ pub struct NodeSpec {
     pub zenoh: ZenohSettings,
     /// When it ends, the whole launch ends.
     pub required: bool,
+    /// It reads simulated time from the `clock` topic.
+    pub sim_time: bool,
 }
 
 impl NodeSpec {
@@ -237,6 +242,7 @@ impl LaunchFile {
                 host: node.host,
                 zenoh,
                 required: node.required,
+                sim_time: raw.sim_time && kind != NodeKind::Router,
             });
         }
         Ok(Self { path: path.to_owned(), namespace, nodes })

@@ -3,6 +3,7 @@
 pub mod attempts;
 mod file;
 mod runner;
+pub mod trials;
 
 pub use attempts::{run_cycles, summary, CycleConfig, CycleReport};
 pub use file::{LaunchError, LaunchFile, NodeSpec, Restart, ZenohSettings};

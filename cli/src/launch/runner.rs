@@ -45,6 +45,9 @@ pub fn node_command(spec: &NodeSpec, namespace: &Namespace) -> anyhow::Result<Co
     for ep in &spec.zenoh.listen {
         cmd.arg("--listen").arg(ep);
     }
+    if spec.sim_time {
+        cmd.arg("--sim-time");
+    }
     for (key, value) in &spec.params {
         cmd.arg("--param").arg(format!("{key}={}", param_value(value)));
     }

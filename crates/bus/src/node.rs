@@ -1,6 +1,7 @@
 //! The node runtime: session, liveliness token, status publication and clean shutdown.
 
 use std::future::Future;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
@@ -10,10 +11,22 @@ use ugrasp_msgs::{Empty, Header, NodeStatus, Time};
 use zenoh::liveliness::LivelinessToken;
 
 use crate::args::{BusArgs, Role};
+use crate::clock::{Clock, ClockSetter};
 use crate::params::{parse_params, NodeParams};
+use crate::pubsub::Buffering;
 use crate::pubsub::Bus;
 use crate::shutdown::Shutdown;
-use crate::topic::STATUS_DELIVERY;
+use crate::topic::{CLOCK, STATUS_DELIVERY};
+
+/// Sets `setter` from every message on the `clock` topic, until the session closes.
+pub async fn follow_clock(bus: &Bus, setter: Arc<ClockSetter>) -> anyhow::Result<tokio::task::JoinHandle<()>> {
+    let clock = bus.subscriber(CLOCK, Buffering::Latest).await?;
+    Ok(tokio::spawn(async move {
+        while let Some(m) = clock.recv().await {
+            setter.set(m.msg.clock);
+        }
+    }))
+}
 
 /// How often a node publishes its status.
 pub const STATUS_PERIOD: Duration = Duration::from_secs(1);
@@ -27,6 +40,10 @@ pub struct NodeArgs {
     /// A parameter as KEY=VALUE, VALUE in TOML syntax (repeatable), e.g. `--param rate_hz=30`.
     #[arg(short = 'p', long = "param", value_name = "KEY=VALUE")]
     pub params: Vec<String>,
+    /// Read time from the `clock` topic (simulated time, ROS 2's `use_sim_time`), not the
+    /// wall clock.
+    #[arg(long)]
+    pub sim_time: bool,
     /// Network flags.
     #[command(flatten)]
     pub bus: BusArgs,
@@ -43,6 +60,9 @@ pub struct NodeContext {
     pub name: String,
     /// Node kind.
     pub kind: &'static str,
+    /// The node's time: the wall clock, or simulated time from the `clock` topic.
+    pub clock: Clock,
+    clock_follower: Option<(Arc<ClockSetter>, tokio::task::JoinHandle<()>)>,
     started: Instant,
     _token: LivelinessToken,
     status_task: tokio::task::JoinHandle<()>,
@@ -50,9 +70,24 @@ pub struct NodeContext {
 
 impl NodeContext {
     /// Declares the node on an open session: liveliness token, status publisher (every
-    /// [`STATUS_PERIOD`]) and a status queryable answering on the same key.
-    pub async fn start(bus: Bus, name: String, kind: &'static str, shutdown: Shutdown) -> anyhow::Result<Self> {
+    /// [`STATUS_PERIOD`]) and a status queryable answering on the same key. With `sim_time`
+    /// the node's clock follows the `clock` topic.
+    pub async fn start(
+        bus: Bus,
+        name: String,
+        kind: &'static str,
+        shutdown: Shutdown,
+        sim_time: bool,
+    ) -> anyhow::Result<Self> {
         let ns = bus.namespace().clone();
+        let (clock, clock_follower) = if sim_time {
+            let (clock, setter) = Clock::simulated(Time::default());
+            let setter = Arc::new(setter);
+            let task = follow_clock(&bus, setter.clone()).await?;
+            (clock, Some((setter, task)))
+        } else {
+            (Clock::wall(), None)
+        };
         let token_key = ns.node_key(&name);
         let token = bus
             .session()
@@ -89,7 +124,15 @@ impl NodeContext {
             }
         });
         info!(node = %name, kind, namespace = %ns, "node up");
-        Ok(Self { bus, shutdown, name, kind, started, _token: token, status_task })
+        Ok(Self { bus, shutdown, name, kind, clock, clock_follower, started, _token: token, status_task })
+    }
+
+    /// For the node that makes simulated time (the simulator): stops following the `clock`
+    /// topic and hands over the setter of this node's clock. `None` on the wall clock.
+    pub fn clock_source(&mut self) -> Option<Arc<ClockSetter>> {
+        let (setter, follower) = self.clock_follower.take()?;
+        follower.abort();
+        Some(setter)
     }
 
     /// Time since the node started.
@@ -99,6 +142,9 @@ impl NodeContext {
 
     /// Undeclares everything and closes the session.
     pub async fn stop(self) {
+        if let Some((_, follower)) = &self.clock_follower {
+            follower.abort();
+        }
         self.status_task.abort();
         let _ = self.status_task.await;
         drop(self._token);
@@ -156,7 +202,7 @@ where
     let session = zenoh::open(config).await.map_err(|e| {
         anyhow::anyhow!("node '{name}': opening Zenoh session to {}: {e}", args.bus.describe_endpoints())
     })?;
-    let ctx = NodeContext::start(Bus::new(session, ns), name, kind, shutdown).await?;
+    let ctx = NodeContext::start(Bus::new(session, ns), name, kind, shutdown, args.sim_time).await?;
     let ctx = body(ctx, params).await?;
     ctx.stop().await;
     Ok(())

@@ -87,6 +87,16 @@ impl Bus {
         Ok(Publisher { inner, key, stats: self.stats.clone(), _msg: PhantomData })
     }
 
+    /// True when something subscribes to `path` under the namespace (Zenoh's matching status).
+    pub async fn has_subscribers_on(&self, path: &str) -> Result<bool> {
+        let key = format!("{}/{path}", self.namespace.as_str());
+        let publisher =
+            self.session.declare_publisher(key.clone()).await.map_err(zenoh_err("declaring publisher", &key))?;
+        let matching = publisher.matching_status().await.map(|s| s.matching()).unwrap_or(false);
+        let _ = publisher.undeclare().await;
+        Ok(matching)
+    }
+
     /// Declares a subscriber on a topic of the namespace.
     pub async fn subscriber<M: Message>(&self, topic: Topic<M>, buffering: Buffering) -> Result<Subscriber<M>> {
         self.subscriber_at(self.namespace.topic_key(&topic), buffering).await

@@ -4,8 +4,8 @@ use std::fmt;
 use std::marker::PhantomData;
 
 use ugrasp_msgs::{
-    CameraInfo, ExecutionStatus, GraspCandidates, GraspOutcome, GripperCommand, Image, JointState, JointTrajectory,
-    Message, NodeStatus, PlanStatus, SceneDescription, TFMessage,
+    CameraInfo, Clock, ExecutionStatus, GraspCandidates, GraspOutcome, GripperCommand, Image, JointState,
+    JointTrajectory, Message, NodeStatus, PlanStatus, SceneDescription, TFMessage,
 };
 
 /// The namespace every key of one robot's graph lives under, e.g. `ugrasp/jaco`.
@@ -151,6 +151,9 @@ pub const EXECUTION_STATUS: Topic<ExecutionStatus> = Topic::new("arm/execution_s
 /// The world's judgement of each grasp attempt.
 pub const GRASP_OUTCOME: Topic<GraspOutcome> = Topic::new("world/grasp_outcome", Delivery::Block, 0.0);
 
+/// Simulated time, published by the simulated world when the launch file says `sim_time`.
+pub const CLOCK: Topic<Clock> = Topic::new("clock", Delivery::Block, 100.0);
+
 /// The simulated world's per-pixel object mask (mono8: 0 table, else object index + 1).
 pub const OBJECT_MASK: Topic<Image> = Topic::new("world/object_mask", Delivery::Drop, 30.0);
 /// The simulated scene, at each reset and once a second.
@@ -199,6 +202,7 @@ pub fn all_topics() -> Vec<TopicInfo> {
         GRASP_OUTCOME.into(),
         OBJECT_MASK.into(),
         SCENE.into(),
+        CLOCK.into(),
         TopicInfo { path: "node/<name>/status", type_name: NodeStatus::DEFINITION.name, rate_hz: 1.0 },
     ]
 }

@@ -6,6 +6,7 @@ mod definition;
 mod error;
 mod geometry_msgs;
 mod registry;
+mod rosgraph_msgs;
 mod sensor_msgs;
 mod std_msgs;
 mod tf2_msgs;
@@ -21,6 +22,7 @@ pub use geometry_msgs::{
     TRANSFORM, TRANSFORM_STAMPED, VECTOR3,
 };
 pub use registry::{lookup, RegisteredType, TYPES};
+pub use rosgraph_msgs::{Clock, CLOCK};
 pub use sensor_msgs::{
     encodings, CameraInfo, Image, JointState, RegionOfInterest, CAMERA_INFO, IMAGE, JOINT_STATE, REGION_OF_INTEREST,
 };

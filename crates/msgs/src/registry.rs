@@ -30,6 +30,7 @@ registry!(
     crate::Time,
     crate::Duration,
     crate::Header,
+    crate::Clock,
     crate::Empty,
     crate::Point,
     crate::Vector3,

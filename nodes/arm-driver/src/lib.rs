@@ -6,6 +6,7 @@
 
 mod backend;
 mod checks;
+mod executor;
 #[cfg(feature = "kinova")]
 mod kinova;
 
@@ -17,13 +18,13 @@ use ugrasp_bus::{
     Buffering, NodeContext, NodeParams, Service, EXECUTION_STATUS, GRIPPER_COMMAND, JOINT_STATES, TF, TRAJECTORY,
 };
 use ugrasp_msgs::{
-    Empty, ExecutionStatus, GripperCommand, Header, JointState, Quaternion, TFMessage, Time, Transform,
-    TransformStamped, Vector3,
+    Empty, ExecutionStatus, Header, JointState, Quaternion, TFMessage, Time, Transform, TransformStamped, Vector3,
 };
 use ugrasp_robot::{CameraMount, IkConfig, Jaco, BASE_LINK, DOF, END_EFFECTOR_LINK};
 
 pub use backend::{ArmBackend, Progress, SimJaco, Trajectory};
 pub use checks::{check_trajectory, Refusal};
+pub use executor::{Executor, ExecutorConfig, Step, MAX_OPENING_M};
 #[cfg(feature = "kinova")]
 pub use kinova::KinovaJaco;
 pub use ugrasp_robot::{GRIPPER_JOINT, HOME, JOINT_NAMES, OBSERVATION};
@@ -129,10 +130,6 @@ pub fn joint_state_at(stamp: Time, position: &[f64]) -> JointState {
     }
 }
 
-fn status(goal_id: u64, state: u8, error_code: i32, message: impl Into<String>) -> ExecutionStatus {
-    ExecutionStatus { header: Header::new(Time::now(), ""), goal_id, state, error_code, message: message.into() }
-}
-
 fn transform(
     parent: &str,
     child: &str,
@@ -159,7 +156,9 @@ fn open_backend(params: &Params, start: [f64; DOF]) -> Box<dyn ArmBackend> {
     Box::new(SimJaco::new(start, params.start_opening_m))
 }
 
-/// Runs the node until shutdown.
+/// Runs the node until shutdown: the executor's wiring to the bus. On the wall clock it steps
+/// at `rate_hz`; under simulated time it steps at every tick of the clock (the simulator steps
+/// the world and the arm together) and answers each with the joint state of that time.
 pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext> {
     let arm = Jaco::new(IkConfig::default())?;
     let mount = CameraMount::shipped()?;
@@ -167,6 +166,14 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     let start = params.start.positions()?;
     let mut backend = open_backend(&params, start);
     backend.connect().map_err(anyhow::Error::msg)?;
+    let period = Duration::from_secs_f64(1.0 / params.rate_hz);
+    let config = ExecutorConfig {
+        period_s: period.as_secs_f64(),
+        // Simulated time cannot fall behind: the watchdog guards the wall clock only.
+        watchdog_periods: if ctx.clock.is_simulated() { f64::INFINITY } else { params.watchdog_periods },
+        start_tolerance: params.start_tolerance,
+    };
+    let mut executor = Executor::new(backend, Jaco::new(IkConfig::default())?, config);
     let joints = ctx.bus.publisher(JOINT_STATES).await?;
     let tf = ctx.bus.publisher(TF).await?;
     let statuses = ctx.bus.publisher(EXECUTION_STATUS).await?;
@@ -175,122 +182,83 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     let stops = ctx.bus.queryable(STOP_SERVICE).await?;
     let estops = ctx.bus.queryable(EMERGENCY_STOP_SERVICE).await?;
     let resets = ctx.bus.queryable(RESET_SERVICE).await?;
-    let period = Duration::from_secs_f64(1.0 / params.rate_hz);
-    let mut tick = tokio::time::interval(period);
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let mut last_tick = std::time::Instant::now();
-    let mut pending_gripper: Vec<GripperCommand> = Vec::new();
-    let mut emergency = false;
+    let mut tick = ctx.clock.interval(period);
+    let mut sim_clock = ctx.clock.clone();
+    let simulated = ctx.clock.is_simulated();
     let stats = ctx.bus.stats().clone();
-    let publish = |s: ExecutionStatus| {
+    let publish = |list: Vec<ExecutionStatus>| {
         let statuses = &statuses;
+        let stats = &stats;
         async move {
-            if let Err(e) = statuses.put(&s).await {
-                warn!("{e}");
+            for s in list {
+                match s.state {
+                    ExecutionStatus::SUCCEEDED if s.goal_id != 0 => stats.add("trajectories_succeeded", 1),
+                    ExecutionStatus::ACCEPTED => stats.add("trajectories_accepted", 1),
+                    ExecutionStatus::ABORTED if s.error_code == ExecutionStatus::PATH_TOLERANCE_VIOLATED => {
+                        warn!("{}", s.message);
+                        stats.set_last_error(s.message.clone());
+                    }
+                    _ => {}
+                }
+                if let Err(e) = statuses.put(&s).await {
+                    warn!("{e}");
+                }
             }
         }
     };
     loop {
-        tokio::select! {
+        let now = tokio::select! {
             _ = ctx.shutdown.wait() => break,
-            _ = tick.tick() => {
-                let now = std::time::Instant::now();
-                let dt = (now - last_tick).as_secs_f64();
-                last_tick = now;
-                // Watchdog: a step that came far too late means the arm was not commanded in
-                // time; halt rather than jump ahead.
-                if dt > params.watchdog_periods * period.as_secs_f64() {
-                    if let Some(id) = backend.stop() {
-                        let msg = format!("execution fell behind: a control step took {:.0} ms (limit {:.0} ms); arm halted", dt * 1e3, params.watchdog_periods * period.as_secs_f64() * 1e3);
-                        warn!("{msg}");
-                        stats.set_last_error(msg.clone());
-                        publish(status(id, ExecutionStatus::ABORTED, ExecutionStatus::PATH_TOLERANCE_VIOLATED, msg)).await;
-                    }
-                }
-                let wall = Time::now();
-                pending_gripper.retain(|g| {
-                    if g.header.stamp <= wall {
-                        backend.set_gripper(g.position);
-                        false
-                    } else {
-                        true
-                    }
-                });
-                if let Progress::Succeeded { goal_id } = backend.step(dt.min(params.watchdog_periods * period.as_secs_f64())) {
-                    stats.add("trajectories_succeeded", 1);
-                    publish(status(goal_id, ExecutionStatus::SUCCEEDED, ExecutionStatus::SUCCESSFUL, "reached the last point")).await;
-                }
-                let (q, qd) = backend.joint_state();
-                let mut js = joint_state_at(wall, &q);
-                js.velocity = qd.to_vec();
-                js.name.push(GRIPPER_JOINT.into());
-                js.position.push(backend.gripper_opening());
-                js.velocity.push(0.0);
-                js.effort.push(0.0);
-                let sent = async {
-                    joints.put(&js).await?;
-                    let base_t_ee = arm.forward(&q).map_err(|e| ugrasp_bus::Error::Refused { key: "tf".into(), reason: e.to_string() })?;
-                    let frames = TFMessage {
-                        transforms: vec![
-                            transform(BASE_LINK, END_EFFECTOR_LINK, wall, &base_t_ee),
-                            transform(END_EFFECTOR_LINK, &mount.frame, wall, &ee_t_camera),
-                        ],
-                    };
-                    tf.put(&frames).await
-                };
-                if let Err(e) = sent.await {
-                    warn!("{e}");
-                }
-            }
+            t = tick.tick(), if !simulated => t,
+            t = sim_clock.changed(), if simulated => t,
             Some(t) = trajectories.recv() => {
-                let goal_id = t.msg.header.stamp.as_nanos();
-                if emergency {
-                    let reason = "emergency stop is latched: call arm/reset first";
-                    stats.count_rejected(format!("'{}': {reason}", t.key));
-                    publish(status(goal_id, ExecutionStatus::REJECTED, ExecutionStatus::INVALID_GOAL, reason)).await;
-                    continue;
-                }
-                match check_trajectory(&arm, &t.msg, &backend.joint_state().0, params.start_tolerance) {
-                    Ok(trajectory) => {
-                        let duration = trajectory.duration();
-                        if let Some(old) = backend.execute(trajectory) {
-                            publish(status(old, ExecutionStatus::ABORTED, ExecutionStatus::SUCCESSFUL, "replaced by a new trajectory")).await;
-                        }
-                        stats.add("trajectories_accepted", 1);
-                        publish(status(goal_id, ExecutionStatus::ACCEPTED, ExecutionStatus::SUCCESSFUL, format!("{} points, {duration:.2} s", t.msg.points.len()))).await;
-                        publish(status(goal_id, ExecutionStatus::EXECUTING, ExecutionStatus::SUCCESSFUL, "")).await;
-                    }
-                    Err(refusal) => {
-                        warn!("refused trajectory on '{}': {}", t.key, refusal.reason);
-                        stats.count_rejected(format!("'{}': {}", t.key, refusal.reason));
-                        publish(status(goal_id, ExecutionStatus::REJECTED, refusal.code, refusal.reason)).await;
+                match executor.trajectory(&t.msg, ctx.clock.now()) {
+                    Ok(list) => publish(list).await,
+                    Err((s, reason)) => {
+                        warn!("refused trajectory on '{}': {reason}", t.key);
+                        stats.count_rejected(format!("'{}': {reason}", t.key));
+                        publish(vec![s]).await;
                     }
                 }
+                continue;
             }
-            Some(g) = grippers.recv() => {
-                let opening = g.msg.position.clamp(0.0, 0.13);
-                pending_gripper.push(GripperCommand { position: opening, ..g.msg });
-            }
+            Some(g) = grippers.recv() => { executor.gripper(g.msg); continue }
             Some(request) = stops.recv() => {
-                let stopped = backend.stop();
-                let s = status(stopped.unwrap_or(0), ExecutionStatus::ABORTED, ExecutionStatus::SUCCESSFUL, if stopped.is_some() { "stopped on request" } else { "nothing was running" });
-                if stopped.is_some() { publish(s.clone()).await; }
+                let (s, stopped) = executor.stop(ctx.clock.now());
+                if stopped { publish(vec![s.clone()]).await; }
                 let _ = request.reply(&s).await;
+                continue;
             }
             Some(request) = estops.recv() => {
-                emergency = true;
-                pending_gripper.clear();
-                let stopped = backend.stop();
-                let s = status(stopped.unwrap_or(0), ExecutionStatus::ABORTED, ExecutionStatus::SUCCESSFUL, "emergency stop: halted, trajectories refused until arm/reset");
+                let s = executor.emergency_stop(ctx.clock.now());
                 warn!("emergency stop");
                 stats.set_last_error("emergency stop latched".into());
-                publish(s.clone()).await;
+                publish(vec![s.clone()]).await;
                 let _ = request.reply(&s).await;
+                continue;
             }
             Some(request) = resets.recv() => {
-                emergency = false;
-                let _ = request.reply(&status(0, ExecutionStatus::SUCCEEDED, ExecutionStatus::SUCCESSFUL, "emergency stop cleared")).await;
+                let _ = request.reply(&executor.reset(ctx.clock.now())).await;
+                continue;
             }
+        };
+        let step = executor.step(now);
+        publish(step.statuses).await;
+        let sent = async {
+            joints.put(&step.joint_state).await?;
+            let base_t_ee = arm
+                .forward(&step.positions)
+                .map_err(|e| ugrasp_bus::Error::Refused { key: "tf".into(), reason: e.to_string() })?;
+            let frames = TFMessage {
+                transforms: vec![
+                    transform(BASE_LINK, END_EFFECTOR_LINK, now, &base_t_ee),
+                    transform(END_EFFECTOR_LINK, &mount.frame, now, &ee_t_camera),
+                ],
+            };
+            tf.put(&frames).await
+        };
+        if let Err(e) = sent.await {
+            warn!("{e}");
         }
     }
     Ok(ctx)

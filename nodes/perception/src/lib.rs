@@ -57,6 +57,8 @@ pub struct Params {
     /// Where the network runs: `auto` (the first GPU of a CUDA build, else the CPU), `cpu`,
     /// `cuda` or `cuda:N`.
     pub device: String,
+    /// Extra time each frame takes (ms): a slower machine or network, for tests of timing.
+    pub extra_latency_ms: u64,
 }
 
 impl Default for Params {
@@ -74,6 +76,7 @@ impl Default for Params {
             publish_maps: false,
             zero_q_on_holes: post.zero_q_on_holes,
             device: "auto".into(),
+            extra_latency_ms: 0,
         }
     }
 }
@@ -209,8 +212,10 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
         // The network is long, CPU-bound work: off the async workers. Frames that arrive
         // meanwhile replace each other in the subscribers' one-slot buffers.
         let det = detector.clone();
+        let extra = std::time::Duration::from_millis(params.extra_latency_ms);
         let (result, c) = tokio::task::spawn_blocking(move || {
             let result = det.detect(&c, &d, &camera);
+            std::thread::sleep(extra);
             (result, c)
         })
         .await?;

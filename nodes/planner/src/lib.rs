@@ -120,7 +120,7 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     let executions = ctx.bus.subscriber(EXECUTION_STATUS, Buffering::Queue(32)).await?;
     // The plan the arm is running, and when to stop waiting for its end (a lost status or a
     // missing driver must not stall the planner): no new plan while one executes.
-    let mut executing: Option<(u64, std::time::Instant)> = None;
+    let mut executing: Option<(u64, Time)> = None;
     // When the last plan ended: frames taken before it show the scene as it was before the
     // grasp changed it, so they are not planned on.
     let mut ended_at: Option<Time> = None;
@@ -141,22 +141,23 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
             Some(e) = executions.recv() => {
                 if e.msg.is_final() && executing.is_some_and(|(id, _)| id == e.msg.goal_id) {
                     executing = None;
-                    ended_at = Some(Time::now());
+                    // The arm's time of the end, on the graph's one clock.
+                    ended_at = Some(e.msg.header.stamp.max(ctx.clock.now()));
                 } else if e.msg.state == ExecutionStatus::ACCEPTED && executing.is_none_or(|(id, _)| id != e.msg.goal_id) {
                     // Someone else's trajectory (a tool moving the arm): the arm is busy until
                     // it ends, as with our own.
-                    executing = Some((e.msg.goal_id, std::time::Instant::now() + FOREIGN_TRAJECTORY_WAIT));
+                    executing = Some((e.msg.goal_id, ctx.clock.after(FOREIGN_TRAJECTORY_WAIT)));
                 }
             }
             Some(c) = candidates.recv() => {
                 stats.add("grasp_candidates", 1);
-                if executing.is_some_and(|(_, deadline)| std::time::Instant::now() < deadline) {
+                if executing.is_some_and(|(_, deadline)| ctx.clock.now() < deadline) {
                     stats.add("skipped_while_executing", 1);
                     continue;
                 }
                 if executing.take().is_some() {
                     // Its end was never reported: stop waiting, as if it had ended now.
-                    ended_at = Some(Time::now());
+                    ended_at = Some(ctx.clock.now());
                 }
                 if ended_at.is_some_and(|t| c.msg.header.stamp < t) {
                     stats.add("skipped_older_than_last_plan", 1);
@@ -179,7 +180,7 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
                 };
                 let outcome = planner.plan(&PlanRequest { candidates: &c.msg, camera: &camera, q_at_frame: &q_frame, q_now: &q_now, normals: normals.as_deref() });
                 if let Some(plan) = &outcome.plan {
-                    let start = Time::from_nanos(Time::now().as_nanos() + (params.start_delay_s * 1e9) as u64);
+                    let start = ctx.clock.after(Duration::from_secs_f64(params.start_delay_s));
                     let (trajectory, gripper) = planner.to_messages(plan, start);
                     info!("planned candidate #{} : {} points, {:.1} s", outcome.status.chosen, trajectory.points.len(), plan.duration());
                     let sent = async {
@@ -189,7 +190,7 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
                     if let Err(e) = sent.await { warn!("{e}"); }
                     // MoveIt's rule for a trajectory that runs late: expected × 1.1 + 0.5 s.
                     let wait = Duration::from_secs_f64(params.start_delay_s + plan.duration() * 1.1 + 0.5);
-                    executing = Some((trajectory.header.stamp.as_nanos(), std::time::Instant::now() + wait));
+                    executing = Some((trajectory.header.stamp.as_nanos(), ctx.clock.after(wait)));
                     stats.add("plans", 1);
                 } else {
                     stats.add("plans_failed", 1);

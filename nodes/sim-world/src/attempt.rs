@@ -80,6 +80,11 @@ impl AttemptTracker {
         self.pending.push(command);
     }
 
+    /// True when no attempt is under way: fingers open, no gripper command waiting.
+    pub fn idle(&self) -> bool {
+        matches!(self.stage, Stage::Watching) && self.pending.is_empty()
+    }
+
     /// Forgets the attempt in progress (the scene was reset).
     pub fn reset(&mut self) {
         self.trail.clear();

@@ -20,8 +20,8 @@ use std::time::{Duration, Instant};
 use serde::Deserialize;
 use tracing::{info, warn};
 use ugrasp_bus::{
-    Buffering, NodeContext, NodeParams, Service, CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_OUTCOME, GRIPPER_COMMAND,
-    JOINT_STATES, OBJECT_MASK, SCENE,
+    later, seconds_between, Buffering, NodeContext, NodeParams, Service, CAMERA_INFO, CLOCK, COLOR_IMAGE, DEPTH_IMAGE,
+    GRASP_CANDIDATES, GRASP_OUTCOME, GRIPPER_COMMAND, JOINT_STATES, OBJECT_MASK, PLAN_STATUS, SCENE,
 };
 use ugrasp_msgs::{
     CameraInfo, GraspOutcome, Header, Image, Point, Pose, Quaternion, ResetWorld, SceneDescription, SceneObject, Time,
@@ -54,6 +54,9 @@ pub struct Params {
     pub seed: u64,
     /// Fewest and most objects in a scene.
     pub objects: [usize; 2],
+    /// The kinds objects are drawn from (`box`, `cylinder`, `sphere`, `bottle`,
+    /// `adversarial`); empty: all.
+    pub kinds: Vec<String>,
     /// Reset the scene after each attempt's outcome.
     pub reset_after_attempt: bool,
     /// Wait this long after an outcome before the reset, so the lift can be seen (s).
@@ -64,6 +67,27 @@ pub struct Params {
     pub friction: f64,
     /// Rendering threads; 0 uses every core.
     pub threads: usize,
+    /// Under simulated time: one step of the clock (s); the arm driver steps with it.
+    pub step_s: f64,
+    /// Under simulated time: simulated seconds per wall second at most; 0 runs as fast as
+    /// the nodes allow.
+    pub real_time_factor: f64,
+    /// Under simulated time: hold time still after a frame shown while the arm rests, until
+    /// its plan comes (the evaluation's mode: the same seed gives the same outcomes).
+    pub hold_for_plan: bool,
+    /// How long (wall s) a hold waits for the plan before time goes on.
+    pub hold_timeout_s: f64,
+    /// How long (wall s) a hold waits for the plan once perception has answered (a planner
+    /// that skips the frame says nothing).
+    pub plan_grace_s: f64,
+    /// How long (wall s) a step waits for the arm's joint state before going on without it.
+    pub arm_timeout_s: f64,
+    /// Under simulated time: topics (paths under the namespace) that must have subscribers
+    /// before time starts, so that every run begins alike (e.g. `world/grasp_outcome` for the
+    /// grasp loop's driver).
+    pub wait_for: Vec<String>,
+    /// Longest wait (wall s) for them; then time starts anyway.
+    pub wait_for_s: f64,
 }
 
 impl Default for Params {
@@ -72,11 +96,20 @@ impl Default for Params {
             rate_hz: 30.0,
             seed: 1,
             objects: SceneConfig::default().objects,
+            kinds: Vec::new(),
             reset_after_attempt: true,
             reset_delay_s: 0.5,
             depth_sensor: "sr300".into(),
             friction: Gripper::default().friction,
             threads: 0,
+            step_s: 0.01,
+            real_time_factor: 1.0,
+            hold_for_plan: false,
+            hold_timeout_s: 30.0,
+            plan_grace_s: 1.0,
+            arm_timeout_s: 2.0,
+            wait_for: vec![COLOR_IMAGE.path.into(), CLOCK.path.into()],
+            wait_for_s: 60.0,
         }
     }
 }
@@ -97,7 +130,18 @@ impl NodeParams for Params {
             self.friction >= 0.0 && self.reset_delay_s >= 0.0,
             "friction and reset_delay_s must not be negative"
         );
+        anyhow::ensure!(self.step_s > 0.0 && self.step_s <= 0.1, "step_s must be in (0, 0.1] s, got {}", self.step_s);
+        anyhow::ensure!(
+            self.real_time_factor >= 0.0 && self.real_time_factor.is_finite(),
+            "real_time_factor must be 0 (as fast as possible) or a positive number, got {}",
+            self.real_time_factor
+        );
+        anyhow::ensure!(
+            self.hold_timeout_s > 0.0 && self.plan_grace_s > 0.0 && self.arm_timeout_s > 0.0,
+            "hold_timeout_s, plan_grace_s and arm_timeout_s must be positive"
+        );
         self.sensor()?;
+        self.object_kinds()?;
         Ok(())
     }
 }
@@ -112,9 +156,26 @@ impl Params {
         }
     }
 
+    /// The object kinds these parameters name (all when none).
+    pub fn object_kinds(&self) -> anyhow::Result<Vec<ObjectKind>> {
+        if self.kinds.is_empty() {
+            return Ok(ObjectKind::ALL.to_vec());
+        }
+        self.kinds
+            .iter()
+            .map(|k| {
+                ObjectKind::from_name(k).ok_or_else(|| {
+                    let names: Vec<&str> = ObjectKind::ALL.iter().map(|k| k.name()).collect();
+                    anyhow::anyhow!("kinds: unknown object kind `{k}`; known: {}", names.join(", "))
+                })
+            })
+            .collect()
+    }
+
     /// The scene settings these parameters give.
     pub fn scene_config(&self) -> SceneConfig {
-        SceneConfig { objects: self.objects, ..SceneConfig::default() }
+        let kinds = self.object_kinds().unwrap_or_else(|_| ObjectKind::ALL.to_vec());
+        SceneConfig { objects: self.objects, kinds, ..SceneConfig::default() }
     }
 }
 
@@ -203,23 +264,67 @@ struct World {
     scene: Scene,
     tracker: AttemptTracker,
     arm: Jaco,
-    reset_at: Option<Instant>,
+    /// When to reset the scene after an outcome (the node's clock).
+    reset_at: Option<Time>,
+    /// The arm as last seen: joint positions, stamp, and whether it was at rest. Until a joint
+    /// state arrives the camera sits at the observation pose.
+    latest: Option<(Vec<f64>, Time, bool)>,
 }
 
 impl World {
-    fn reset(&mut self, seed: Option<u64>) -> SceneDescription {
+    fn reset(&mut self, seed: Option<u64>, now: Time) -> SceneDescription {
         let seed = seed.unwrap_or(self.scene.seed.wrapping_add(1));
         self.scene = Scene::random(&self.params.scene_config(), seed);
         self.tracker.reset();
         self.reset_at = None;
         let names: Vec<&str> = self.scene.objects.iter().map(|o| o.name.as_str()).collect();
         info!("scene {seed}: {}", names.join(", "));
-        describe(&self.scene, self.tracker.attempts(), Time::now())
+        describe(&self.scene, self.tracker.attempts(), now)
+    }
+
+    /// A joint state: the arm's pose for the camera and the attempt it may end.
+    fn joints(&mut self, js: &ugrasp_msgs::JointState) -> Result<Option<Outcome>, String> {
+        let q = self.arm.positions_of(js)?;
+        let opening = js
+            .name
+            .iter()
+            .position(|n| n == GRIPPER_JOINT)
+            .and_then(|i| js.position.get(i).copied())
+            .ok_or_else(|| format!("no {GRIPPER_JOINT} position"))?;
+        let hand = self.arm.forward(&q).map_err(|e| e.to_string())?;
+        let at_rest = js.velocity.iter().take(q.len()).all(|v| v.abs() <= 1e-3);
+        self.latest = Some((q, js.header.stamp, at_rest));
+        let outcome = self.tracker.update(&mut self.scene, js.header.stamp.as_secs_f64(), &hand, opening);
+        if outcome.is_some() && self.params.reset_after_attempt {
+            self.reset_at = Some(later(js.header.stamp, Duration::from_secs_f64(self.params.reset_delay_s)));
+        }
+        Ok(outcome)
+    }
+
+    /// True when a frame now shows the scene to plan on: the arm still, no attempt under way.
+    fn observing(&self) -> bool {
+        self.tracker.idle() && self.reset_at.is_none() && self.latest.as_ref().is_none_or(|l| l.2)
     }
 }
 
-/// Runs the node until shutdown.
-pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext> {
+/// Where the lockstep simulation is (simulated time only).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    /// Ready to advance time by one step.
+    Advance,
+    /// Waiting for the arm's joint state of time `t`.
+    WaitArm { t: Time },
+    /// Holding time for the plan of the frame stamped `frame` (`hold_for_plan`); `candidates`
+    /// says when perception's answer for it arrived.
+    Hold { frame: Time, candidates: Option<Instant> },
+}
+
+/// Runs the node until shutdown. On the wall clock it renders at `rate_hz`; under simulated
+/// time it makes the time: it advances the clock a step at a time, waits for the arm's joint
+/// state of each step (lockstep: however slow a node or busy the machine, the arm never misses
+/// a step), renders at `rate_hz` of simulated time, optionally holds time while the frame it
+/// showed is planned on, and keeps within `real_time_factor` of the wall clock.
+pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext> {
     let camera = Camera::shipped()?;
     let mount = CameraMount::shipped()?;
     let ee_t_camera = mount.ee_t_camera();
@@ -231,114 +336,266 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
         tracker: AttemptTracker::new(Gripper { friction: params.friction, ..Gripper::default() }),
         arm: Jaco::new(IkConfig::default())?,
         reset_at: None,
+        latest: None,
         params: params.clone(),
     };
+    let clock_source = ctx.clock_source();
+    let clock = ctx.clock.clone();
     let color = ctx.bus.publisher(COLOR_IMAGE).await?;
     let depth = ctx.bus.publisher(DEPTH_IMAGE).await?;
     let info_pub = ctx.bus.publisher(CAMERA_INFO).await?;
     let mask = ctx.bus.publisher(OBJECT_MASK).await?;
     let outcomes = ctx.bus.publisher(GRASP_OUTCOME).await?;
     let scenes = ctx.bus.publisher(SCENE).await?;
+    let clock_pub = ctx.bus.publisher(CLOCK).await?;
     let joints = ctx.bus.subscriber(JOINT_STATES, Buffering::Queue(256)).await?;
     let grippers = ctx.bus.subscriber(GRIPPER_COMMAND, Buffering::Queue(32)).await?;
+    let plans = ctx.bus.subscriber(PLAN_STATUS, Buffering::Queue(16)).await?;
+    let candidates = ctx.bus.subscriber(GRASP_CANDIDATES, Buffering::Queue(16)).await?;
     let resets = ctx.bus.queryable(RESET_SERVICE).await?;
     let stats = ctx.bus.stats().clone();
 
-    let mut frame_tick = tokio::time::interval(Duration::from_secs_f64(1.0 / params.rate_hz));
-    frame_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let frame_period = Duration::from_secs_f64(1.0 / params.rate_hz);
+    let mut frame_tick = clock.interval(frame_period);
     let mut second = tokio::time::interval(Duration::from_secs(1));
-    // The arm as last seen: joint positions and stamp. Until a joint state arrives the camera
-    // sits at the observation pose.
-    let mut latest: Option<(Vec<f64>, Time)> = None;
+    let step = Duration::from_secs_f64(params.step_s);
+    // Simulated time: the phase, the next frame's time, when the arm last failed to answer, and
+    // the wall time at which simulated time started (for the real-time factor).
+    let mut phase = Phase::Advance;
+    let mut wake = Instant::now();
+    let mut next_frame = clock.now();
+    let mut arm_absent = false;
+    if clock_source.is_some() {
+        wait_for_graph(&ctx, &params).await;
+    }
+    let (wall_start, sim_start) = (Instant::now(), clock.now());
     let mut frames: u64 = 0;
     let mut render_ms = 0.0f64;
     info!(
-        "scene {}: {} objects; rendering {}×{} at up to {} Hz on {threads} threads",
+        "scene {}: {} objects; rendering {}×{} at up to {} Hz on {threads} threads; {}",
         world.scene.seed,
         world.scene.objects.len(),
         camera.width,
         camera.height,
-        params.rate_hz
+        params.rate_hz,
+        match &clock_source {
+            Some(_) => format!(
+                "simulated time in steps of {} ms, real-time factor {}",
+                params.step_s * 1e3,
+                params.real_time_factor
+            ),
+            None => "wall-clock time".into(),
+        }
     );
+    // Renders and publishes a frame of the arm as last seen; returns its stamp (none if it
+    // could not be made) and the rendering time (ms).
+    let render_frame = |world: &World, frames: &mut u64, now: Time| {
+        let (q, stamp) = world.latest.as_ref().map_or_else(|| (OBSERVATION.to_vec(), now), |(q, t, _)| (q.clone(), *t));
+        let base_t_camera = world.arm.forward(&q).map(|hand| hand * ee_t_camera);
+        *frames += 1;
+        let (scene, frame_id, sensor) = (world.scene.clone(), mount.frame.clone(), sensor.clone());
+        let noise_seed = scene.seed.rotate_left(32) ^ *frames;
+        let (color, depth, info_pub, mask) = (&color, &depth, &info_pub, &mask);
+        let started = Instant::now();
+        async move {
+            let base_t_camera = match base_t_camera {
+                Ok(pose) => pose,
+                Err(e) => {
+                    warn!("{e}");
+                    return (None, 0.0);
+                }
+            };
+            let rendered = tokio::task::spawn_blocking(move || {
+                camera_frame(
+                    &scene,
+                    &camera,
+                    &base_t_camera,
+                    &sensor,
+                    noise_seed,
+                    Header::new(stamp, &frame_id),
+                    threads,
+                )
+            })
+            .await;
+            let ms = started.elapsed().as_secs_f64() * 1e3;
+            let frame = match rendered {
+                Ok(frame) => frame,
+                Err(e) => {
+                    warn!("rendering failed: {e}");
+                    return (None, ms);
+                }
+            };
+            // Calibration first: a node that pairs images has it when the pair completes.
+            let sent = async {
+                info_pub.put(&frame.info).await?;
+                color.put(&frame.color).await?;
+                depth.put(&frame.depth).await?;
+                mask.put(&frame.mask).await
+            };
+            if let Err(e) = sent.await {
+                warn!("{e}");
+            }
+            (Some(stamp), ms)
+        }
+    };
     loop {
+        // What to do once the arm has answered a step (or did not in time): reset, render when
+        // a frame is due, hold for its plan, then advance within the real-time factor.
+        let mut after_step = false;
         tokio::select! {
             _ = ctx.shutdown.wait() => break,
             Some(js) = joints.recv() => {
-                let q = match world.arm.positions_of(&js.msg) {
-                    Ok(q) => q,
+                match world.joints(&js.msg) {
                     Err(reason) => { stats.count_rejected(format!("'{}': {reason}", js.key)); continue }
-                };
-                let Some(opening) = js.msg.name.iter().position(|n| n == GRIPPER_JOINT).and_then(|i| js.msg.position.get(i).copied()) else {
-                    stats.count_rejected(format!("'{}': no {GRIPPER_JOINT} position", js.key));
-                    continue;
-                };
-                let hand = match world.arm.forward(&q) {
-                    Ok(hand) => hand,
-                    Err(e) => { stats.count_rejected(format!("'{}': {e}", js.key)); continue }
-                };
-                let now_s = js.msg.header.stamp.as_secs_f64();
-                latest = Some((q, js.msg.header.stamp));
-                if let Some(o) = world.tracker.update(&mut world.scene, now_s, &hand, opening) {
-                    let verdict = if o.success { "HELD" } else { "FAILED" };
-                    info!("attempt {}: {verdict} {}: {}", o.attempt, o.object, o.reason);
-                    stats.add(if o.success { "grasps_held" } else { "grasps_failed" }, 1);
-                    let msg = GraspOutcome { header: Header::new(Time::now(), BASE_LINK), attempt: o.attempt, success: o.success, object: o.object, reason: o.reason };
-                    if let Err(e) = outcomes.put(&msg).await { warn!("{e}"); }
-                    if params.reset_after_attempt {
-                        world.reset_at = Some(Instant::now() + Duration::from_secs_f64(params.reset_delay_s));
+                    Ok(Some(o)) => {
+                        let verdict = if o.success { "HELD" } else { "FAILED" };
+                        info!("attempt {}: {verdict} {}: {}", o.attempt, o.object, o.reason);
+                        stats.add(if o.success { "grasps_held" } else { "grasps_failed" }, 1);
+                        let msg = GraspOutcome { header: Header::new(clock.now(), BASE_LINK), attempt: o.attempt, success: o.success, object: o.object, reason: o.reason };
+                        if let Err(e) = outcomes.put(&msg).await { warn!("{e}"); }
+                    }
+                    Ok(None) => {}
+                }
+                if let Phase::WaitArm { t } = phase {
+                    if js.msg.header.stamp >= t {
+                        arm_absent = false;
+                        after_step = true;
                     }
                 }
             }
             Some(g) = grippers.recv() => {
                 world.tracker.command(FingerCommand { at_s: g.msg.header.stamp.as_secs_f64(), opening_m: g.msg.position, effort: g.msg.max_effort });
             }
+            Some(p) = plans.recv() => {
+                if matches!(phase, Phase::Hold { frame, .. } if frame == p.msg.header.stamp) {
+                    phase = Phase::Advance;
+                    wake = pace(wall_start, sim_start, clock.now(), params.real_time_factor);
+                }
+            }
+            Some(c) = candidates.recv() => {
+                if let Phase::Hold { frame, candidates: None } = phase {
+                    if frame == c.msg.header.stamp {
+                        phase = Phase::Hold { frame, candidates: Some(Instant::now()) };
+                        wake = wake.min(Instant::now() + Duration::from_secs_f64(params.plan_grace_s));
+                    }
+                }
+            }
             Some(request) = resets.recv() => {
                 let seed = request.msg.use_seed.then_some(request.msg.seed);
-                let description = world.reset(seed);
+                let description = world.reset(seed, clock.now());
                 stats.add("resets", 1);
                 if let Err(e) = scenes.put(&description).await { warn!("{e}"); }
                 if let Err(e) = request.reply(&description).await { warn!("{e}"); }
             }
             _ = second.tick() => {
-                if let Err(e) = scenes.put(&describe(&world.scene, world.tracker.attempts(), Time::now())).await {
+                if let Err(e) = scenes.put(&describe(&world.scene, world.tracker.attempts(), clock.now())).await {
                     warn!("{e}");
                 }
                 stats.set("render_ms", render_ms.round() as u64);
+                stats.set("frames", frames);
             }
-            _ = frame_tick.tick() => {
-                if world.reset_at.is_some_and(|t| Instant::now() >= t) {
-                    let description = world.reset(None);
+            // The wall clock: a frame every period.
+            now = frame_tick.tick(), if clock_source.is_none() => {
+                if world.reset_at.is_some_and(|t| now >= t) {
+                    let description = world.reset(None, now);
                     stats.add("resets", 1);
                     if let Err(e) = scenes.put(&description).await { warn!("{e}"); }
                 }
-                let (q, stamp) = latest.clone().unwrap_or_else(|| (OBSERVATION.to_vec(), Time::now()));
-                let base_t_camera = match world.arm.forward(&q) {
-                    Ok(hand) => hand * ee_t_camera,
-                    Err(e) => { warn!("{e}"); continue }
-                };
-                frames += 1;
-                let (scene, frame_id, sensor) = (world.scene.clone(), mount.frame.clone(), sensor.clone());
-                let noise_seed = scene.seed.rotate_left(32) ^ frames;
-                let started = Instant::now();
-                let rendered = tokio::task::spawn_blocking(move || {
-                    camera_frame(&scene, &camera, &base_t_camera, &sensor, noise_seed, Header::new(stamp, &frame_id), threads)
-                }).await;
-                render_ms = started.elapsed().as_secs_f64() * 1e3;
-                let frame = match rendered {
-                    Ok(frame) => frame,
-                    Err(e) => { warn!("rendering failed: {e}"); continue }
-                };
-                let sent = async {
-                    color.put(&frame.color).await?;
-                    depth.put(&frame.depth).await?;
-                    info_pub.put(&frame.info).await?;
-                    mask.put(&frame.mask).await
-                };
-                if let Err(e) = sent.await {
-                    warn!("{e}");
+                render_ms = render_frame(&world, &mut frames, now).await.1;
+            }
+            // Simulated time: the phase's deadline.
+            _ = tokio::time::sleep_until(wake.into()), if clock_source.is_some() => {
+                match phase {
+                    Phase::Advance => {
+                        let source = clock_source.as_ref().expect("simulated time has a source");
+                        let t = later(source.now(), step);
+                        source.set(t);
+                        if let Err(e) = clock_pub.put(&ugrasp_msgs::Clock { clock: t }).await { warn!("{e}"); }
+                        phase = Phase::WaitArm { t };
+                        wake = Instant::now() + Duration::from_secs_f64(if arm_absent { 0.0 } else { params.arm_timeout_s });
+                    }
+                    Phase::WaitArm { .. } => {
+                        if !arm_absent {
+                            warn!("no joint state from the arm within {} s of a step: going on without waiting for it", params.arm_timeout_s);
+                            stats.add("steps_without_arm", 1);
+                        }
+                        arm_absent = true;
+                        after_step = true;
+                    }
+                    Phase::Hold { frame, candidates } => {
+                        let why = if candidates.is_some() { "perception answered but no plan came" } else { "no answer from perception" };
+                        stats.add("holds_timed_out", 1);
+                        tracing::debug!("frame at {:.3}: {why}; time goes on", frame.as_secs_f64());
+                        phase = Phase::Advance;
+                        wake = pace(wall_start, sim_start, clock.now(), params.real_time_factor);
+                    }
+                }
+            }
+        }
+        if !after_step {
+            continue;
+        }
+        let now = clock.now();
+        if world.reset_at.is_some_and(|t| now >= t) {
+            let description = world.reset(None, now);
+            stats.add("resets", 1);
+            if let Err(e) = scenes.put(&description).await {
+                warn!("{e}");
+            }
+        }
+        phase = Phase::Advance;
+        wake = pace(wall_start, sim_start, now, params.real_time_factor);
+        if now >= next_frame {
+            next_frame = later(next_frame, frame_period);
+            let observing = world.observing();
+            let (stamp, ms) = render_frame(&world, &mut frames, now).await;
+            render_ms = ms;
+            if let Some(stamp) = stamp {
+                if params.hold_for_plan && observing {
+                    phase = Phase::Hold { frame: stamp, candidates: None };
+                    wake = Instant::now() + Duration::from_secs_f64(params.hold_timeout_s);
                 }
             }
         }
     }
     Ok(ctx)
+}
+
+/// Waits (wall time, at most `wait_for_s`) until every topic of `wait_for` has a subscriber.
+async fn wait_for_graph(ctx: &NodeContext, params: &Params) {
+    let deadline = Instant::now() + Duration::from_secs_f64(params.wait_for_s);
+    loop {
+        let mut missing = Vec::new();
+        for path in &params.wait_for {
+            if !ctx.bus.has_subscribers_on(path).await.unwrap_or(false) {
+                missing.push(path.as_str());
+            }
+        }
+        if missing.is_empty() {
+            info!("simulated time starts: {} subscribed", params.wait_for.join(", "));
+            return;
+        }
+        if Instant::now() >= deadline {
+            warn!(
+                "simulated time starts without subscribers on {} (waited {} s)",
+                missing.join(", "),
+                params.wait_for_s
+            );
+            return;
+        }
+        tokio::select! {
+            _ = ctx.shutdown.wait() => return,
+            _ = tokio::time::sleep(Duration::from_millis(100)) => {}
+        }
+    }
+}
+
+/// The wall-clock instant by which simulated time `now` is due at `real_time_factor` (now when
+/// the factor is 0: as fast as possible).
+fn pace(wall_start: Instant, sim_start: Time, now: Time, real_time_factor: f64) -> Instant {
+    if real_time_factor <= 0.0 {
+        return Instant::now();
+    }
+    let sim = seconds_between(sim_start, now).max(0.0);
+    wall_start + Duration::from_secs_f64(sim / real_time_factor)
 }

@@ -150,6 +150,11 @@ impl ObjectKind {
     pub const ALL: [ObjectKind; 5] =
         [ObjectKind::Box, ObjectKind::Cylinder, ObjectKind::Sphere, ObjectKind::Bottle, ObjectKind::Adversarial];
 
+    /// The kind of a name (`box`, `cylinder`, `sphere`, `bottle`, `adversarial`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+
     /// The kind's name.
     pub fn name(self) -> &'static str {
         match self {

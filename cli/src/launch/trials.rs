@@ -1,0 +1,400 @@
+//! The closed-loop evaluation: grasp trials in the simulated world through the live graph's own
+//! nodes and messages (no second implementation of the loop), on simulated time with the world
+//! holding time while each frame is planned on, so a seed's trials repeat; and the paper's
+//! figures from them: SR, RGR and PT.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::Serialize;
+use ugrasp_bus::{Namespace, Shutdown};
+
+use crate::launch::{run_cycles, run_graph, CycleConfig, CycleReport, NodeSpec, Restart, ZenohSettings};
+use crate::node_kinds::NodeKind;
+
+/// A test set: which objects the world draws, one per scene, at a random pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct TestSet {
+    /// Its name in reports.
+    pub name: &'static str,
+    /// The world's object kinds.
+    pub kinds: &'static [&'static str],
+    /// What it stands for in the paper.
+    pub stands_for: &'static str,
+}
+
+/// The sets shaped like the paper's: adversarial unions, everyday primitives, bottles.
+pub const TEST_SETS: [TestSet; 3] = [
+    TestSet {
+        name: "adversarial",
+        kinds: &["adversarial"],
+        stands_for: "Dex-Net 2.0's 3D-printed adversarial objects",
+    },
+    TestSet { name: "household", kinds: &["box", "cylinder", "sphere"], stands_for: "the household objects" },
+    TestSet { name: "bottles", kinds: &["bottle"], stands_for: "the bottle set, seen from above (pitch 0°)" },
+];
+
+/// What one evaluation run tries.
+#[derive(Debug, Clone)]
+pub struct TrialPlan {
+    /// The network (`models/NAME.safetensors`): perception's `weights`.
+    pub weights: String,
+    /// The planner's pose option: `viewpoint` or `surface-normal`.
+    pub orientation: String,
+    /// The set.
+    pub set: TestSet,
+    /// Trials.
+    pub trials: u32,
+    /// Seed of the first scene (each trial takes the next).
+    pub seed: u64,
+    /// Longest a trial may take (simulated s).
+    pub trial_timeout_s: f64,
+}
+
+/// One trial's row of the CSV.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrialRow {
+    /// The network.
+    pub model: String,
+    /// Pose option.
+    pub orientation: String,
+    /// Test set.
+    pub set: &'static str,
+    /// Seed of the trial's scene.
+    pub seed: u64,
+    /// Trial number within its run, from 1.
+    pub trial: u32,
+    /// The object closed on (or in the way).
+    pub object: String,
+    /// Held after the lift.
+    pub success: bool,
+    /// The chosen grasp's pixel, angle (deg), opening (px) and quality, where one was planned.
+    pub u: Option<f32>,
+    /// Row.
+    pub v: Option<f32>,
+    /// Angle (deg).
+    pub angle_deg: Option<f32>,
+    /// Opening (px).
+    pub width_px: Option<f32>,
+    /// Quality.
+    pub quality: Option<f32>,
+    /// Raw frame received → grasp output (s, wall).
+    pub perception_s: Option<f64>,
+    /// The judge's reason (or why the trial stopped short).
+    pub reason: String,
+}
+
+impl TrialRow {
+    fn new(plan: &TrialPlan, r: &CycleReport) -> Self {
+        let c = r.chosen.as_ref();
+        Self {
+            model: model_name(&plan.weights),
+            orientation: plan.orientation.clone(),
+            set: plan.set.name,
+            seed: plan.seed + u64::from(r.attempt) - 1,
+            trial: r.attempt,
+            object: r.object.clone(),
+            success: r.success,
+            u: c.map(|c| c.u),
+            v: c.map(|c| c.v),
+            angle_deg: c.map(|c| c.angle.to_degrees()),
+            width_px: c.map(|c| c.width_px),
+            quality: c.map(|c| c.quality),
+            perception_s: r.stages[2],
+            reason: r.reason.clone(),
+        }
+    }
+}
+
+/// A model's name from its weights path.
+pub fn model_name(weights: &str) -> String {
+    Path::new(weights).file_stem().map_or_else(|| weights.to_owned(), |s| s.to_string_lossy().into_owned())
+}
+
+/// The figures of one run (a model, a pose option, a set).
+#[derive(Debug, Clone, Serialize)]
+pub struct Figures {
+    /// Trials run.
+    pub trials: usize,
+    /// Held.
+    pub held: usize,
+    /// SR: held / trials.
+    pub sr: f64,
+    /// RGR: trials whose chosen grasp had Q > 0.5 and held, / trials.
+    pub rgr: f64,
+    /// PT median (s).
+    pub pt_median_s: Option<f64>,
+    /// PT 90th percentile (s).
+    pub pt_p90_s: Option<f64>,
+}
+
+/// The value at quantile `q` (nearest rank) of `values`.
+pub fn quantile(values: &[f64], q: f64) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
+    Some(v[rank - 1])
+}
+
+/// SR, RGR and PT of a run's rows.
+pub fn figures(rows: &[TrialRow]) -> Figures {
+    let trials = rows.len();
+    let held = rows.iter().filter(|r| r.success).count();
+    let reliable = rows.iter().filter(|r| r.success && r.quality.is_some_and(|q| q > 0.5)).count();
+    let pt: Vec<f64> = rows.iter().filter_map(|r| r.perception_s).collect();
+    let share = |n: usize| if trials == 0 { 0.0 } else { n as f64 / trials as f64 };
+    Figures {
+        trials,
+        held,
+        sr: share(held),
+        rgr: share(reliable),
+        pt_median_s: quantile(&pt, 0.5),
+        pt_p90_s: quantile(&pt, 0.9),
+    }
+}
+
+/// A free TCP port on the loopback.
+fn free_port() -> anyhow::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+/// The graph of one run: router, world (one object per scene, simulated time held for each
+/// plan, as fast as the nodes go), arm, perception, normals, planner.
+fn graph(plan: &TrialPlan, port: u16) -> Vec<NodeSpec> {
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let node = |name: &str, kind: NodeKind, params: toml::Table| NodeSpec {
+        name: name.into(),
+        kind,
+        args: Vec::new(),
+        params,
+        env: [("RUST_LOG".to_owned(), "warn".to_owned())].into(),
+        restart: Restart::Never,
+        host: None,
+        zenoh: ZenohSettings {
+            config: None,
+            connect: if kind == NodeKind::Router { Vec::new() } else { vec![endpoint.clone()] },
+            listen: if kind == NodeKind::Router { vec![endpoint.clone()] } else { Vec::new() },
+        },
+        required: false,
+        sim_time: kind != NodeKind::Router,
+    };
+    let table = |text: &str| -> toml::Table { text.parse().expect("the evaluation's own parameters parse") };
+    let kinds: Vec<String> = plan.set.kinds.iter().map(|k| format!("\"{k}\"")).collect();
+    vec![
+        node("router", NodeKind::Router, toml::Table::new()),
+        node(
+            "world",
+            NodeKind::SimWorld,
+            table(&format!(
+                "rate_hz = 10.0\nseed = {}\nobjects = [1, 1]\nkinds = [{}]\nhold_for_plan = true\nreal_time_factor = 0.0\n\
+                 wait_for = [\"camera/color/image_raw\", \"clock\", \"world/grasp_outcome\"]",
+                plan.seed,
+                kinds.join(", ")
+            )),
+        ),
+        node("arm", NodeKind::ArmDriver, table("start = \"observation\"")),
+        node("perception", NodeKind::Perception, table(&format!("weights = {:?}", plan.weights))),
+        node("normals", NodeKind::NormalEst, toml::Table::new()),
+        node("planner", NodeKind::Planner, table(&format!("orientation = {:?}", plan.orientation))),
+    ]
+}
+
+/// Runs one plan's trials on a graph of its own; returns a row per trial.
+pub async fn run_trials(plan: &TrialPlan, shutdown: &Shutdown) -> anyhow::Result<Vec<TrialRow>> {
+    let port = free_port()?;
+    let namespace = Namespace::new(&format!("ugrasp/eval{port}")).map_err(anyhow::Error::msg)?;
+    let nodes = graph(plan, port);
+    let names: Vec<String> = nodes.iter().filter(|n| n.kind != NodeKind::Router).map(|n| n.name.clone()).collect();
+    let (graph_trigger, graph_stop) = Shutdown::manual();
+    let mut running = tokio::spawn(run_graph(nodes, namespace.clone(), graph_stop));
+    let args = ugrasp_bus::BusArgs {
+        namespace: namespace.as_str().to_owned(),
+        config: None,
+        mode: None,
+        connect: vec![format!("tcp/127.0.0.1:{port}")],
+        listen: Vec::new(),
+        no_multicast_scouting: true,
+        cfg: Vec::new(),
+    };
+    let session = ugrasp_bus::open_session(&args, ugrasp_bus::Role::Node).await?;
+    let bus = ugrasp_bus::Bus::new(session, namespace);
+    let (clock, setter) = ugrasp_bus::Clock::simulated(ugrasp_msgs::Time::default());
+    ugrasp_bus::follow_clock(&bus, std::sync::Arc::new(setter)).await?;
+    let config = CycleConfig {
+        attempts: plan.trials,
+        timeout: Duration::from_secs_f64(plan.trial_timeout_s),
+        max_failed_plans: 20,
+    };
+    let cycles = async {
+        crate::commands::launch::wait_for_nodes(&bus, &names, Duration::from_secs(120)).await?;
+        run_cycles(&bus, &clock, &config, shutdown).await
+    };
+    let reports = tokio::select! {
+        reports = cycles => {
+            graph_trigger.fire();
+            let _ = (&mut running).await;
+            reports?
+        }
+        outcomes = &mut running => {
+            let outcomes = outcomes?;
+            let failed: Vec<String> = outcomes.iter().filter(|o| o.failed).map(|o| format!("{} ({})", o.name, o.exit)).collect();
+            anyhow::bail!("the evaluation's graph ended before its trials: {}", failed.join(", "));
+        }
+    };
+    let _ = bus.session().close().await;
+    Ok(reports.iter().map(|r| TrialRow::new(plan, r)).collect())
+}
+
+/// Writes every trial to `file` as CSV.
+pub fn write_rows(file: &Path, rows: &[TrialRow]) -> anyhow::Result<()> {
+    let mut w = csv::Writer::from_path(file).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    for r in rows {
+        w.serialize(r).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    }
+    w.flush().map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    Ok(())
+}
+
+/// A share as a percentage.
+fn pct(x: f64) -> String {
+    format!("{:.0} %", 100.0 * x)
+}
+
+/// Seconds as milliseconds, or a dash.
+fn ms(x: Option<f64>) -> String {
+    x.map_or("–".into(), |s| format!("{:.0} ms", s * 1e3))
+}
+
+/// The paper's Table II (adversarial set), quoted as published: method, SR, RGR, planning time.
+const PUBLISHED: [(&str, &str, &str, &str); 4] = [
+    ("GQ-CNN (published)", "80 %", "43 %", "800 ms (GTX 1080)"),
+    ("GG-CNN (published)", "84 ± 8 %", "–", "19 ms (GTX 1070)"),
+    ("UG-Net V3 baseline (published)", "79 ± 2 %", "80 ± 1 %", "28 ms (GTX 1080 Ti)"),
+    ("UG-Net V3 best (published)", "95 ± 1 %", "97 ± 1 %", "32 ms (GTX 1080 Ti)"),
+];
+
+/// The markdown report: per run (model × pose option × set) SR, RGR and PT, with the command
+/// and the trials' file.
+pub fn report(rows: &[TrialRow], command: &str, csv: &Path) -> String {
+    let mut runs: Vec<(String, String, &'static str)> = Vec::new();
+    for r in rows {
+        let key = (r.model.clone(), r.orientation.clone(), r.set);
+        if !runs.contains(&key) {
+            runs.push(key);
+        }
+    }
+    let run_figures = |model: &str, orientation: &str, set: &str| {
+        let of: Vec<TrialRow> =
+            rows.iter().filter(|r| r.model == model && r.orientation == orientation && r.set == set).cloned().collect();
+        figures(&of)
+    };
+    let mut out = String::new();
+    out.push_str("# Closed-loop evaluation\n\n");
+    out.push_str(&format!("Command: `{command}`. Every trial: `{}`.\n\n", csv.display()));
+    out.push_str(
+        "Each trial is a fresh scene of one object of the set at a random pose, tried once, on simulated time \
+         with the world holding time while each frame is planned on. SR: held / trials. RGR: trials whose chosen \
+         grasp had Q > 0.5 and held / trials. PT: raw frame received → grasp output (wall clock), median and \
+         90th percentile.\n\n",
+    );
+    out.push_str(
+        "| model | pose | set | trials | SR | RGR | PT median | PT p90 |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for (model, orientation, set) in &runs {
+        let f = run_figures(model, orientation, set);
+        out.push_str(&format!(
+            "| {model} | {orientation} | {set} | {} | {} ({}/{}) | {} | {} | {} |\n",
+            f.trials,
+            pct(f.sr),
+            f.held,
+            f.trials,
+            pct(f.rgr),
+            ms(f.pt_median_s),
+            ms(f.pt_p90_s)
+        ));
+    }
+    out.push_str("\n## Against the paper's Table II (adversarial set)\n\n");
+    out.push_str(
+        "The published figures are the paper's, on real objects and a real arm; ours are this implementation's \
+                  in its simulated world, on the CPU this ran on.\n\n",
+    );
+    out.push_str("| method | SR | RGR | PT |\n|---|---|---|---|\n");
+    for (method, sr, rgr, pt) in PUBLISHED {
+        out.push_str(&format!("| {method} | {sr} | {rgr} | {pt} |\n"));
+    }
+    for (model, orientation, set) in runs.iter().filter(|r| r.2 == "adversarial") {
+        let f = run_figures(model, orientation, set);
+        out.push_str(&format!(
+            "| ugrasp {model} ({orientation}, {} trials) | {} | {} | {} median |\n",
+            f.trials,
+            pct(f.sr),
+            pct(f.rgr),
+            ms(f.pt_median_s)
+        ));
+    }
+    out
+}
+
+/// Where the evaluation writes: `DIR/trials.csv`, `DIR/report.md`.
+pub fn outputs(dir: &Path) -> (PathBuf, PathBuf) {
+    (dir.join("trials.csv"), dir.join("report.md"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(success: bool, quality: Option<f32>, pt: Option<f64>) -> TrialRow {
+        TrialRow {
+            model: "full".into(),
+            orientation: "viewpoint".into(),
+            set: "household",
+            seed: 1,
+            trial: 1,
+            object: "box_1".into(),
+            success,
+            u: None,
+            v: None,
+            angle_deg: None,
+            width_px: None,
+            quality,
+            perception_s: pt,
+            reason: String::new(),
+        }
+    }
+
+    #[test]
+    fn sr_rgr_and_pt_follow_their_definitions() {
+        let rows = [
+            row(true, Some(0.9), Some(0.1)),
+            row(true, Some(0.4), Some(0.2)),
+            row(false, Some(0.8), Some(0.3)),
+            row(false, None, None),
+        ];
+        let f = figures(&rows);
+        assert_eq!((f.trials, f.held), (4, 2));
+        assert!((f.sr - 0.5).abs() < 1e-12);
+        // Only the first held with Q > 0.5.
+        assert!((f.rgr - 0.25).abs() < 1e-12);
+        assert_eq!(f.pt_median_s, Some(0.2));
+        assert_eq!(f.pt_p90_s, Some(0.3));
+        assert_eq!(quantile(&[], 0.5), None);
+    }
+
+    #[test]
+    fn the_report_has_a_row_per_run() {
+        let mut rows = vec![row(true, Some(0.9), Some(0.1)), row(false, Some(0.2), Some(0.3))];
+        let mut other = row(true, Some(0.7), Some(0.2));
+        other.set = "adversarial";
+        rows.push(other);
+        let text = report(&rows, "ugrasp eval --quick", Path::new("trials.csv"));
+        assert!(text.contains("| full | viewpoint | household | 2 | 50 % (1/2) | 50 % | 100 ms | 300 ms |"), "{text}");
+        assert!(
+            text.contains("| full | viewpoint | adversarial | 1 | 100 % (1/1) | 100 % | 200 ms | 200 ms |"),
+            "{text}"
+        );
+    }
+}
