@@ -195,7 +195,18 @@ fn under_simulated_time_a_slow_perception_and_busy_cores_abort_nothing_and_a_see
 fn the_closed_loop_evaluation_writes_its_report_and_every_trial() {
     let dir = tempfile::tempdir().unwrap();
     let out = ugrasp()
-        .args(["eval", "--sets", "household", "--trials", "2", "--orientation", "viewpoint", "--out"])
+        .args([
+            "eval",
+            "--sets",
+            "household",
+            "--trials",
+            "2",
+            "--orientation",
+            "viewpoint",
+            "--generations",
+            "4",
+            "--out",
+        ])
         .arg(dir.path())
         .output()
         .unwrap();
@@ -210,4 +221,5 @@ fn the_closed_loop_evaluation_writes_its_report_and_every_trial() {
     let line = format!("| full | viewpoint | household | 2 | {} % ({held}/2) |", held * 50);
     assert!(report.contains(&line), "no `{line}` in\n{report}");
     assert!(report.contains("| UG-Net V3 best (published) | 95 ± 1 % | 97 ± 1 % |"), "{report}");
+    assert!(report.contains("| full | household | 4 | "), "no RGG row in\n{report}");
 }

@@ -45,6 +45,9 @@ pub struct EvalArgs {
     /// Closed loop: the planner's pose options (viewpoint, surface-normal).
     #[arg(long, value_delimiter = ',', default_value = "viewpoint,surface-normal")]
     pub orientation: Vec<String>,
+    /// Closed loop: grasp generations for the RGG (per model and set; 20 with --quick).
+    #[arg(long, default_value_t = 200)]
+    pub generations: usize,
     /// Closed loop: where the report (`report.md`) and every trial (`trials.csv`) go.
     #[arg(long, default_value = "runs/eval")]
     pub out: PathBuf,
@@ -136,7 +139,9 @@ fn write_csv(file: &std::path::Path, rows: &[CsvRow]) -> anyhow::Result<()> {
 impl EvalArgs {
     /// Closed-loop trials of each model, pose option and set; writes the report and the CSV.
     async fn closed_loop(self) -> anyhow::Result<()> {
-        use crate::launch::trials::{outputs, report, run_trials, write_rows, TrialPlan, TEST_SETS};
+        use crate::launch::trials::{
+            grasp_generations, model_name, outputs, repeatability, report, run_trials, write_rows, TrialPlan, TEST_SETS,
+        };
         let (sets, trials, orientations) = if self.quick {
             (vec!["household".to_owned(), "adversarial".to_owned()], 4, vec!["viewpoint".to_owned()])
         } else {
@@ -200,8 +205,18 @@ impl EvalArgs {
                 }
             }
         }
+        // RGG: perception alone, once per model and set.
+        let generations = if self.quick { 20 } else { self.generations };
+        let mut rgg = Vec::new();
+        for model in &self.model {
+            for set in &sets {
+                println!("[eval] RGG: {} on one {} scene, {generations} generations", model.display(), set.name);
+                let picks = grasp_generations(&model.display().to_string(), set, 1000 * self.split.seed, generations)?;
+                rgg.push((model_name(&model.display().to_string()), set.name, repeatability(&picks)));
+            }
+        }
         let command: Vec<String> = std::env::args().collect();
-        let text = report(&rows, &command.join(" "), &csv);
+        let text = report(&rows, &rgg, &command.join(" "), &csv);
         std::fs::write(&md, &text).with_context(|| format!("{}: cannot write", md.display()))?;
         println!("{text}");
         println!(

@@ -156,6 +156,73 @@ pub fn figures(rows: &[TrialRow]) -> Figures {
     }
 }
 
+/// RGG: how far the top grasp of one static observation moves over fresh draws of the depth
+/// sensor's noise (holes and axial noise; the color image and the arm stay still).
+#[derive(Debug, Clone, Serialize)]
+pub struct Repeatability {
+    /// Draws (grasp generations).
+    pub generations: usize,
+    /// Of those, the ones that gave a grasp.
+    pub found: usize,
+    /// Mean squared distance of the grasp centre from its mean (px² of the 640×480 image):
+    /// the RGG figure.
+    pub position_var_px2: f64,
+    /// Circular standard deviation of the grasp angle (deg), on the doubled angle so that
+    /// ±90° are one.
+    pub angle_std_deg: f64,
+}
+
+/// The spread of `picks` (centre u, v in px and angle in rad; `None` where no grasp came).
+pub fn repeatability(picks: &[Option<(f64, f64, f64)>]) -> Repeatability {
+    let found: Vec<(f64, f64, f64)> = picks.iter().flatten().copied().collect();
+    let n = found.len().max(1) as f64;
+    let (mu, mv) = (found.iter().map(|p| p.0).sum::<f64>() / n, found.iter().map(|p| p.1).sum::<f64>() / n);
+    let position_var_px2 = found.iter().map(|p| (p.0 - mu).powi(2) + (p.1 - mv).powi(2)).sum::<f64>() / n;
+    let (c, s) = (
+        found.iter().map(|p| (2.0 * p.2).cos()).sum::<f64>() / n,
+        found.iter().map(|p| (2.0 * p.2).sin()).sum::<f64>() / n,
+    );
+    let r = c.hypot(s).clamp(1e-12, 1.0);
+    let angle_std_deg = ((-2.0 * r.ln()).sqrt() / 2.0).to_degrees();
+    Repeatability { generations: picks.len(), found: found.len(), position_var_px2, angle_std_deg }
+}
+
+/// `n` grasp generations on one static observation of scene `seed` of `set` from the
+/// observation pose, each under a fresh draw of the sensor's noise, through perception's own
+/// detector running `weights`.
+pub fn grasp_generations(
+    weights: &str,
+    set: &TestSet,
+    seed: u64,
+    n: usize,
+) -> anyhow::Result<Vec<Option<(f64, f64, f64)>>> {
+    use ugrasp_msgs::{CameraInfo, Header, Image, Time};
+    use ugrasp_sim_world::{
+        observation_camera_pose, render, DepthSensor, ObjectKind, Scene, SceneConfig, CAMERA_FRAME,
+    };
+    let params = ugrasp_perception::Params { weights: weights.to_owned(), ..Default::default() };
+    let detector = ugrasp_perception::Detector::new(&params.weights(), params.post(), candle_core::Device::Cpu)?;
+    let kinds = set.kinds.iter().filter_map(|k| ObjectKind::from_name(k)).collect();
+    let scene = Scene::random(&SceneConfig { objects: [1, 1], kinds, ..SceneConfig::default() }, seed);
+    let camera = ugrasp_robot::Camera::shipped()?;
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let view = render(&scene, &camera, &observation_camera_pose()?, threads);
+    let header = Header::new(Time::from_nanos(1), CAMERA_FRAME);
+    let (w, h) = (camera.width, camera.height);
+    let color = Image::from_rgb8(header.clone(), w, h, view.color.clone());
+    let info = CameraInfo::pinhole(header.clone(), w, h, camera.fx, camera.fy, camera.cx, camera.cy);
+    let sensor = DepthSensor::default();
+    Ok((0..n as u64)
+        .map(|k| {
+            let depth = Image::from_depth_m(header.clone(), w, h, &sensor.measure(&view, seed.rotate_left(32) ^ k));
+            detector
+                .detect(&color, &depth, &info)
+                .ok()
+                .and_then(|d| d.grasps.first().map(|g| (f64::from(g.u), f64::from(g.v), f64::from(g.angle))))
+        })
+        .collect())
+}
+
 /// A free TCP port on the loopback.
 fn free_port() -> anyhow::Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
@@ -276,9 +343,9 @@ const PUBLISHED: [(&str, &str, &str, &str); 4] = [
     ("UG-Net V3 best (published)", "95 ± 1 %", "97 ± 1 %", "32 ms (GTX 1080 Ti)"),
 ];
 
-/// The markdown report: per run (model × pose option × set) SR, RGR and PT, with the command
-/// and the trials' file.
-pub fn report(rows: &[TrialRow], command: &str, csv: &Path) -> String {
+/// The markdown report: per run (model × pose option × set) SR, RGR and PT, per model and set
+/// the RGG, with the command and the trials' file.
+pub fn report(rows: &[TrialRow], rgg: &[(String, &'static str, Repeatability)], command: &str, csv: &Path) -> String {
     let mut runs: Vec<(String, String, &'static str)> = Vec::new();
     for r in rows {
         let key = (r.model.clone(), r.orientation.clone(), r.set);
@@ -315,6 +382,20 @@ pub fn report(rows: &[TrialRow], command: &str, csv: &Path) -> String {
             ms(f.pt_median_s),
             ms(f.pt_p90_s)
         ));
+    }
+    if !rgg.is_empty() {
+        out.push_str(
+            "\n## RGG: repeatability of one static observation\n\nThe top grasp of one scene of the set, seen from the \
+             observation pose, over fresh draws of the depth sensor's noise: the mean squared distance of its centre \
+             from their mean (px² of the 640×480 image; the paper's RGG), and the angle's circular standard deviation.\n\n\
+             | model | set | generations | with a grasp | RGG (px²) | angle σ |\n|---|---|---|---|---|---|\n",
+        );
+        for (model, set, r) in rgg {
+            out.push_str(&format!(
+                "| {model} | {set} | {} | {} | {:.2} | {:.1}° |\n",
+                r.generations, r.found, r.position_var_px2, r.angle_std_deg
+            ));
+        }
     }
     out.push_str("\n## Against the paper's Table II (adversarial set)\n\n");
     out.push_str(
@@ -385,12 +466,25 @@ mod tests {
     }
 
     #[test]
+    fn rgg_is_the_spread_of_the_centre_and_the_angle_wraps_at_90_degrees() {
+        let still = repeatability(&[Some((100.0, 50.0, 0.3)); 5]);
+        assert!(still.position_var_px2 < 1e-12 && still.angle_std_deg < 1e-3, "{still:?}");
+        // Centres 2 px either side of the mean: 4 px²; one draw without a grasp is left out.
+        let spread = repeatability(&[Some((98.0, 50.0, 0.0)), Some((102.0, 50.0, 0.0)), None]);
+        assert_eq!((spread.generations, spread.found), (3, 2));
+        assert!((spread.position_var_px2 - 4.0).abs() < 1e-12);
+        // +89° and −89° are 2° apart, not 178°.
+        let wrap = repeatability(&[Some((0.0, 0.0, 89f64.to_radians())), Some((0.0, 0.0, (-89f64).to_radians()))]);
+        assert!(wrap.angle_std_deg < 1.5, "{wrap:?}");
+    }
+
+    #[test]
     fn the_report_has_a_row_per_run() {
         let mut rows = vec![row(true, Some(0.9), Some(0.1)), row(false, Some(0.2), Some(0.3))];
         let mut other = row(true, Some(0.7), Some(0.2));
         other.set = "adversarial";
         rows.push(other);
-        let text = report(&rows, "ugrasp eval --quick", Path::new("trials.csv"));
+        let text = report(&rows, &[], "ugrasp eval --quick", Path::new("trials.csv"));
         assert!(text.contains("| full | viewpoint | household | 2 | 50 % (1/2) | 50 % | 100 ms | 300 ms |"), "{text}");
         assert!(
             text.contains("| full | viewpoint | adversarial | 1 | 100 % (1/1) | 100 % | 200 ms | 200 ms |"),
