@@ -205,6 +205,10 @@ fn the_closed_loop_evaluation_writes_its_report_and_every_trial() {
             "viewpoint",
             "--generations",
             "4",
+            "--model",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../models/full.safetensors"),
+            "--model",
+            "oracle",
             "--out",
         ])
         .arg(dir.path())
@@ -214,12 +218,17 @@ fn the_closed_loop_evaluation_writes_its_report_and_every_trial() {
     assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
     let csv = std::fs::read_to_string(dir.path().join("trials.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().skip(1).collect();
-    assert_eq!(rows.len(), 2, "{csv}");
-    assert!(rows.iter().all(|r| r.starts_with("full,viewpoint,household,")), "{csv}");
-    let held = rows.iter().filter(|r| r.split(',').nth(6) == Some("true")).count();
+    assert_eq!(rows.len(), 4, "{csv}");
+    // The network's trials, then the oracle's on the same scenes (seeds 1000 and 1001).
+    assert!(rows[..2].iter().all(|r| r.starts_with("full,viewpoint,household,")), "{csv}");
+    assert!(rows[2..].iter().all(|r| r.starts_with("oracle,viewpoint,household,")), "{csv}");
+    let seeds: Vec<&str> = rows.iter().map(|r| r.split(',').nth(3).unwrap()).collect();
+    assert_eq!(seeds, ["1000", "1001", "1000", "1001"]);
+    let held = rows[..2].iter().filter(|r| r.split(',').nth(6) == Some("true")).count();
     let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     let line = format!("| full | viewpoint | household | 2 | {} % ({held}/2) |", held * 50);
     assert!(report.contains(&line), "no `{line}` in\n{report}");
     assert!(report.contains("| UG-Net V3 best (published) | 95 ± 1 % | 97 ± 1 % |"), "{report}");
     assert!(report.contains("| full | household | 4 | "), "no RGG row in\n{report}");
+    assert!(report.contains("| oracle | viewpoint | household | 2 | "), "no oracle row in\n{report}");
 }

@@ -30,7 +30,8 @@ pub struct EvalArgs {
     /// The dataset folder (ours, Cornell or Jacquard); without it, closed-loop trials.
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Trained models (`NAME.safetensors`, `NAME.json` beside it), comma-separated.
+    /// Trained models (`NAME.safetensors`, `NAME.json` beside it), comma-separated; in the
+    /// closed loop also `oracle` (the paper's labels of the world's true mask: the loop's ceiling).
     #[arg(long, value_delimiter = ',', default_value = ugrasp_model::DEFAULT_MODEL)]
     pub model: Vec<PathBuf>,
     /// Closed loop: a few minutes' check (household and adversarial, 4 trials each, viewpoint).
@@ -162,7 +163,7 @@ impl EvalArgs {
                 "--orientation: `{o}` is not viewpoint or surface-normal"
             );
         }
-        for m in &self.model {
+        for m in self.model.iter().filter(|m| m.as_os_str() != ugrasp_perception::ORACLE) {
             anyhow::ensure!(
                 ugrasp_model::find_file(m).is_some(),
                 "{}: no such model (from the working directory, its parents or the program's)",
@@ -208,7 +209,8 @@ impl EvalArgs {
         // RGG: perception alone, once per model and set.
         let generations = if self.quick { 20 } else { self.generations };
         let mut rgg = Vec::new();
-        for model in &self.model {
+        // The oracle reads the true mask: no noise reaches it but the depth at its centre.
+        for model in self.model.iter().filter(|m| m.as_os_str() != ugrasp_perception::ORACLE) {
             for set in &sets {
                 println!("[eval] RGG: {} on one {} scene, {generations} generations", model.display(), set.name);
                 let picks = grasp_generations(&model.display().to_string(), set, 1000 * self.split.seed, generations)?;

@@ -7,6 +7,7 @@
 //! publication. With `publish_maps`, it also publishes the Q heat map and the object mask.
 
 mod detector;
+mod oracle;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -16,15 +17,20 @@ use serde::Deserialize;
 use tracing::{info, warn};
 use ugrasp_bus::{
     Buffering, NodeContext, NodeParams, CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, MASK_IMAGE,
-    QUALITY_IMAGE,
+    OBJECT_MASK, QUALITY_IMAGE,
 };
 use ugrasp_model::{Config, PostParams, Variant};
 use ugrasp_msgs::{encodings, CameraInfo, GraspCandidates, Image, Time};
 
 pub use detector::{map_image, to_candidate, Detection, Detector, StageTimes, Weights};
+pub use oracle::oracle_candidates;
 
 /// The `weights` value that asks for untrained random weights.
 pub const RANDOM: &str = "random";
+
+/// The `weights` value that asks for the oracle (the paper's labels of the world's true object
+/// mask; simulation only).
+pub const ORACLE: &str = "oracle";
 
 /// The node kind.
 pub const KIND: &str = "perception";
@@ -36,7 +42,8 @@ pub struct Params {
     /// Largest stamp difference between a color and a depth frame of one pair (s).
     pub pair_tolerance_s: f64,
     /// Trained weights (safetensors, with its .json beside it; a relative path is also looked
-    /// for above the working directory and the program), or `random` for untrained random weights.
+    /// for above the working directory and the program), `random` for untrained random weights,
+    /// or `oracle` for the paper's labels of the simulated world's true object mask.
     pub weights: String,
     /// Variant of the random network (`weights = "random"`).
     pub variant: Variant,
@@ -95,7 +102,7 @@ impl NodeParams for Params {
         );
         anyhow::ensure!(self.top_k >= 1, "top_k must be at least 1");
         ugrasp_model::DeviceChoice::parse(&self.device)?.check(&self.device)?;
-        if self.weights != RANDOM {
+        if self.weights != RANDOM && self.weights != ORACLE {
             anyhow::ensure!(
                 ugrasp_model::find_file(std::path::Path::new(&self.weights)).is_some(),
                 "weights file {} not found (from the working directory, its parents or the program's); \
@@ -166,18 +173,34 @@ fn stamps_close(a: Time, b: Time, tolerance_s: f64) -> bool {
     (a.as_secs_f64() - b.as_secs_f64()).abs() <= tolerance_s
 }
 
+/// What makes the candidates: the network, or the oracle on the world's true mask.
+enum Source {
+    Network(Arc<Detector>),
+    Oracle,
+}
+
 /// Runs the node until shutdown.
 pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext> {
-    let detector = Arc::new(Detector::new(&params.weights(), params.post(), params.open_device()?)?);
-    let on = ugrasp_model::device_name(detector.device());
-    if detector.untrained {
-        warn!("*** perception runs UNTRAINED random weights ({}) on {on}: its grasps are meaningless. Drop weights=random, or pass --param weights=FILE. ***", detector.model);
+    let source = if params.weights == ORACLE {
+        info!("perception runs the ORACLE: the paper's labels of the world's true object mask, not a network");
+        Source::Oracle
     } else {
-        info!("perception runs {} on {on}", detector.model);
-    }
+        let detector = Arc::new(Detector::new(&params.weights(), params.post(), params.open_device()?)?);
+        let on = ugrasp_model::device_name(detector.device());
+        if detector.untrained {
+            warn!("*** perception runs UNTRAINED random weights ({}) on {on}: its grasps are meaningless. Drop weights=random, or pass --param weights=FILE. ***", detector.model);
+        } else {
+            info!("perception runs {} on {on}", detector.model);
+        }
+        Source::Network(detector)
+    };
+    let infos = ctx.bus.subscriber(CAMERA_INFO, Buffering::Latest).await?;
     let colors = ctx.bus.subscriber(COLOR_IMAGE, Buffering::Latest).await?;
     let depths = ctx.bus.subscriber(DEPTH_IMAGE, Buffering::Latest).await?;
-    let infos = ctx.bus.subscriber(CAMERA_INFO, Buffering::Latest).await?;
+    let masks = match source {
+        Source::Oracle => Some(ctx.bus.subscriber(OBJECT_MASK, Buffering::Latest).await?),
+        Source::Network(_) => None,
+    };
     let candidates = ctx.bus.publisher(GRASP_CANDIDATES).await?;
     let maps = if params.publish_maps {
         Some((ctx.bus.publisher(QUALITY_IMAGE).await?, ctx.bus.publisher(MASK_IMAGE).await?))
@@ -187,18 +210,30 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     // The newest frame of each stream and when it arrived.
     let mut color: Option<(Image, Instant)> = None;
     let mut depth: Option<(Image, Instant)> = None;
+    let mut mask: Option<Image> = None;
     let mut info: Option<CameraInfo> = None;
     let stats = ctx.bus.stats().clone();
     let mut refusals = ugrasp_bus::Throttle::new(std::time::Duration::from_secs(5));
     loop {
+        let next_mask = async {
+            match &masks {
+                Some(m) => m.recv().await,
+                None => std::future::pending().await,
+            }
+        };
         tokio::select! {
             _ = ctx.shutdown.wait() => break,
             Some(c) = colors.recv() => color = Some((c.msg, c.arrived)),
             Some(d) = depths.recv() => depth = Some((d.msg, d.arrived)),
             Some(i) = infos.recv() => info = Some(i.msg),
+            Some(m) = next_mask => mask = Some(m.msg),
         }
         let (Some((c, c_at)), Some((d, d_at))) = (&color, &depth) else { continue };
         if !stamps_close(c.header.stamp, d.header.stamp, params.pair_tolerance_s) {
+            continue;
+        }
+        // The oracle waits for the mask of the same frame.
+        if matches!(source, Source::Oracle) && mask.as_ref().is_none_or(|m| m.header.stamp != c.header.stamp) {
             continue;
         }
         // Normal at start-up, before the first camera info: not an error.
@@ -209,30 +244,41 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
         };
         let arrived = (*c_at).max(*d_at);
         let (Some((c, _)), Some((d, _))) = (color.take(), depth.take()) else { continue };
-        // The network is long, CPU-bound work: off the async workers. Frames that arrive
-        // meanwhile replace each other in the subscribers' one-slot buffers.
-        let det = detector.clone();
         let extra = std::time::Duration::from_millis(params.extra_latency_ms);
-        let (result, c) = tokio::task::spawn_blocking(move || {
-            let result = det.detect(&c, &d, &camera);
-            std::thread::sleep(extra);
-            (result, c)
-        })
-        .await?;
+        let (result, model) = match &source {
+            Source::Oracle => {
+                let m = mask.take().expect("checked above");
+                let found = check_pair(&c, &d).and_then(|()| oracle_candidates(&m, &d, &camera));
+                (found.map(|c| (c, None)), ORACLE.to_owned())
+            }
+            Source::Network(detector) => {
+                // The network is long, CPU-bound work: off the async workers. Frames that
+                // arrive meanwhile replace each other in the subscribers' one-slot buffers.
+                let (det, color) = (detector.clone(), c.clone());
+                let result = tokio::task::spawn_blocking(move || {
+                    let result = det.detect(&color, &d, &camera);
+                    std::thread::sleep(extra);
+                    result
+                })
+                .await?;
+                (result.map(|d| (d.grasps.iter().map(to_candidate).collect(), Some(d))), detector.model.clone())
+            }
+        };
         match result {
-            Ok(detection) => {
+            Ok((found, detection)) => {
                 let msg = GraspCandidates {
                     header: c.header.clone(),
-                    candidates: detection.grasps.iter().map(to_candidate).collect(),
+                    candidates: found,
                     planning_time: ugrasp_msgs::Duration::from_std(arrived.elapsed()),
-                    model: detector.model.clone(),
+                    model,
                 };
                 if let Err(e) = candidates.put(&msg).await {
                     warn!("{e}");
                 }
                 stats.add("frames", 1);
-                stats.set("network_ms", detection.times.network.as_millis() as u64);
                 stats.set("planning_ms", arrived.elapsed().as_millis() as u64);
+                let Some(detection) = detection else { continue };
+                stats.set("network_ms", detection.times.network.as_millis() as u64);
                 if let Some((quality, mask)) = &maps {
                     let n = detection.maps.size;
                     let sent = async {
