@@ -24,7 +24,7 @@ pub fn oracle_candidates(mask: &Image, depth: &Image, info: &CameraInfo) -> Resu
     let depth_m = depth.depth_m()?;
     let (fx, ..) = info.intrinsics();
     let mut labels = label_objects(&values, w, h, MIN_AREA_PX);
-    labels.sort_by(|a, b| b.area_px.cmp(&a.area_px));
+    labels.sort_by_key(|l| std::cmp::Reverse(l.area_px));
     Ok(labels
         .iter()
         .filter_map(|l| {
