@@ -132,6 +132,8 @@ impl ArmBackend for SimJaco {
         self.target_opening = opening_m;
     }
     fn stop(&mut self) -> Option<u64> {
+        // Everything holds, the fingers too (the safety property test found them moving on).
+        self.target_opening = self.opening;
         self.qd = [0.0; DOF];
         self.active.take().map(|(t, _)| t.goal_id)
     }

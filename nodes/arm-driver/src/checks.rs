@@ -111,7 +111,39 @@ pub fn check_trajectory(
     // Start exactly where the arm is, so following never jumps.
     let t0 = times[0];
     let times = times.iter().map(|t| t - t0).collect();
-    Ok(Trajectory { times, positions, velocities, goal_id: msg.header.stamp.as_nanos() })
+    let trajectory = Trajectory { times, positions, velocities, goal_id: msg.header.stamp.as_nanos() };
+    check_between_points(arm, &trajectory).map_err(invalid)?;
+    Ok(trajectory)
+}
+
+/// Samples per segment when checking the motion between points.
+const SAMPLES_PER_SEGMENT: usize = 16;
+
+/// The path the arm will follow between points — cubic Hermite, which can overshoot the points'
+/// positions and speeds (1.5× the average speed with zero end velocities) — stays inside the
+/// position limits and within 5 % of the velocity limits (the safety property test found a
+/// trajectory whose points passed and whose path did not).
+fn check_between_points(arm: &Jaco, t: &Trajectory) -> Result<(), String> {
+    for i in 1..t.times.len() {
+        let (a, b) = (t.times[i - 1], t.times[i]);
+        for k in 1..SAMPLES_PER_SEGMENT {
+            let at = a + (b - a) * k as f64 / SAMPLES_PER_SEGMENT as f64;
+            let (q, qd) = t.sample(at);
+            arm.check_limits(&q).map_err(|e| format!("between points {} and {i}, at {at:.3} s: {e}", i - 1))?;
+            for (j, l) in arm.limits().iter().enumerate() {
+                if qd[j].abs() > l.velocity * 1.05 {
+                    return Err(format!(
+                        "between points {} and {i}, at {at:.3} s: {} would move at {:.3} rad/s, limit {:.3}",
+                        i - 1,
+                        l.name,
+                        qd[j],
+                        l.velocity
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -150,10 +150,15 @@ impl Executor {
         out
     }
 
-    /// A gripper command: applied at its stamp, its opening clamped to the gripper's range.
-    pub fn gripper(&mut self, command: GripperCommand) {
+    /// A gripper command: applied at its stamp, its opening clamped to the gripper's range;
+    /// refused while an emergency stop is latched.
+    pub fn gripper(&mut self, command: GripperCommand) -> Result<(), String> {
+        if self.emergency {
+            return Err("emergency stop is latched: gripper command dropped; call arm/reset first".into());
+        }
         let position = command.position.clamp(0.0, MAX_OPENING_M);
         self.pending_gripper.push(GripperCommand { position, ..command });
+        Ok(())
     }
 
     /// Stop on request: halts and holds. The status says what was stopped; `publish` is true
@@ -304,7 +309,7 @@ mod tests {
         let mut ex = executor();
         ex.step(at(0));
         ex.trajectory(&joint_move(&ex, 0.3, at(500)), at(0)).unwrap();
-        ex.gripper(GripperCommand { header: Header::new(at(300), ""), position: 0.0, max_effort: 10.0 });
+        ex.gripper(GripperCommand { header: Header::new(at(300), ""), position: 0.0, max_effort: 10.0 }).unwrap();
         let s = ex.emergency_stop(at(100));
         assert!(s.message.starts_with("emergency stop"));
         for ms in (110..=700).step_by(10) {

@@ -222,7 +222,12 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
                 }
                 continue;
             }
-            Some(g) = grippers.recv() => { executor.gripper(g.msg); continue }
+            Some(g) = grippers.recv() => {
+                if let Err(reason) = executor.gripper(g.msg) {
+                    stats.count_rejected(format!("'{}': {reason}", g.key));
+                }
+                continue;
+            }
             Some(request) = stops.recv() => {
                 let (s, stopped) = executor.stop(ctx.clock.now());
                 if stopped { publish(vec![s.clone()]).await; }
