@@ -6,6 +6,7 @@
 //! normal that the normal-estimation node returns, and planned as the paper's Algorithm 1:
 //! pre-grasp, straight approach, close, lift, retreat.
 
+mod gate;
 mod planning;
 
 use std::time::Duration;
@@ -16,11 +17,12 @@ use ugrasp_bus::{
     Buffering, NodeContext, NodeParams, CAMERA_INFO, EXECUTION_STATUS, GRASP_CANDIDATES, GRIPPER_COMMAND, JOINT_STATES,
     PLAN_STATUS, TRAJECTORY,
 };
-use ugrasp_msgs::{CameraInfo, ExecutionStatus, NormalQuery, Pixel, Time};
+use ugrasp_msgs::{CameraInfo, NormalQuery, Pixel};
 use ugrasp_normal_est::NORMAL_SERVICE;
 use ugrasp_robot::nalgebra::{Quaternion, UnitQuaternion};
 use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, Orientation, PlanConfig};
 
+pub use gate::{PlanGate, Skip};
 pub use planning::{camera_from_info, JointHistory, PlanOutcome, PlanRequest, Planner};
 
 /// The node kind.
@@ -118,12 +120,8 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     let grippers = ctx.bus.publisher(GRIPPER_COMMAND).await?;
     let statuses = ctx.bus.publisher(PLAN_STATUS).await?;
     let executions = ctx.bus.subscriber(EXECUTION_STATUS, Buffering::Queue(32)).await?;
-    // The plan the arm is running, and when to stop waiting for its end (a lost status or a
-    // missing driver must not stall the planner): no new plan while one executes.
-    let mut executing: Option<(u64, Time)> = None;
-    // When the last plan ended: frames taken before it show the scene as it was before the
-    // grasp changed it, so they are not planned on.
-    let mut ended_at: Option<Time> = None;
+    // No new plan while one executes, nor on frames taken before the last one ended.
+    let mut gate = PlanGate::default();
     // Long enough to cover a frame's trip through perception on a slow machine.
     let mut history = JointHistory::new(10.0);
     let mut info: Option<CameraInfo> = None;
@@ -139,28 +137,12 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
             }
             Some(i) = infos.recv() => info = Some(i.msg),
             Some(e) = executions.recv() => {
-                if e.msg.is_final() && executing.is_some_and(|(id, _)| id == e.msg.goal_id) {
-                    executing = None;
-                    // The arm's time of the end, on the graph's one clock.
-                    ended_at = Some(e.msg.header.stamp.max(ctx.clock.now()));
-                } else if e.msg.state == ExecutionStatus::ACCEPTED && executing.is_none_or(|(id, _)| id != e.msg.goal_id) {
-                    // Someone else's trajectory (a tool moving the arm): the arm is busy until
-                    // it ends, as with our own.
-                    executing = Some((e.msg.goal_id, ctx.clock.after(FOREIGN_TRAJECTORY_WAIT)));
-                }
+                gate.execution(&e.msg, ctx.clock.now(), ctx.clock.after(FOREIGN_TRAJECTORY_WAIT));
             }
             Some(c) = candidates.recv() => {
                 stats.add("grasp_candidates", 1);
-                if executing.is_some_and(|(_, deadline)| ctx.clock.now() < deadline) {
-                    stats.add("skipped_while_executing", 1);
-                    continue;
-                }
-                if executing.take().is_some() {
-                    // Its end was never reported: stop waiting, as if it had ended now.
-                    ended_at = Some(ctx.clock.now());
-                }
-                if ended_at.is_some_and(|t| c.msg.header.stamp < t) {
-                    stats.add("skipped_older_than_last_plan", 1);
+                if let Err(skip) = gate.admit(c.msg.header.stamp, ctx.clock.now()) {
+                    stats.add(skip.counter(), 1);
                     continue;
                 }
                 let reason = |why: &str| format!("'{}': {why}", c.key);
@@ -190,7 +172,7 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
                     if let Err(e) = sent.await { warn!("{e}"); }
                     // MoveIt's rule for a trajectory that runs late: expected × 1.1 + 0.5 s.
                     let wait = Duration::from_secs_f64(params.start_delay_s + plan.duration() * 1.1 + 0.5);
-                    executing = Some((trajectory.header.stamp.as_nanos(), ctx.clock.after(wait)));
+                    gate.planned(trajectory.header.stamp.as_nanos(), ctx.clock.after(wait));
                     stats.add("plans", 1);
                 } else {
                     stats.add("plans_failed", 1);
