@@ -231,4 +231,10 @@ fn the_closed_loop_evaluation_writes_its_report_and_every_trial() {
     assert!(report.contains("| UG-Net V3 best (published) | 95 ± 1 % | 97 ± 1 % |"), "{report}");
     assert!(report.contains("| full | household | 4 | "), "no RGG row in\n{report}");
     assert!(report.contains("| oracle | viewpoint | household | 2 | "), "no oracle row in\n{report}");
+    // The pictures: success per object kind, and the network's Q map beside the image (Fig. 5).
+    let chart = ugrasp_data::codec::read_rgb8(&dir.path().join("success.png")).unwrap();
+    assert_eq!((chart.width, chart.height), (900, 420));
+    let q = ugrasp_data::codec::read_rgb8(&dir.path().join("q-full-household.png")).unwrap();
+    assert_eq!((q.width, q.height), (1280, 480));
+    assert!(!dir.path().join("q-oracle-household.png").exists(), "the oracle has no Q map");
 }

@@ -141,7 +141,8 @@ impl EvalArgs {
     /// Closed-loop trials of each model, pose option and set; writes the report and the CSV.
     async fn closed_loop(self) -> anyhow::Result<()> {
         use crate::launch::trials::{
-            grasp_generations, model_name, outputs, repeatability, report, run_trials, write_rows, TrialPlan, TEST_SETS,
+            grasp_generations, model_name, outputs, repeatability, report, run_trials, success_chart, write_rows,
+            TrialPlan, TEST_SETS,
         };
         let (sets, trials, orientations) = if self.quick {
             (vec!["household".to_owned(), "adversarial".to_owned()], 4, vec!["viewpoint".to_owned()])
@@ -213,13 +214,19 @@ impl EvalArgs {
         for model in self.model.iter().filter(|m| m.as_os_str() != ugrasp_perception::ORACLE) {
             for set in &sets {
                 println!("[eval] RGG: {} on one {} scene, {generations} generations", model.display(), set.name);
-                let picks = grasp_generations(&model.display().to_string(), set, 1000 * self.split.seed, generations)?;
-                rgg.push((model_name(&model.display().to_string()), set.name, repeatability(&picks)));
+                let name = model_name(&model.display().to_string());
+                let g = grasp_generations(&model.display().to_string(), set, 1000 * self.split.seed, generations)?;
+                if let Some((px, w, h)) = &g.picture {
+                    let file = self.out.join(format!("q-{name}-{}.png", set.name));
+                    write_rgb8(&file, *w, *h, px).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+                }
+                rgg.push((name, set.name, repeatability(&g.picks)));
             }
         }
         let command: Vec<String> = std::env::args().collect();
         let text = report(&rows, &rgg, &command.join(" "), &csv);
         std::fs::write(&md, &text).with_context(|| format!("{}: cannot write", md.display()))?;
+        success_chart(&rows, &self.out.join("success.png"))?;
         println!("{text}");
         println!(
             "[eval] {} trials in {:.1} min: {} and {}",

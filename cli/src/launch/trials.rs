@@ -187,15 +187,20 @@ pub fn repeatability(picks: &[Option<(f64, f64, f64)>]) -> Repeatability {
     Repeatability { generations: picks.len(), found: found.len(), position_var_px2, angle_std_deg }
 }
 
+/// Grasp generations on one static observation, and a picture of the first.
+#[derive(Debug, Clone)]
+pub struct Generations {
+    /// Each draw's top grasp: centre u, v (px) and angle (rad), `None` where none came.
+    pub picks: Vec<Option<(f64, f64, f64)>>,
+    /// The first draw as the paper's Fig. 5 shows it: the image with the top grasp beside the
+    /// Q map (rgb8, width × height).
+    pub picture: Option<(Vec<u8>, usize, usize)>,
+}
+
 /// `n` grasp generations on one static observation of scene `seed` of `set` from the
 /// observation pose, each under a fresh draw of the sensor's noise, through perception's own
 /// detector running `weights`.
-pub fn grasp_generations(
-    weights: &str,
-    set: &TestSet,
-    seed: u64,
-    n: usize,
-) -> anyhow::Result<Vec<Option<(f64, f64, f64)>>> {
+pub fn grasp_generations(weights: &str, set: &TestSet, seed: u64, n: usize) -> anyhow::Result<Generations> {
     use ugrasp_msgs::{CameraInfo, Header, Image, Time};
     use ugrasp_sim_world::{
         observation_camera_pose, render, DepthSensor, ObjectKind, Scene, SceneConfig, CAMERA_FRAME,
@@ -212,15 +217,124 @@ pub fn grasp_generations(
     let color = Image::from_rgb8(header.clone(), w, h, view.color.clone());
     let info = CameraInfo::pinhole(header.clone(), w, h, camera.fx, camera.fy, camera.cx, camera.cy);
     let sensor = DepthSensor::default();
-    Ok((0..n as u64)
+    let mut picture = None;
+    let picks = (0..n as u64)
         .map(|k| {
             let depth = Image::from_depth_m(header.clone(), w, h, &sensor.measure(&view, seed.rotate_left(32) ^ k));
-            detector
-                .detect(&color, &depth, &info)
-                .ok()
-                .and_then(|d| d.grasps.first().map(|g| (f64::from(g.u), f64::from(g.v), f64::from(g.angle))))
+            let d = detector.detect(&color, &depth, &info).ok()?;
+            let top = d.grasps.first().map(|g| {
+                ugrasp_data::GraspRect::from_grasp(
+                    f64::from(g.u),
+                    f64::from(g.v),
+                    f64::from(g.angle),
+                    f64::from(g.width_px),
+                )
+            });
+            if picture.is_none() {
+                let (w, h) = (w as usize, h as usize);
+                let px = ugrasp_data::overlay::draw_q_overlay(
+                    &view.color,
+                    w,
+                    h,
+                    &d.prepared.crop,
+                    &d.maps.q,
+                    &[],
+                    top.as_ref().map(|r| (r, true)),
+                );
+                picture = Some((px, 2 * w, h));
+            }
+            d.grasps.first().map(|g| (f64::from(g.u), f64::from(g.v), f64::from(g.angle)))
         })
-        .collect())
+        .collect();
+    Ok(Generations { picks, picture })
+}
+
+/// The kind of an object from its scene name (`box_2` → `box`).
+fn kind_of(object: &str) -> &str {
+    object.rsplit_once('_').map_or(object, |(k, _)| k)
+}
+
+/// A bar chart of the success rate per object kind, a bar per model and pose option (PNG).
+pub fn success_chart(rows: &[TrialRow], file: &Path) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    ugrasp_train::plot::fonts();
+    let mut kinds: Vec<&str> = rows.iter().filter(|r| !r.object.is_empty()).map(|r| kind_of(&r.object)).collect();
+    kinds.sort_unstable();
+    kinds.dedup();
+    let mut runs: Vec<(String, String)> = Vec::new();
+    for r in rows {
+        let key = (r.model.clone(), r.orientation.clone());
+        if !runs.contains(&key) {
+            runs.push(key);
+        }
+    }
+    let (w, h) = (900u32, 420u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        let err = |e: &dyn std::fmt::Display| anyhow::anyhow!("{}: drawing: {e}", file.display());
+        root.fill(&WHITE).map_err(|e| err(&e))?;
+        let per = runs.len() + 1;
+        let slots = (kinds.len() * per).max(1) as f64;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("grasps held per object kind", ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(48)
+            .build_cartesian_2d(0f64..slots, 0f64..105f64)
+            .map_err(|e| err(&e))?;
+        let kind_names = kinds.clone();
+        let centre = runs.len() / 2;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(kinds.len().max(1) * per + 1)
+            .x_label_formatter(&|x| {
+                let slot = x.round() as usize;
+                if slot % per == centre {
+                    kind_names.get(slot / per).map_or(String::new(), |k| (*k).to_owned())
+                } else {
+                    String::new()
+                }
+            })
+            .y_desc("held (%)")
+            .draw()
+            .map_err(|e| err(&e))?;
+        for (ri, (model, orientation)) in runs.iter().enumerate() {
+            let colour = Palette99::pick(ri).to_rgba();
+            let bars: Vec<Rectangle<(f64, f64)>> = kinds
+                .iter()
+                .enumerate()
+                .filter_map(|(ki, kind)| {
+                    let of: Vec<&TrialRow> = rows
+                        .iter()
+                        .filter(|r| &r.model == model && &r.orientation == orientation && kind_of(&r.object) == *kind)
+                        .collect();
+                    if of.is_empty() {
+                        return None;
+                    }
+                    let sr = 100.0 * of.iter().filter(|r| r.success).count() as f64 / of.len() as f64;
+                    let x = (ki * per + ri) as f64;
+                    Some(Rectangle::new([(x + 0.1, 0.0), (x + 0.9, sr)], colour.filled()))
+                })
+                .collect();
+            chart
+                .draw_series(bars)
+                .map_err(|e| err(&e))?
+                .label(format!("{model} ({orientation})"))
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| err(&e))?;
+        root.present().map_err(|e| err(&e))?;
+    }
+    ugrasp_data::codec::write_rgb8(file, w as usize, h as usize, &buf)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))
 }
 
 /// A free TCP port on the loopback.

@@ -133,8 +133,20 @@ pub fn draw_prediction(
     truth: &[GraspRect],
     top: Option<(&GraspRect, bool)>,
 ) -> Vec<u8> {
-    let (w, h) = (sample.width, sample.height);
-    let mut left = Canvas { w, h, px: sample.color.clone() };
+    draw_q_overlay(&sample.color, sample.width, sample.height, crop, q, truth, top)
+}
+
+/// [`draw_prediction`] on a bare rgb8 image of `w` × `h`.
+pub fn draw_q_overlay(
+    color: &[u8],
+    w: usize,
+    h: usize,
+    crop: &ugrasp_model::CropResize,
+    q: &[f32],
+    truth: &[GraspRect],
+    top: Option<(&GraspRect, bool)>,
+) -> Vec<u8> {
+    let mut left = Canvas { w, h, px: color.to_vec() };
     for r in truth {
         left.polygon(&r.corners(), TRUTH);
     }
@@ -152,7 +164,7 @@ pub fn draw_prediction(
     for y in 0..h {
         for x in 0..w {
             let i = y * w + x;
-            let grey = sample.color[i * 3..i * 3 + 3].iter().map(|&v| u32::from(v)).sum::<u32>() / 3;
+            let grey = color[i * 3..i * 3 + 3].iter().map(|&v| u32::from(v)).sum::<u32>() / 3;
             let grey = (grey / 2) as u8;
             right.px[i * 3..i * 3 + 3].copy_from_slice(&[grey; 3]);
             let (u, v) = crop.to_input(x as f64, y as f64);

@@ -13,7 +13,9 @@ use crate::EpochLog;
 const W: u32 = 1100;
 const H: u32 = 420;
 
-fn fonts() {
+/// Registers the bundled font as plotters' `sans-serif` (once): every chart of the project
+/// draws with it, so no system font is needed.
+pub fn fonts() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // Registering cannot fail for a valid TTF; the bundled one is.
