@@ -30,9 +30,21 @@ fn network(config: &Config, seed: u64) -> (VarMap, UgNet) {
 /// Tape gradients against candle's for L = Σ r_o · output_o (random r per output), for the
 /// parameters `trains` selects; returns how many tensors were compared.
 fn compare(variant: Variant, trains: fn(&str) -> bool, what: &str) -> usize {
-    let n = 32;
+    compare_at(variant, 32, 8, 2e-3, trains, what)
+}
+
+/// [`compare`] at input side `n` with `base_channels`, each gradient within `tolerance` of
+/// candle's largest entry of it.
+fn compare_at(
+    variant: Variant,
+    n: usize,
+    base_channels: usize,
+    tolerance: f32,
+    trains: fn(&str) -> bool,
+    what: &str,
+) -> usize {
     let d = Device::Cpu;
-    let config = Config { variant, base_channels: 8, input_size: n, width_scale_px: 40.0 };
+    let config = Config { variant, base_channels, input_size: n, width_scale_px: 40.0 };
     let (varmap, net) = network(&config, 3);
     let input = |c: usize, seed: u32| Tensor::from_vec(pseudo_random(c * n * n, seed), (1, c, n, n), &d).unwrap();
     let (rgb, depth, conf) = (input(3, 1), input(1, 2), input(2, 3));
@@ -77,7 +89,7 @@ fn compare(variant: Variant, trains: fn(&str) -> bool, what: &str) -> usize {
         let b = ours.flatten_all().unwrap().to_vec1::<f32>().unwrap();
         let scale = a.iter().fold(0f32, |m, v| m.max(v.abs()));
         let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
-        assert!(worst <= 2e-3 * scale + 1e-6, "{what}: `{name}` off by {worst} (largest {scale})");
+        assert!(worst <= tolerance * scale + 1e-6, "{what}: `{name}` off by {worst} (largest {scale})");
         compared += 1;
     }
     compared
@@ -104,4 +116,17 @@ fn the_backward_pass_matches_candles_autodiff_under_every_kernel() {
         );
     }
     force_kernel(None).unwrap();
+}
+
+/// The same at the size the shipped model trains at (many bands per layer, every thread's share
+/// of the weight gradients): `cargo test -p ugrasp-model --test gradients -- --ignored` (10 s,
+/// 3 GB: candle's autodiff at 160²). Measured 2026-12-15: the heads agree to 7e-5 of their
+/// largest entry, the deepest layers to 2.3 % (random weights put many activations at the
+/// ReLU's edge, where the two sums' last bits decide which side; a wrong backward pass is off
+/// by its whole size), hence 3 %.
+#[test]
+#[ignore = "10 s and 3 GB; run on demand"]
+fn the_backward_pass_matches_candles_autodiff_at_training_size() {
+    let all = compare_at(Variant::Full, 160, 16, 0.03, |_| true, "full at 160²");
+    assert!(all > 100, "{all} tensors compared");
 }
