@@ -37,8 +37,8 @@ pub struct EvalArgs {
     /// Closed loop: a few minutes' check (household and adversarial, 4 trials each, viewpoint).
     #[arg(long)]
     pub quick: bool,
-    /// Closed loop: the test sets (adversarial, household, bottles).
-    #[arg(long, value_delimiter = ',', default_value = "adversarial,household,bottles")]
+    /// Closed loop: the test sets (adversarial, household, bottles, bottles-22.5, bottles-45).
+    #[arg(long, value_delimiter = ',', default_value = "adversarial,household,bottles,bottles-22.5,bottles-45")]
     pub sets: Vec<String>,
     /// Closed loop: trials per model, pose option and set.
     #[arg(long, default_value_t = 20)]

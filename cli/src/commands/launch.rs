@@ -74,6 +74,7 @@ impl LaunchArgs {
                     attempts,
                     timeout: Duration::from_secs_f64(self.attempt_timeout),
                     max_failed_plans: 20,
+                    observation: ugrasp_robot::OBSERVATION,
                 };
                 let (outcomes, cycles) = run_with_cycles(nodes, &file.namespace, &config, shutdown).await?;
                 println!("[attempts] done:");

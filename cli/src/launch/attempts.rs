@@ -14,7 +14,7 @@ use ugrasp_bus::{
     PLAN_STATUS, TRAJECTORY,
 };
 use ugrasp_msgs::{ExecutionStatus, Header, ResetWorld, Time};
-use ugrasp_robot::{time_path, to_joint_trajectory, IkConfig, Jaco, MotionLimits, BASE_LINK, OBSERVATION};
+use ugrasp_robot::{time_path, to_joint_trajectory, IkConfig, Jaco, MotionLimits, BASE_LINK};
 use ugrasp_sim_world::RESET_SERVICE;
 
 /// How the cycles run.
@@ -26,6 +26,8 @@ pub struct CycleConfig {
     pub timeout: Duration,
     /// Consecutive frames without a plan before the cycle gives up.
     pub max_failed_plans: u32,
+    /// Where the arm observes from (joint positions): `OBSERVATION`, or a pitched view.
+    pub observation: [f64; ugrasp_robot::DOF],
 }
 
 /// The stages of a cycle, in order.
@@ -226,7 +228,7 @@ async fn cycle(
                 // Timed by the joint states' stamps, so that under simulated time the move
                 // starts at the same time in every run.
                 let since = *still_since.get_or_insert(js.header.stamp);
-                let far = q.iter().zip(OBSERVATION).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                let far = q.iter().zip(config.observation).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
                 if far <= 0.02 {
                     break;
                 }
@@ -236,7 +238,7 @@ async fn cycle(
                 }
                 println!("[attempts] the arm rests {far:.2} rad from the observation pose: moving it there");
                 let limits = MotionLimits::for_arm(arm, 1.0, 0.5, 0.01);
-                let points = time_path(&[q.clone(), OBSERVATION.to_vec()], &limits, 0.0);
+                let points = time_path(&[q.clone(), config.observation.to_vec()], &limits, 0.0);
                 let start = ugrasp_bus::later(js.header.stamp, Duration::from_millis(200));
                 let trajectory = to_joint_trajectory(Header::new(start, BASE_LINK), arm.joint_names(), &points);
                 moving_to = Some(trajectory.header.stamp.as_nanos());

@@ -13,7 +13,7 @@ use crate::launch::{run_cycles, run_graph, CycleConfig, CycleReport, NodeSpec, R
 use crate::node_kinds::NodeKind;
 
 /// A test set: which objects the world draws, one per scene, at a random pose.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TestSet {
     /// Its name in reports.
     pub name: &'static str,
@@ -21,17 +21,28 @@ pub struct TestSet {
     pub kinds: &'static [&'static str],
     /// What it stands for in the paper.
     pub stands_for: &'static str,
+    /// The camera's tilt from looking straight down (deg).
+    pub pitch_deg: f64,
 }
 
-/// The sets shaped like the paper's: adversarial unions, everyday primitives, bottles.
-pub const TEST_SETS: [TestSet; 3] = [
+/// The sets shaped like the paper's: adversarial unions, everyday primitives, and the bottle
+/// set seen at the paper's three pitches.
+pub const TEST_SETS: [TestSet; 5] = [
     TestSet {
         name: "adversarial",
         kinds: &["adversarial"],
         stands_for: "Dex-Net 2.0's 3D-printed adversarial objects",
+        pitch_deg: 0.0,
     },
-    TestSet { name: "household", kinds: &["box", "cylinder", "sphere"], stands_for: "the household objects" },
-    TestSet { name: "bottles", kinds: &["bottle"], stands_for: "the bottle set, seen from above (pitch 0°)" },
+    TestSet {
+        name: "household",
+        kinds: &["box", "cylinder", "sphere"],
+        stands_for: "the household objects",
+        pitch_deg: 0.0,
+    },
+    TestSet { name: "bottles", kinds: &["bottle"], stands_for: "the bottle set, pitch 0°", pitch_deg: 0.0 },
+    TestSet { name: "bottles-22.5", kinds: &["bottle"], stands_for: "the bottle set, pitch 22.5°", pitch_deg: 22.5 },
+    TestSet { name: "bottles-45", kinds: &["bottle"], stands_for: "the bottle set, pitch 45°", pitch_deg: 45.0 },
 ];
 
 /// What one evaluation run tries.
@@ -344,7 +355,7 @@ fn free_port() -> anyhow::Result<u16> {
 
 /// The graph of one run: router, world (one object per scene, simulated time held for each
 /// plan, as fast as the nodes go), arm, perception, normals, planner.
-fn graph(plan: &TrialPlan, port: u16) -> Vec<NodeSpec> {
+fn graph(plan: &TrialPlan, observation: &[f64; ugrasp_robot::DOF], port: u16) -> Vec<NodeSpec> {
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let node = |name: &str, kind: NodeKind, params: toml::Table| NodeSpec {
         name: name.into(),
@@ -376,7 +387,7 @@ fn graph(plan: &TrialPlan, port: u16) -> Vec<NodeSpec> {
                 kinds.join(", ")
             )),
         ),
-        node("arm", NodeKind::ArmDriver, table("start = \"observation\"")),
+        node("arm", NodeKind::ArmDriver, table(&format!("start = {:?}", observation.to_vec()))),
         node("perception", NodeKind::Perception, table(&format!("weights = {:?}", plan.weights))),
         node("normals", NodeKind::NormalEst, toml::Table::new()),
         node("planner", NodeKind::Planner, table(&format!("orientation = {:?}", plan.orientation))),
@@ -387,7 +398,10 @@ fn graph(plan: &TrialPlan, port: u16) -> Vec<NodeSpec> {
 pub async fn run_trials(plan: &TrialPlan, shutdown: &Shutdown) -> anyhow::Result<Vec<TrialRow>> {
     let port = free_port()?;
     let namespace = Namespace::new(&format!("ugrasp/eval{port}")).map_err(anyhow::Error::msg)?;
-    let nodes = graph(plan, port);
+    let arm = ugrasp_robot::Jaco::new(ugrasp_robot::IkConfig::default())?;
+    let observation =
+        ugrasp_robot::observation_at_pitch(&arm, &ugrasp_robot::CameraMount::shipped()?, plan.set.pitch_deg)?;
+    let nodes = graph(plan, &observation, port);
     let names: Vec<String> = nodes.iter().filter(|n| n.kind != NodeKind::Router).map(|n| n.name.clone()).collect();
     let (graph_trigger, graph_stop) = Shutdown::manual();
     let mut running = tokio::spawn(run_graph(nodes, namespace.clone(), graph_stop));
@@ -408,6 +422,7 @@ pub async fn run_trials(plan: &TrialPlan, shutdown: &Shutdown) -> anyhow::Result
         attempts: plan.trials,
         timeout: Duration::from_secs_f64(plan.trial_timeout_s),
         max_failed_plans: 20,
+        observation,
     };
     let cycles = async {
         crate::commands::launch::wait_for_nodes(&bus, &names, Duration::from_secs(120)).await?;

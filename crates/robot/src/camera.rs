@@ -162,3 +162,39 @@ mod tests {
         assert!((u - 100.0).abs() < 1e-9 && (v - 400.0).abs() < 1e-9);
     }
 }
+
+/// The arm's joints that show the table from the observation pose's viewpoint tilted by
+/// `pitch_deg` (0 looks straight down as [`OBSERVATION`](crate::OBSERVATION) does): the camera
+/// turned about one of its own horizontal axes through the point its optical axis meets the
+/// table (the first tilt the arm reaches), so the same
+/// spot stays in the centre of the image (the paper's 22.5° and 45° views of the bottle set).
+pub fn observation_at_pitch(arm: &crate::Jaco, mount: &CameraMount, pitch_deg: f64) -> Result<[f64; crate::DOF]> {
+    use k::nalgebra::Unit;
+    let q0 = crate::OBSERVATION;
+    if pitch_deg == 0.0 {
+        return Ok(q0);
+    }
+    let ee_t_camera = mount.ee_t_camera();
+    let camera = arm.forward(&q0)? * ee_t_camera;
+    let axis = camera.rotation * Vector3::z();
+    if axis.z.abs() < 1e-6 {
+        return Err(Error::Config {
+            file: "config/robot/camera_mount.toml".into(),
+            reason: "at the observation pose the camera does not look at the table".into(),
+        });
+    }
+    let look_at = camera.translation.vector + axis * (-camera.translation.vector.z / axis.z);
+    let mut last = None;
+    // About the camera's x or y axis, either sense: the first the arm reaches.
+    for (axis, sign) in [(Vector3::x(), 1.0), (Vector3::x(), -1.0), (Vector3::y(), 1.0), (Vector3::y(), -1.0)] {
+        let turn_axis = Unit::new_normalize(camera.rotation * axis);
+        let turn = UnitQuaternion::from_axis_angle(&turn_axis, sign * pitch_deg.to_radians());
+        let about = Translation3::from(look_at) * turn * Translation3::from(-look_at);
+        let hand = about * camera * ee_t_camera.inverse();
+        match arm.inverse(&hand, &q0) {
+            Ok(q) => return Ok(std::array::from_fn(|j| q[j])),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.expect("tried both senses"))
+}

@@ -11,8 +11,8 @@ pub use arm::{
     GRIPPER_JOINT, HOME, JACO_URDF, JOINT_NAMES, OBSERVATION, VERTICAL,
 };
 pub use camera::{
-    align_with_normal, grasp_in_base, grasp_in_camera, Camera, CameraMount, ImageGrasp, Orientation, CAMERA_MOUNT_TOML,
-    CAMERA_TOML,
+    align_with_normal, grasp_in_base, grasp_in_camera, observation_at_pitch, Camera, CameraMount, ImageGrasp,
+    Orientation, CAMERA_MOUNT_TOML, CAMERA_TOML,
 };
 pub use error::{Error, Result};
 /// The nalgebra that `k` is built on: every kinematic type of this crate is one of its types.

@@ -4,8 +4,8 @@ use std::f64::consts::{FRAC_PI_2, PI};
 
 use ugrasp_robot::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use ugrasp_robot::{
-    align_with_normal, cartesian_line, distance_to_segment, grasp_in_base, grasp_in_camera, plan_grasp, Camera, Error,
-    IkConfig, ImageGrasp, Jaco, Phase, PlanConfig, HOME,
+    align_with_normal, cartesian_line, distance_to_segment, grasp_in_base, grasp_in_camera, observation_at_pitch,
+    plan_grasp, Camera, CameraMount, Error, IkConfig, ImageGrasp, Jaco, Phase, PlanConfig, HOME, OBSERVATION,
 };
 
 fn arm() -> Jaco {
@@ -151,4 +151,25 @@ fn an_unreachable_grasp_is_refused_with_its_reason() {
         plan_grasp(&arm, &HOME, &top_down(0.45, -0.25, 0.06, 0.0), 0.05, &bad),
         Err(Error::Config { .. })
     ));
+}
+
+#[test]
+fn a_pitched_observation_tilts_the_camera_about_the_spot_it_looks_at() {
+    let arm = arm();
+    let mount = CameraMount::shipped().unwrap();
+    let camera_at = |q: &[f64]| arm.forward(q).unwrap() * mount.ee_t_camera();
+    let on_table = |c: &Isometry3<f64>| {
+        let axis = c.rotation * Vector3::z();
+        (c.translation.vector + axis * (-c.translation.vector.z / axis.z), axis)
+    };
+    let (spot, down) = on_table(&camera_at(&OBSERVATION));
+    assert_eq!(observation_at_pitch(&arm, &mount, 0.0).unwrap(), OBSERVATION);
+    for pitch in [22.5f64, 45.0] {
+        let q = observation_at_pitch(&arm, &mount, pitch).unwrap();
+        arm.check_limits(&q).unwrap();
+        let (seen, axis) = on_table(&camera_at(&q));
+        assert!((seen - spot).norm() < 0.005, "at {pitch}° the camera looks at {seen:?}, not {spot:?}");
+        let tilt = axis.angle(&down).to_degrees();
+        assert!((tilt - pitch).abs() < 0.5, "tilted {tilt:.2}°, asked {pitch}°");
+    }
 }
