@@ -141,28 +141,6 @@ pub fn grasp_in_base(
     base_t_ee * ee_t_camera * camera_grasp
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn shipped_configs_load() {
-        let cam = Camera::shipped().unwrap();
-        assert_eq!((cam.width, cam.height), (640, 480));
-        let mount = CameraMount::shipped().unwrap();
-        assert_eq!(mount.frame, "camera_color_optical_frame");
-        assert!(Camera::from_toml("x.toml", "width = 3").unwrap_err().to_string().starts_with("x.toml: "));
-    }
-
-    #[test]
-    fn projection_inverts_back_projection() {
-        let cam = Camera::shipped().unwrap();
-        let p = cam.back_project(100.0, 400.0, 0.7);
-        let (u, v) = cam.project(&p);
-        assert!((u - 100.0).abs() < 1e-9 && (v - 400.0).abs() < 1e-9);
-    }
-}
-
 /// The arm's joints that show the table from the observation pose's viewpoint tilted by
 /// `pitch_deg` (0 looks straight down as [`OBSERVATION`](crate::OBSERVATION) does): the camera
 /// turned about one of its own horizontal axes through the point its optical axis meets the
@@ -197,4 +175,27 @@ pub fn observation_at_pitch(arm: &crate::Jaco, mount: &CameraMount, pitch_deg: f
         }
     }
     Err(last.expect("tried both senses"))
+}
+
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_configs_load() {
+        let cam = Camera::shipped().unwrap();
+        assert_eq!((cam.width, cam.height), (640, 480));
+        let mount = CameraMount::shipped().unwrap();
+        assert_eq!(mount.frame, "camera_color_optical_frame");
+        assert!(Camera::from_toml("x.toml", "width = 3").unwrap_err().to_string().starts_with("x.toml: "));
+    }
+
+    #[test]
+    fn projection_inverts_back_projection() {
+        let cam = Camera::shipped().unwrap();
+        let p = cam.back_project(100.0, 400.0, 0.7);
+        let (u, v) = cam.project(&p);
+        assert!((u - 100.0).abs() < 1e-9 && (v - 400.0).abs() < 1e-9);
+    }
 }
