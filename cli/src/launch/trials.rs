@@ -213,16 +213,18 @@ pub struct Generations {
 /// detector running `weights`.
 pub fn grasp_generations(weights: &str, set: &TestSet, seed: u64, n: usize) -> anyhow::Result<Generations> {
     use ugrasp_msgs::{CameraInfo, Header, Image, Time};
-    use ugrasp_sim_world::{
-        observation_camera_pose, render, DepthSensor, ObjectKind, Scene, SceneConfig, CAMERA_FRAME,
-    };
+    use ugrasp_sim_world::{render, DepthSensor, ObjectKind, Scene, SceneConfig, CAMERA_FRAME};
     let params = ugrasp_perception::Params { weights: weights.to_owned(), ..Default::default() };
     let detector = ugrasp_perception::Detector::new(&params.weights(), params.post(), candle_core::Device::Cpu)?;
     let kinds = set.kinds.iter().filter_map(|k| ObjectKind::from_name(k)).collect();
     let scene = Scene::random(&SceneConfig { objects: [1, 1], kinds, ..SceneConfig::default() }, seed);
     let camera = ugrasp_robot::Camera::shipped()?;
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let view = render(&scene, &camera, &observation_camera_pose()?, threads);
+    // From the set's own viewpoint (the bottles' pitched views too).
+    let arm = ugrasp_robot::Jaco::new(ugrasp_robot::IkConfig::default())?;
+    let mount = ugrasp_robot::CameraMount::shipped()?;
+    let q = ugrasp_robot::observation_at_pitch(&arm, &mount, set.pitch_deg)?;
+    let view = render(&scene, &camera, &(arm.forward(&q)? * mount.ee_t_camera()), threads);
     let header = Header::new(Time::from_nanos(1), CAMERA_FRAME);
     let (w, h) = (camera.width, camera.height);
     let color = Image::from_rgb8(header.clone(), w, h, view.color.clone());

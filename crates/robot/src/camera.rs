@@ -177,7 +177,6 @@ pub fn observation_at_pitch(arm: &crate::Jaco, mount: &CameraMount, pitch_deg: f
     Err(last.expect("tried both senses"))
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
