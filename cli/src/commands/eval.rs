@@ -128,15 +128,6 @@ impl CsvRow {
     }
 }
 
-fn write_csv(file: &std::path::Path, rows: &[CsvRow]) -> anyhow::Result<()> {
-    let mut w = csv::Writer::from_path(file).with_context(|| format!("{}: cannot create", file.display()))?;
-    for r in rows {
-        w.serialize(r).with_context(|| format!("{}: cannot write", file.display()))?;
-    }
-    w.flush().with_context(|| format!("{}: cannot write", file.display()))?;
-    Ok(())
-}
-
 impl EvalArgs {
     /// Closed-loop trials of each model, pose option and set; writes the report and the CSV.
     async fn closed_loop(self) -> anyhow::Result<()> {
@@ -321,7 +312,7 @@ impl EvalArgs {
             }
         }
         if let (Some(file), Some(rows)) = (&self.csv, &csv) {
-            write_csv(file, rows)?;
+            crate::launch::trials::write_rows(file, rows)?;
         }
         if self.json {
             let report = serde_json::json!({

@@ -446,8 +446,8 @@ pub async fn run_trials(plan: &TrialPlan, shutdown: &Shutdown) -> anyhow::Result
     Ok(reports.iter().map(|r| TrialRow::new(plan, r)).collect())
 }
 
-/// Writes every trial to `file` as CSV.
-pub fn write_rows(file: &Path, rows: &[TrialRow]) -> anyhow::Result<()> {
+/// Writes `rows` to `file` as CSV, a header from their fields.
+pub fn write_rows<R: Serialize>(file: &Path, rows: &[R]) -> anyhow::Result<()> {
     let mut w = csv::Writer::from_path(file).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
     for r in rows {
         w.serialize(r).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
