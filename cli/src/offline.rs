@@ -8,8 +8,10 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use serde::Serialize;
-use ugrasp_bus::{Recording, CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, JOINT_STATES, PLAN_STATUS};
-use ugrasp_msgs::{decode, CameraInfo, GraspCandidate, GraspCandidates, Image, Message, PlanStatus};
+use ugrasp_bus::{
+    Recording, CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, JOINT_STATES, OBJECT_MASK, PLAN_STATUS,
+};
+use ugrasp_msgs::{decode, GraspCandidate, GraspCandidates, Message, PlanStatus};
 
 /// The nodes whose processing can be replayed offline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -170,48 +172,41 @@ pub fn replay_offline(recording: &Recording, node: OfflineNode, params: &[String
 
 fn perception(recording: &Recording, param_pairs: &[String]) -> anyhow::Result<OfflineReport> {
     use ugrasp_bus::NodeParams;
+    use ugrasp_perception::{Input, Next, Pair, Pairing};
     let params: ugrasp_perception::Params = ugrasp_bus::parse_params(param_pairs)?;
     params.validate()?;
-    let detector = ugrasp_perception::Detector::new(&params.weights(), params.post(), params.open_device()?)?;
-    let tolerance_ns = (params.pair_tolerance_s * 1e9) as u64;
+    let source = params.source()?;
     let mut report = OfflineReport::new(OfflineNode::Perception, param_pairs);
-    let (mut colors, mut depths) = (ByStamp::<Image>::new(64), ByStamp::<Image>::new(64));
-    let mut info: Option<CameraInfo> = None;
-    let mut color_frames = 0u64;
+    // The live node's own core pairs the frames, in log-time order; each pair it forms waits
+    // here, by its color stamp, for the output the live node recorded for it.
+    let mut pairing = Pairing::<()>::new(params.pair_tolerance_s, source.needs_mask());
+    let mut pairs = ByStamp::<Pair<()>>::new(64);
+    let mut formed = 0u64;
     each_message(recording, &mut report, |report, path, data| {
-        if path == COLOR_IMAGE.path {
-            let image: Image = decoded(path, data)?;
-            report.inputs += 1;
-            color_frames += 1;
-            colors.push(image.header.stamp.as_nanos(), image);
+        let input = if path == COLOR_IMAGE.path {
+            Input::Color(decoded(path, data)?, ())
         } else if path == DEPTH_IMAGE.path {
-            let image: Image = decoded(path, data)?;
-            report.inputs += 1;
-            depths.push(image.header.stamp.as_nanos(), image);
+            Input::Depth(decoded(path, data)?, ())
         } else if path == CAMERA_INFO.path {
-            report.inputs += 1;
-            info = Some(decoded(path, data)?);
+            Input::Info(decoded(path, data)?)
+        } else if path == OBJECT_MASK.path && source.needs_mask() {
+            Input::Mask(decoded(path, data)?)
         } else if path == GRASP_CANDIDATES.path {
             let recorded: GraspCandidates = decoded(path, data)?;
             report.recorded_outputs += 1;
-            let stamp = recorded.header.stamp.as_nanos();
-            let (Some(color), Some(depth), Some(info)) =
-                (colors.take_near(stamp, 0), depths.take_near(stamp, tolerance_ns), info.as_ref())
-            else {
+            let Some(pair) = pairs.take_near(recorded.header.stamp.as_nanos(), 0) else {
                 report.missing_inputs += 1;
                 return Ok(());
             };
             report.compared += 1;
             let at = format!("frame {:.3}", recorded.header.stamp.as_secs_f64());
-            match detector.detect(&color, &depth, info) {
-                Ok(detection) => {
-                    let ours: Vec<GraspCandidate> =
-                        detection.grasps.iter().map(ugrasp_perception::to_candidate).collect();
+            match source.process(&pair) {
+                Ok(found) => {
                     let before = report.differences.len();
-                    if recorded.model != detector.model {
-                        report.differ(format!("{at}: model '{}' recorded, '{}' now", recorded.model, detector.model));
+                    if recorded.model != source.model() {
+                        report.differ(format!("{at}: model '{}' recorded, '{}' now", recorded.model, source.model()));
                     }
-                    compare_candidates(report, &at, &recorded.candidates, &ours);
+                    compare_candidates(report, &at, &recorded.candidates, &found.candidates);
                     if report.differences.len() > before {
                         report.differing_outputs += 1;
                     }
@@ -224,10 +219,20 @@ fn perception(recording: &Recording, param_pairs: &[String]) -> anyhow::Result<O
                     ));
                 }
             }
+            return Ok(());
+        } else {
+            return Ok(());
+        };
+        report.inputs += 1;
+        pairing.push(input);
+        // Each input forms at most one pair; refusals have no recorded output to compare.
+        if let Next::Ready(pair) = pairing.next() {
+            formed += 1;
+            pairs.push(pair.color.header.stamp.as_nanos(), pair);
         }
         Ok(())
     })?;
-    report.skipped_live = color_frames.saturating_sub(report.compared + report.missing_inputs);
+    report.skipped_live = formed.saturating_sub(report.compared);
     Ok(report)
 }
 
@@ -276,20 +281,19 @@ fn planner(recording: &Recording, param_pairs: &[String]) -> anyhow::Result<Offl
     let planner = ugrasp_planner::planner(&params)?;
     let shipped = ugrasp_robot::Camera::shipped()?;
     let mut report = OfflineReport::new(OfflineNode::Planner, param_pairs);
-    let mut history = ugrasp_planner::JointHistory::new(10.0);
-    let mut info: Option<CameraInfo> = None;
-    // Candidates by stamp, with the arm's newest joints when they arrived (where the live
-    // planner's plan started).
-    let mut pending: BTreeMap<u64, (GraspCandidates, Option<Vec<f64>>)> = BTreeMap::new();
+    let mut inputs =
+        ugrasp_planner::PlanInputs::new((shipped.min_depth_m, shipped.max_depth_m), params.joint_state_tolerance_s);
+    // Candidates by stamp, with the arm and camera as the live planner saw them on arrival
+    // (or why it could not plan on them).
+    let mut pending: BTreeMap<u64, (GraspCandidates, Result<ugrasp_planner::FrameInputs, String>)> = BTreeMap::new();
     let mut candidate_sets = 0u64;
     each_message(recording, &mut report, |report, path, data| {
         if path == JOINT_STATES.path {
             report.inputs += 1;
-            let js = decoded(path, data)?;
-            history.push(&planner.arm, &js)?;
+            inputs.joint_state(&planner.arm, &decoded(path, data)?)?;
         } else if path == CAMERA_INFO.path {
             report.inputs += 1;
-            info = Some(decoded(path, data)?);
+            inputs.camera_info(decoded(path, data)?);
         } else if path == GRASP_CANDIDATES.path {
             report.inputs += 1;
             candidate_sets += 1;
@@ -297,29 +301,18 @@ fn planner(recording: &Recording, param_pairs: &[String]) -> anyhow::Result<Offl
             if pending.len() >= 256 {
                 pending.pop_first();
             }
-            pending.insert(c.header.stamp.as_nanos(), (c, history.latest().map(<[f64]>::to_vec)));
+            let frame = inputs.for_frame(&c);
+            pending.insert(c.header.stamp.as_nanos(), (c, frame));
         } else if path == PLAN_STATUS.path {
             let recorded: PlanStatus = decoded(path, data)?;
             report.recorded_outputs += 1;
             let stamp = recorded.header.stamp;
-            let (Some((candidates, Some(q_now))), Some(info)) = (pending.remove(&stamp.as_nanos()), info.as_ref())
-            else {
-                report.missing_inputs += 1;
-                return Ok(());
-            };
-            let Some(q_frame) = history.at(stamp, params.joint_state_tolerance_s).map(<[f64]>::to_vec) else {
+            let Some((candidates, Ok(frame))) = pending.remove(&stamp.as_nanos()) else {
                 report.missing_inputs += 1;
                 return Ok(());
             };
             report.compared += 1;
-            let camera = ugrasp_planner::camera_from_info(info, (shipped.min_depth_m, shipped.max_depth_m))?;
-            let outcome = planner.plan(&ugrasp_planner::PlanRequest {
-                candidates: &candidates,
-                camera: &camera,
-                q_at_frame: &q_frame,
-                q_now: &q_now,
-                normals: None,
-            });
+            let outcome = planner.plan(&frame.request(&candidates, None));
             let ours = outcome.status;
             let at = format!("frame {:.3}", stamp.as_secs_f64());
             let mut fields = Vec::new();

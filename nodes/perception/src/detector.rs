@@ -8,7 +8,7 @@ use candle_core::Device;
 use ugrasp_model::{grasps, prepare, random_weights, Config, Frame, Grasp, Maps, PostParams, Prepared, UgNet};
 use ugrasp_msgs::{encodings, CameraInfo, GraspCandidate, Image};
 
-use crate::check_pair;
+use crate::core::check_pair;
 
 /// Where the network's weights come from.
 #[derive(Debug, Clone, PartialEq)]

@@ -6,12 +6,12 @@
 //! and publishes the grasps of each good pair with the time from the frame's arrival to
 //! publication. With `publish_maps`, it also publishes the Q heat map and the object mask.
 
+mod core;
 mod detector;
 mod oracle;
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Instant;
 
 use serde::Deserialize;
 use tracing::{info, warn};
@@ -20,8 +20,9 @@ use ugrasp_bus::{
     OBJECT_MASK, QUALITY_IMAGE,
 };
 use ugrasp_model::{Config, PostParams, Variant};
-use ugrasp_msgs::{encodings, CameraInfo, GraspCandidates, Image, Time};
+use ugrasp_msgs::{GraspCandidates, Time};
 
+pub use core::{check_pair, Found, Input, Next, Pair, Pairing, Source};
 pub use detector::{map_image, to_candidate, Detection, Detector, StageTimes, Weights};
 pub use oracle::oracle_candidates;
 
@@ -133,6 +134,15 @@ impl Params {
         Ok(ugrasp_model::open_device(&self.device)?)
     }
 
+    /// What makes the candidates: the oracle, or the network these parameters name, loaded.
+    pub fn source(&self) -> anyhow::Result<Source> {
+        Ok(if self.weights == ORACLE {
+            Source::Oracle
+        } else {
+            Source::Network(Arc::new(Detector::new(&self.weights(), self.post(), self.open_device()?)?))
+        })
+    }
+
     /// The post-processing these parameters give.
     pub fn post(&self) -> PostParams {
         PostParams {
@@ -145,75 +155,37 @@ impl Params {
     }
 }
 
-/// Why a color/depth pair cannot be used.
-pub fn check_pair(color: &Image, depth: &Image) -> Result<(), String> {
-    color.validate().map_err(|e| format!("color: {e}"))?;
-    depth.validate().map_err(|e| format!("depth: {e}"))?;
-    if ![encodings::RGB8, encodings::BGR8].contains(&color.encoding.as_str()) {
-        return Err(format!("color encoding '{}' is not rgb8 or bgr8", color.encoding));
-    }
-    if (color.width, color.height) != (depth.width, depth.height) {
-        return Err(format!("color is {}×{} but depth is {}×{}", color.width, color.height, depth.width, depth.height));
-    }
-    let any_depth = match depth.encoding.as_str() {
-        encodings::DEPTH_32FC1 => depth.data.chunks_exact(4).any(|b| {
-            let d = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-            d.is_finite() && d > 0.0
-        }),
-        encodings::DEPTH_16UC1 => depth.data.chunks_exact(2).any(|b| u16::from_le_bytes([b[0], b[1]]) > 0),
-        other => return Err(format!("depth encoding '{other}' is not 32FC1 or 16UC1")),
-    };
-    if !any_depth {
-        return Err("every depth pixel is missing".into());
-    }
-    Ok(())
-}
-
-fn stamps_close(a: Time, b: Time, tolerance_s: f64) -> bool {
-    (a.as_secs_f64() - b.as_secs_f64()).abs() <= tolerance_s
-}
-
-/// What makes the candidates: the network, or the oracle on the world's true mask.
-enum Source {
-    Network(Arc<Detector>),
-    Oracle,
-}
-
 /// Runs the node until shutdown.
 pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext> {
-    let source = if params.weights == ORACLE {
-        info!("perception runs the ORACLE: the paper's labels of the world's true object mask, not a network");
-        Source::Oracle
-    } else {
-        let detector = Arc::new(Detector::new(&params.weights(), params.post(), params.open_device()?)?);
-        let on = ugrasp_model::device_name(detector.device());
-        if detector.untrained {
-            warn!("*** perception runs UNTRAINED random weights ({}) on {on}: its grasps are meaningless. Drop weights=random, or pass --param weights=FILE. ***", detector.model);
-        } else {
-            info!("perception runs {} on {on}", detector.model);
+    let source = params.source()?;
+    match &source {
+        Source::Oracle => {
+            info!("perception runs the ORACLE: the paper's labels of the world's true object mask, not a network")
         }
-        Source::Network(detector)
-    };
+        Source::Network(detector) => {
+            let on = ugrasp_model::device_name(detector.device());
+            if detector.untrained {
+                warn!("*** perception runs UNTRAINED random weights ({}) on {on}: its grasps are meaningless. Drop weights=random, or pass --param weights=FILE. ***", detector.model);
+            } else {
+                info!("perception runs {} on {on}", detector.model);
+            }
+        }
+    }
     let infos = ctx.bus.subscriber(CAMERA_INFO, Buffering::Latest).await?;
     let colors = ctx.bus.subscriber(COLOR_IMAGE, Buffering::Latest).await?;
     let depths = ctx.bus.subscriber(DEPTH_IMAGE, Buffering::Latest).await?;
-    let masks = match source {
-        Source::Oracle => Some(ctx.bus.subscriber(OBJECT_MASK, Buffering::Latest).await?),
-        Source::Network(_) => None,
-    };
+    let masks =
+        if source.needs_mask() { Some(ctx.bus.subscriber(OBJECT_MASK, Buffering::Latest).await?) } else { None };
     let candidates = ctx.bus.publisher(GRASP_CANDIDATES).await?;
     let maps = if params.publish_maps {
         Some((ctx.bus.publisher(QUALITY_IMAGE).await?, ctx.bus.publisher(MASK_IMAGE).await?))
     } else {
         None
     };
-    // The newest frame of each stream and when it arrived.
-    let mut color: Option<(Image, Instant)> = None;
-    let mut depth: Option<(Image, Instant)> = None;
-    let mut mask: Option<Image> = None;
-    let mut info: Option<CameraInfo> = None;
+    let mut pairing = Pairing::new(params.pair_tolerance_s, source.needs_mask());
     let stats = ctx.bus.stats().clone();
     let mut refusals = ugrasp_bus::Throttle::new(std::time::Duration::from_secs(5));
+    let extra = std::time::Duration::from_millis(params.extra_latency_ms);
     loop {
         let next_mask = async {
             match &masks {
@@ -223,115 +195,80 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
         };
         tokio::select! {
             _ = ctx.shutdown.wait() => break,
-            Some(c) = colors.recv() => color = Some((c.msg, c.arrived)),
-            Some(d) = depths.recv() => depth = Some((d.msg, d.arrived)),
-            Some(i) = infos.recv() => info = Some(i.msg),
-            Some(m) = next_mask => mask = Some(m.msg),
+            Some(c) = colors.recv() => pairing.push(Input::Color(c.msg, c.arrived)),
+            Some(d) = depths.recv() => pairing.push(Input::Depth(d.msg, d.arrived)),
+            Some(i) = infos.recv() => pairing.push(Input::Info(i.msg)),
+            Some(m) = next_mask => pairing.push(Input::Mask(m.msg)),
         }
-        let (Some((c, c_at)), Some((d, d_at))) = (&color, &depth) else { continue };
-        if !stamps_close(c.header.stamp, d.header.stamp, params.pair_tolerance_s) {
-            continue;
-        }
-        // The oracle waits for the mask of the same frame.
-        if matches!(source, Source::Oracle) && mask.as_ref().is_none_or(|m| m.header.stamp != c.header.stamp) {
-            continue;
-        }
-        // Normal at start-up, before the first camera info: not an error.
-        let Some(camera) = info.clone() else {
-            stats.add("frames_before_camera_info", 1);
-            (color, depth) = (None, None);
-            continue;
-        };
-        let arrived = (*c_at).max(*d_at);
-        let (Some((c, _)), Some((d, _))) = (color.take(), depth.take()) else { continue };
-        let extra = std::time::Duration::from_millis(params.extra_latency_ms);
-        let (result, model) = match &source {
-            Source::Oracle => {
-                let m = mask.take().expect("checked above");
-                let found = check_pair(&c, &d).and_then(|()| oracle_candidates(&m, &d, &camera));
-                (found.map(|c| (c, None)), ORACLE.to_owned())
+        let pair = match pairing.next() {
+            Next::Wait => continue,
+            Next::BeforeCameraInfo => {
+                stats.add("frames_before_camera_info", 1);
+                continue;
             }
-            Source::Network(detector) => {
-                // The network is long, CPU-bound work: off the async workers. Frames that
-                // arrive meanwhile replace each other in the subscribers' one-slot buffers.
-                let (det, color) = (detector.clone(), c.clone());
-                let result = tokio::task::spawn_blocking(move || {
-                    let result = det.detect(&color, &d, &camera);
-                    std::thread::sleep(extra);
-                    result
-                })
-                .await?;
-                (result.map(|d| (d.grasps.iter().map(to_candidate).collect(), Some(d))), detector.model.clone())
+            Next::Ready(pair) => pair,
+            Next::Refused { stamp, reason } => {
+                refuse(&mut refusals, &stats, stamp, &reason);
+                continue;
             }
         };
-        match result {
-            Ok((found, detection)) => {
-                let msg = GraspCandidates {
-                    header: c.header.clone(),
-                    candidates: found,
-                    planning_time: ugrasp_msgs::Duration::from_std(arrived.elapsed()),
-                    model,
-                };
-                if let Err(e) = candidates.put(&msg).await {
-                    warn!("{e}");
-                }
-                stats.add("frames", 1);
-                stats.set("planning_ms", arrived.elapsed().as_millis() as u64);
-                let Some(detection) = detection else { continue };
-                stats.set("network_ms", detection.times.network.as_millis() as u64);
-                if let Some((quality, mask)) = &maps {
-                    let n = detection.maps.size;
-                    let sent = async {
-                        quality.put(&map_image(c.header.clone(), &detection.maps.q, n)).await?;
-                        match &detection.maps.mask {
-                            Some(m) => mask.put(&map_image(c.header.clone(), m, n)).await,
-                            None => Ok(()),
-                        }
-                    };
-                    if let Err(e) = sent.await {
-                        warn!("{e}");
-                    }
-                }
-            }
+        // The network is long, CPU-bound work: off the async workers. Frames that arrive
+        // meanwhile replace each other in the subscribers' one-slot buffers.
+        let (worker, header, arrived) = (source.clone(), pair.color.header.clone(), pair.arrived);
+        let result = tokio::task::spawn_blocking(move || {
+            let result = worker.process(&pair);
+            std::thread::sleep(extra);
+            result
+        })
+        .await?;
+        let found = match result {
+            Ok(found) => found,
             Err(reason) => {
-                if let Some(line) =
-                    refusals.pass(&reason, format!("refused frame at {:.3}: {reason}", c.header.stamp.as_secs_f64()))
-                {
-                    warn!("{line}");
+                refuse(&mut refusals, &stats, header.stamp, &reason);
+                continue;
+            }
+        };
+        let msg = GraspCandidates {
+            header: header.clone(),
+            candidates: found.candidates,
+            planning_time: ugrasp_msgs::Duration::from_std(arrived.elapsed()),
+            model: source.model().to_owned(),
+        };
+        if let Err(e) = candidates.put(&msg).await {
+            warn!("{e}");
+        }
+        stats.add("frames", 1);
+        stats.set("planning_ms", arrived.elapsed().as_millis() as u64);
+        let Some(detection) = found.detection else { continue };
+        stats.set("network_ms", detection.times.network.as_millis() as u64);
+        if let Some((quality, mask)) = &maps {
+            let n = detection.maps.size;
+            let sent = async {
+                quality.put(&map_image(header.clone(), &detection.maps.q, n)).await?;
+                match &detection.maps.mask {
+                    Some(m) => mask.put(&map_image(header.clone(), m, n)).await,
+                    None => Ok(()),
                 }
-                stats.count_rejected(format!(
-                    "'{}' frame at {:.3}: {reason}",
-                    COLOR_IMAGE.path,
-                    c.header.stamp.as_secs_f64()
-                ));
+            };
+            if let Err(e) = sent.await {
+                warn!("{e}");
             }
         }
     }
     Ok(ctx)
 }
 
+/// Counts a refused frame and logs it, throttled.
+fn refuse(refusals: &mut ugrasp_bus::Throttle, stats: &ugrasp_bus::NodeStats, stamp: Time, reason: &str) {
+    if let Some(line) = refusals.pass(reason, format!("refused frame at {:.3}: {reason}", stamp.as_secs_f64())) {
+        warn!("{line}");
+    }
+    stats.count_rejected(format!("'{}' frame at {:.3}: {reason}", COLOR_IMAGE.path, stamp.as_secs_f64()));
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ugrasp_msgs::Header;
-
-    #[test]
-    fn bad_pairs_are_refused_with_their_reason() {
-        let h = Header::default();
-        let color = Image::from_rgb8(h.clone(), 2, 2, vec![0; 12]);
-        let depth = Image::from_depth_m(h.clone(), 2, 2, &[0.5, 0.0, f32::NAN, 0.7]);
-        assert_eq!(check_pair(&color, &depth), Ok(()));
-        let small = Image::from_depth_m(h.clone(), 1, 2, &[0.5, 0.5]);
-        assert!(check_pair(&color, &small).unwrap_err().contains("2×2 but depth is 1×2"));
-        let empty = Image::from_depth_m(h.clone(), 2, 2, &[0.0, f32::NAN, 0.0, -1.0]);
-        assert!(check_pair(&color, &empty).unwrap_err().contains("missing"));
-        let mut odd = color.clone();
-        odd.encoding = "yuv422".into();
-        assert!(check_pair(&odd, &depth).unwrap_err().contains("unknown encoding"));
-        let mut short = color;
-        short.data.pop();
-        assert!(check_pair(&short, &depth).unwrap_err().contains("11 bytes"));
-    }
 
     #[test]
     fn the_device_parameter_is_checked_before_the_node_starts() {

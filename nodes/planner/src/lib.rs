@@ -17,13 +17,13 @@ use ugrasp_bus::{
     Buffering, NodeContext, NodeParams, CAMERA_INFO, EXECUTION_STATUS, GRASP_CANDIDATES, GRIPPER_COMMAND, JOINT_STATES,
     PLAN_STATUS, TRAJECTORY,
 };
-use ugrasp_msgs::{CameraInfo, NormalQuery, Pixel};
+use ugrasp_msgs::{NormalQuery, Pixel};
 use ugrasp_normal_est::NORMAL_SERVICE;
 use ugrasp_robot::nalgebra::{Quaternion, UnitQuaternion};
 use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, Orientation, PlanConfig};
 
 pub use gate::{PlanGate, Skip};
-pub use planning::{camera_from_info, JointHistory, PlanOutcome, PlanRequest, Planner};
+pub use planning::{camera_from_info, FrameInputs, JointHistory, PlanInputs, PlanOutcome, PlanRequest, Planner};
 
 /// The node kind.
 pub const KIND: &str = "planner";
@@ -122,20 +122,18 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     let executions = ctx.bus.subscriber(EXECUTION_STATUS, Buffering::Queue(32)).await?;
     // No new plan while one executes, nor on frames taken before the last one ended.
     let mut gate = PlanGate::default();
-    // Long enough to cover a frame's trip through perception on a slow machine.
-    let mut history = JointHistory::new(10.0);
-    let mut info: Option<CameraInfo> = None;
+    let mut inputs = PlanInputs::new((shipped.min_depth_m, shipped.max_depth_m), params.joint_state_tolerance_s);
     let stats = ctx.bus.stats().clone();
     loop {
         tokio::select! {
             _ = ctx.shutdown.wait() => break,
             Some(js) = joints.recv() => {
-                match history.push(&planner.arm, &js.msg) {
+                match inputs.joint_state(&planner.arm, &js.msg) {
                     Ok(()) => stats.add("joint_states", 1),
                     Err(reason) => stats.count_rejected(format!("'{}': {reason}", js.key)),
                 }
             }
-            Some(i) = infos.recv() => info = Some(i.msg),
+            Some(i) = infos.recv() => inputs.camera_info(i.msg),
             Some(e) = executions.recv() => {
                 gate.execution(&e.msg, ctx.clock.now(), ctx.clock.after(FOREIGN_TRAJECTORY_WAIT));
             }
@@ -145,22 +143,15 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
                     stats.add(skip.counter(), 1);
                     continue;
                 }
-                let reason = |why: &str| format!("'{}': {why}", c.key);
-                let Some(info) = &info else { stats.count_rejected(reason("no camera info yet")); continue };
-                let camera = match camera_from_info(info, (shipped.min_depth_m, shipped.max_depth_m)) {
-                    Ok(camera) => camera,
-                    Err(e) => { stats.count_rejected(reason(&e)); continue }
-                };
-                let Some(q_now) = history.latest().map(<[f64]>::to_vec) else { stats.count_rejected(reason("no joint state yet")); continue };
-                let Some(q_frame) = history.at(c.msg.header.stamp, params.joint_state_tolerance_s).map(<[f64]>::to_vec) else {
-                    stats.count_rejected(reason(&format!("no joint state within {} s of the frame's stamp", params.joint_state_tolerance_s)));
-                    continue;
+                let frame = match inputs.for_frame(&c.msg) {
+                    Ok(frame) => frame,
+                    Err(why) => { stats.count_rejected(format!("'{}': {why}", c.key)); continue }
                 };
                 let normals = match params.orientation {
                     Orientation::SurfaceNormal => Some(look_up_normals(&ctx, &c.msg, Duration::from_secs_f64(params.normal_timeout_s)).await),
                     Orientation::Viewpoint => None,
                 };
-                let outcome = planner.plan(&PlanRequest { candidates: &c.msg, camera: &camera, q_at_frame: &q_frame, q_now: &q_now, normals: normals.as_deref() });
+                let outcome = planner.plan(&frame.request(&c.msg, normals.as_deref()));
                 if let Some(plan) = &outcome.plan {
                     let start = ctx.clock.after(Duration::from_secs_f64(params.start_delay_s));
                     let (trajectory, gripper) = planner.to_messages(plan, start);

@@ -64,6 +64,69 @@ pub fn camera_from_info(info: &CameraInfo, range: (f64, f64)) -> Result<Camera, 
     Ok(Camera { width: info.width, height: info.height, fx, fy, cx, cy, min_depth_m: range.0, max_depth_m: range.1 })
 }
 
+/// What the planner knows when candidates arrive: the arm's recent joint states and the newest
+/// camera calibration. The live node and offline replay feed it the same way.
+#[derive(Debug)]
+pub struct PlanInputs {
+    history: JointHistory,
+    info: Option<CameraInfo>,
+    depth_range: (f64, f64),
+    joint_state_tolerance_s: f64,
+}
+
+/// The arm and camera as they were for one frame: what [`PlanRequest`] borrows.
+#[derive(Debug, Clone)]
+pub struct FrameInputs {
+    /// The camera of the frame's calibration.
+    pub camera: Camera,
+    /// The arm's joints when the frame was taken.
+    pub q_at_frame: Vec<f64>,
+    /// The arm's newest joints (where the trajectory starts).
+    pub q_now: Vec<f64>,
+}
+
+impl FrameInputs {
+    /// The planning request of these inputs for `candidates`.
+    pub fn request<'a>(
+        &'a self,
+        candidates: &'a GraspCandidates,
+        normals: Option<&'a [Result<UnitQuaternion<f64>, String>]>,
+    ) -> PlanRequest<'a> {
+        PlanRequest { candidates, camera: &self.camera, q_at_frame: &self.q_at_frame, q_now: &self.q_now, normals }
+    }
+}
+
+impl PlanInputs {
+    /// Inputs with the camera's depth range and the largest gap between a frame and its joint
+    /// state (s); ten seconds of joint states cover a frame's trip through a slow perception.
+    pub fn new(depth_range: (f64, f64), joint_state_tolerance_s: f64) -> Self {
+        Self { history: JointHistory::new(10.0), info: None, depth_range, joint_state_tolerance_s }
+    }
+
+    /// A joint state; an error names a missing joint.
+    pub fn joint_state(&mut self, arm: &Jaco, state: &JointState) -> Result<(), String> {
+        self.history.push(arm, state)
+    }
+
+    /// A camera calibration.
+    pub fn camera_info(&mut self, info: CameraInfo) {
+        self.info = Some(info);
+    }
+
+    /// The arm and camera for the frame of `candidates`; an error says what is missing.
+    pub fn for_frame(&self, candidates: &GraspCandidates) -> Result<FrameInputs, String> {
+        let info = self.info.as_ref().ok_or("no camera info yet")?;
+        let camera = camera_from_info(info, self.depth_range)?;
+        let q_now = self.history.latest().ok_or("no joint state yet")?.to_vec();
+        let q_at_frame = self
+            .history
+            .at(candidates.header.stamp, self.joint_state_tolerance_s)
+            .ok_or_else(|| format!("no joint state within {} s of the frame's stamp", self.joint_state_tolerance_s))?
+            .to_vec();
+        Ok(FrameInputs { camera, q_at_frame, q_now })
+    }
+}
+
 /// Everything one planning round needs.
 #[derive(Debug)]
 pub struct PlanRequest<'a> {
@@ -187,5 +250,59 @@ impl Planner {
             })
             .collect();
         (trajectory, gripper)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ugrasp_robot::{IkConfig, HOME, JOINT_NAMES};
+
+    fn state(at_ms: u64, q0: f64) -> JointState {
+        let mut position = HOME.to_vec();
+        position[0] = q0;
+        JointState {
+            header: Header { stamp: Time::from_nanos(at_ms * 1_000_000), frame_id: String::new() },
+            name: JOINT_NAMES.iter().map(|n| n.to_string()).collect(),
+            position,
+            velocity: vec![0.0; JOINT_NAMES.len()],
+            effort: Vec::new(),
+        }
+    }
+
+    fn candidates(at_ms: u64) -> GraspCandidates {
+        GraspCandidates {
+            header: Header { stamp: Time::from_nanos(at_ms * 1_000_000), frame_id: "camera".into() },
+            ..GraspCandidates::default()
+        }
+    }
+
+    #[test]
+    fn a_frame_takes_the_arm_pose_of_its_stamp_and_a_stale_joint_state_is_refused() {
+        let arm = Jaco::new(IkConfig::default()).unwrap();
+        let mut inputs = PlanInputs::new((0.1, 2.0), 0.05);
+        let no_info = inputs.for_frame(&candidates(1000)).unwrap_err();
+        assert!(no_info.contains("camera info"), "{no_info}");
+        inputs.camera_info(CameraInfo {
+            width: 640,
+            height: 480,
+            k: [600., 0., 320., 0., 600., 240., 0., 0., 1.],
+            ..CameraInfo::default()
+        });
+        assert!(inputs.for_frame(&candidates(1000)).unwrap_err().contains("no joint state yet"));
+        inputs.joint_state(&arm, &state(1000, 4.0)).unwrap();
+        inputs.joint_state(&arm, &state(1100, 4.1)).unwrap();
+        inputs.joint_state(&arm, &state(1200, 4.2)).unwrap();
+        // The pose when the frame was taken, the newest pose to start from.
+        let frame = inputs.for_frame(&candidates(1090)).unwrap();
+        assert_eq!((frame.q_at_frame[0], frame.q_now[0]), (4.1, 4.2));
+        // A frame older than every joint state within the tolerance: refused, with why.
+        let stale = inputs.for_frame(&candidates(800)).unwrap_err();
+        assert!(stale.contains("no joint state within 0.05 s"), "{stale}");
+        // A state without the arm's joints is refused and changes nothing.
+        let mut wrong = state(1300, 9.0);
+        wrong.name[0] = "elbow".into();
+        assert!(inputs.joint_state(&arm, &wrong).is_err());
+        assert_eq!(inputs.for_frame(&candidates(1200)).unwrap().q_now[0], 4.2);
     }
 }
