@@ -6,8 +6,10 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use ugrasp_arm_driver::{EMERGENCY_STOP_SERVICE, HOME, RESET_SERVICE, STOP_SERVICE};
-use ugrasp_bus::{Buffering, Subscriber, EXECUTION_STATUS, JOINT_STATES, TRAJECTORY};
+use ugrasp_arm_driver::HOME;
+use ugrasp_bus::{Buffering, Subscriber};
+use ugrasp_interfaces::{ARM_EMERGENCY_STOP_SERVICE, ARM_RESET_SERVICE, ARM_STOP_SERVICE};
+use ugrasp_interfaces::{EXECUTION_STATUS, JOINT_STATES, TRAJECTORY};
 use ugrasp_msgs::{Empty, ExecutionStatus, Header, JointState, JointTrajectory, Time};
 use ugrasp_robot::{time_path, to_joint_trajectory, IkConfig, Jaco, MotionLimits};
 
@@ -76,7 +78,7 @@ async fn trajectories_run_bad_ones_are_refused_and_stops_halt() {
     assert_eq!(next_status(&statuses).await.state, ExecutionStatus::ACCEPTED);
     assert_eq!(next_status(&statuses).await.state, ExecutionStatus::EXECUTING);
     tokio::time::sleep(Duration::from_millis(400)).await;
-    let reply = bus.query(STOP_SERVICE, &Empty::default(), T).await.unwrap();
+    let reply = bus.query(ARM_STOP_SERVICE, &Empty::default(), T).await.unwrap();
     assert_eq!(reply.state, ExecutionStatus::ABORTED);
     assert_eq!(next_status(&statuses).await.state, ExecutionStatus::ABORTED);
     let held = latest_joints(&joints).await;
@@ -85,13 +87,13 @@ async fn trajectories_run_bad_ones_are_refused_and_stops_halt() {
     assert!((latest_joints(&joints).await[0] - held[0]).abs() < 1e-12, "the arm moved after stop");
 
     // Emergency stop latches until reset.
-    bus.query(EMERGENCY_STOP_SERVICE, &Empty::default(), T).await.unwrap();
+    bus.query(ARM_EMERGENCY_STOP_SERVICE, &Empty::default(), T).await.unwrap();
     let s = next_status(&statuses).await;
     assert!(s.state == ExecutionStatus::ABORTED && s.message.starts_with("emergency stop"), "{s:?}");
     publisher.put(&joint_move(&arm, &held, 3, 0.1, 4)).await.unwrap();
     let s = next_status(&statuses).await;
     assert!(s.state == ExecutionStatus::REJECTED && s.message.contains("emergency stop"), "{s:?}");
-    bus.query(RESET_SERVICE, &Empty::default(), T).await.unwrap();
+    bus.query(ARM_RESET_SERVICE, &Empty::default(), T).await.unwrap();
     publisher.put(&joint_move(&arm, &held, 3, 0.1, 5)).await.unwrap();
     assert_eq!(next_status(&statuses).await.state, ExecutionStatus::ACCEPTED);
     bus.session().close().await.unwrap();

@@ -5,7 +5,8 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use ugrasp_bus::{Buffering, JOINT_STATES};
+use ugrasp_bus::Buffering;
+use ugrasp_interfaces::JOINT_STATES;
 
 const T: Duration = Duration::from_secs(20);
 

@@ -5,10 +5,11 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use ugrasp_bus::{Error, CAMERA_INFO, DEPTH_IMAGE};
+use ugrasp_bus::Error;
+use ugrasp_interfaces::NORMAL_SERVICE;
+use ugrasp_interfaces::{CAMERA_INFO, DEPTH_IMAGE};
 use ugrasp_msgs::{CameraInfo, Header, Image, NormalQuery, Pixel, Time};
 use ugrasp_normal_est::scenes::{render, tilted_plane, CAMERA, HEIGHT, WIDTH};
-use ugrasp_normal_est::NORMAL_SERVICE;
 
 const T: Duration = Duration::from_secs(20);
 

@@ -6,7 +6,8 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use ugrasp_bus::{Buffering, CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES};
+use ugrasp_bus::Buffering;
+use ugrasp_interfaces::{CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES};
 use ugrasp_msgs::{Header, Image, Time};
 
 const T: Duration = Duration::from_secs(60);

@@ -6,8 +6,9 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use ugrasp_bus::{
-    Buffering, CAMERA_INFO, DEPTH_IMAGE, GRASP_CANDIDATES, GRIPPER_COMMAND, JOINT_STATES, PLAN_STATUS, TRAJECTORY,
+use ugrasp_bus::Buffering;
+use ugrasp_interfaces::{
+    CAMERA_INFO, DEPTH_IMAGE, GRASP_CANDIDATES, GRIPPER_COMMAND, JOINT_STATES, PLAN_STATUS, TRAJECTORY,
 };
 use ugrasp_msgs::{CameraInfo, GraspCandidate, GraspCandidates, Header, Time};
 use ugrasp_robot::{Camera, HOME};
@@ -90,7 +91,7 @@ async fn candidates_become_a_trajectory_or_a_reasoned_refusal() {
     };
     publisher.put(&busy).await.unwrap();
     wait_status(&bus, "planner", T, |s| counter(s, "skipped_while_executing") == 1).await;
-    let arm_status = bus.publisher(ugrasp_bus::EXECUTION_STATUS).await.unwrap();
+    let arm_status = bus.publisher(ugrasp_interfaces::EXECUTION_STATUS).await.unwrap();
     let done = ugrasp_msgs::ExecutionStatus {
         goal_id: traj.header.stamp.as_nanos(),
         state: ugrasp_msgs::ExecutionStatus::ABORTED,

@@ -3,6 +3,7 @@
 pub mod commands;
 pub mod display;
 pub mod launch;
+pub mod logging;
 pub mod node_kinds;
 pub mod offline;
 

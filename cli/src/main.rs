@@ -3,7 +3,7 @@
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
-    ugrasp_bus::init_logging();
+    ugrasp::logging::init_logging();
     let cli = ugrasp::Cli::parse();
     // Zenoh needs a multi-thread runtime.
     let runtime = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {

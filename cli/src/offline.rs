@@ -8,8 +8,9 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use serde::Serialize;
-use ugrasp_bus::{
-    Recording, CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, JOINT_STATES, OBJECT_MASK, PLAN_STATUS,
+use ugrasp_bus::Recording;
+use ugrasp_interfaces::{
+    CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, JOINT_STATES, OBJECT_MASK, PLAN_STATUS,
 };
 use ugrasp_msgs::{decode, GraspCandidate, GraspCandidates, Message, PlanStatus};
 

@@ -5,9 +5,10 @@ use std::time::{Duration, Instant};
 use clap::{Args, Subcommand};
 use serde::Serialize;
 use ugrasp_bus::{Bus, Namespace};
+use ugrasp_interfaces::NORMAL_SERVICE;
 use ugrasp_msgs::{Header, NormalQuery, Pixel, Time};
 use ugrasp_normal_est::scenes::{render, tilted_plane, Noise, Surface, CAMERA, HEIGHT, WIDTH};
-use ugrasp_normal_est::{DepthFrame, NormalParams, NormalService, NORMAL_SERVICE};
+use ugrasp_normal_est::{DepthFrame, NormalParams, NormalService};
 
 /// Measure the speed of a part of the system.
 #[derive(Debug, Args)]

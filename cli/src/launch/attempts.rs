@@ -9,13 +9,11 @@
 use std::collections::HashMap;
 use std::time::Duration;
 
-use ugrasp_bus::{
-    seconds_between, Buffering, Bus, Clock, EXECUTION_STATUS, GRASP_CANDIDATES, GRASP_OUTCOME, JOINT_STATES,
-    PLAN_STATUS, TRAJECTORY,
-};
+use ugrasp_bus::{seconds_between, Buffering, Bus, Clock};
+use ugrasp_interfaces::WORLD_RESET_SERVICE;
+use ugrasp_interfaces::{EXECUTION_STATUS, GRASP_CANDIDATES, GRASP_OUTCOME, JOINT_STATES, PLAN_STATUS, TRAJECTORY};
 use ugrasp_msgs::{ExecutionStatus, Header, ResetWorld, Time};
 use ugrasp_robot::{time_path, to_joint_trajectory, IkConfig, Jaco, MotionLimits, BASE_LINK};
-use ugrasp_sim_world::RESET_SERVICE;
 
 /// How the cycles run.
 #[derive(Debug, Clone)]
@@ -364,7 +362,7 @@ fn seconds(t: f64) -> String {
 
 /// Asks the world for a fresh scene after an attempt that could not finish.
 async fn reset_world(bus: &Bus) {
-    if let Err(e) = bus.query(RESET_SERVICE, &ResetWorld::default(), Duration::from_secs(5)).await {
+    if let Err(e) = bus.query(WORLD_RESET_SERVICE, &ResetWorld::default(), Duration::from_secs(5)).await {
         tracing::warn!("resetting the world: {e}");
     }
 }

@@ -213,7 +213,7 @@ pub struct Generations {
 /// detector running `weights`.
 pub fn grasp_generations(weights: &str, set: &TestSet, seed: u64, n: usize) -> anyhow::Result<Generations> {
     use ugrasp_msgs::{CameraInfo, Header, Image, Time};
-    use ugrasp_sim_world::{render, DepthSensor, ObjectKind, Scene, SceneConfig, CAMERA_FRAME};
+    use ugrasp_sim_world::{render, DepthSensor, ObjectKind, Scene, SceneConfig};
     let params = ugrasp_perception::Params { weights: weights.to_owned(), ..Default::default() };
     let detector = ugrasp_perception::Detector::new(&params.weights(), params.post(), candle_core::Device::Cpu)?;
     let kinds = set.kinds.iter().filter_map(|k| ObjectKind::from_name(k)).collect();
@@ -225,7 +225,7 @@ pub fn grasp_generations(weights: &str, set: &TestSet, seed: u64, n: usize) -> a
     let mount = ugrasp_robot::CameraMount::shipped()?;
     let q = ugrasp_robot::observation_at_pitch(&arm, &mount, set.pitch_deg)?;
     let view = render(&scene, &camera, &(arm.forward(&q)? * mount.ee_t_camera()), threads);
-    let header = Header::new(Time::from_nanos(1), CAMERA_FRAME);
+    let header = Header::new(Time::from_nanos(1), &ugrasp_robot::CameraMount::shipped()?.frame);
     let (w, h) = (camera.width, camera.height);
     let color = Image::from_rgb8(header.clone(), w, h, view.color.clone());
     let info = CameraInfo::pinhole(header.clone(), w, h, camera.fx, camera.fy, camera.cx, camera.cy);

@@ -3,7 +3,6 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
-use clap::Args;
 
 use crate::topic::{Namespace, DEFAULT_NAMESPACE};
 
@@ -11,7 +10,8 @@ use crate::topic::{Namespace, DEFAULT_NAMESPACE};
 pub const DEFAULT_ROUTER_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
 /// Zenoh session mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Mode {
     /// Talk to peers directly and to routers.
     Peer,
@@ -31,29 +31,31 @@ impl Mode {
     }
 }
 
-/// How to open the Zenoh session (flags after the zenoh examples).
-#[derive(Debug, Clone, Default, Args)]
+/// How to open the Zenoh session (flags after the zenoh examples). With the `clap` feature it
+/// is also the processes' command-line flags, so the two cannot drift apart.
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "clap", derive(clap::Args))]
 pub struct BusArgs {
     /// Namespace of the graph: every key is `<namespace>/<topic>`.
-    #[arg(long, env = "UGRASP_NAMESPACE", default_value = DEFAULT_NAMESPACE)]
+    #[cfg_attr(feature = "clap", arg(long, env = "UGRASP_NAMESPACE", default_value = DEFAULT_NAMESPACE))]
     pub namespace: String,
     /// Zenoh configuration file (JSON5), e.g. config/zenoh/client.json5.
-    #[arg(short = 'c', long = "zenoh-config", env = "UGRASP_ZENOH_CONFIG")]
+    #[cfg_attr(feature = "clap", arg(short = 'c', long = "zenoh-config", env = "UGRASP_ZENOH_CONFIG"))]
     pub config: Option<PathBuf>,
     /// Session mode (overrides the file).
-    #[arg(short = 'm', long, value_enum)]
+    #[cfg_attr(feature = "clap", arg(short = 'm', long, value_enum))]
     pub mode: Option<Mode>,
     /// Endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
-    #[arg(short = 'e', long = "connect")]
+    #[cfg_attr(feature = "clap", arg(short = 'e', long = "connect"))]
     pub connect: Vec<String>,
     /// Endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
-    #[arg(short = 'l', long = "listen")]
+    #[cfg_attr(feature = "clap", arg(short = 'l', long = "listen"))]
     pub listen: Vec<String>,
     /// Turn multicast scouting off (it is off by default unless a config file turns it on).
-    #[arg(long)]
+    #[cfg_attr(feature = "clap", arg(long))]
     pub no_multicast_scouting: bool,
     /// Any Zenoh setting as KEY:VALUE, VALUE in JSON5 (repeatable), e.g. `--cfg transport/shared_memory/enabled:true`.
-    #[arg(long = "cfg", value_name = "KEY:VALUE")]
+    #[cfg_attr(feature = "clap", arg(long = "cfg", value_name = "KEY:VALUE"))]
     pub cfg: Vec<String>,
 }
 
@@ -64,6 +66,20 @@ pub enum Role {
     Node,
     /// A command-line tool: connect to the router and fail fast if it is not there.
     Tool,
+}
+
+impl Default for BusArgs {
+    fn default() -> Self {
+        Self {
+            namespace: DEFAULT_NAMESPACE.to_owned(),
+            config: None,
+            mode: None,
+            connect: Vec::new(),
+            listen: Vec::new(),
+            no_multicast_scouting: false,
+            cfg: Vec::new(),
+        }
+    }
 }
 
 impl BusArgs {

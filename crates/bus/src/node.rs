@@ -5,7 +5,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use clap::Args;
 use tracing::{info, warn};
 use ugrasp_msgs::{Empty, Header, NodeStatus, Time};
 use zenoh::liveliness::LivelinessToken;
@@ -32,20 +31,21 @@ pub async fn follow_clock(bus: &Bus, setter: Arc<ClockSetter>) -> anyhow::Result
 pub const STATUS_PERIOD: Duration = Duration::from_secs(1);
 
 /// Flags every node takes: its name, its parameters and how to reach the network.
-#[derive(Debug, Clone, Args)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "clap", derive(clap::Args))]
 pub struct NodeArgs {
     /// Node name, unique in the namespace (default: the node kind).
-    #[arg(long)]
+    #[cfg_attr(feature = "clap", arg(long))]
     pub name: Option<String>,
     /// A parameter as KEY=VALUE, VALUE in TOML syntax (repeatable), e.g. `--param rate_hz=30`.
-    #[arg(short = 'p', long = "param", value_name = "KEY=VALUE")]
+    #[cfg_attr(feature = "clap", arg(short = 'p', long = "param", value_name = "KEY=VALUE"))]
     pub params: Vec<String>,
     /// Read time from the `clock` topic (simulated time, ROS 2's `use_sim_time`), not the
     /// wall clock.
-    #[arg(long)]
+    #[cfg_attr(feature = "clap", arg(long))]
     pub sim_time: bool,
     /// Network flags.
-    #[command(flatten)]
+    #[cfg_attr(feature = "clap", command(flatten))]
     pub bus: BusArgs,
 }
 

@@ -14,11 +14,13 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use tracing::warn;
-use ugrasp_bus::{
-    Buffering, NodeContext, NodeParams, Service, EXECUTION_STATUS, GRIPPER_COMMAND, JOINT_STATES, TF, TRAJECTORY,
+use ugrasp_bus::{Buffering, NodeContext, NodeParams};
+use ugrasp_interfaces::{
+    ARM_EMERGENCY_STOP_SERVICE, ARM_RESET_SERVICE, ARM_STOP_SERVICE, EXECUTION_STATUS, GRIPPER_COMMAND, JOINT_STATES,
+    TF, TRAJECTORY,
 };
 use ugrasp_msgs::{
-    Empty, ExecutionStatus, Header, JointState, Quaternion, TFMessage, Time, Transform, TransformStamped, Vector3,
+    ExecutionStatus, Header, JointState, Quaternion, TFMessage, Time, Transform, TransformStamped, Vector3,
 };
 use ugrasp_robot::{CameraMount, IkConfig, Jaco, BASE_LINK, DOF, END_EFFECTOR_LINK};
 
@@ -31,13 +33,6 @@ pub use ugrasp_robot::{GRIPPER_JOINT, HOME, JOINT_NAMES, OBSERVATION};
 
 /// The node kind, as `ugrasp node arm-driver` names it.
 pub const KIND: &str = "arm-driver";
-
-/// Stop the running trajectory and hold.
-pub const STOP_SERVICE: Service<Empty, ExecutionStatus> = Service::new("arm/stop");
-/// Stop, and refuse trajectories until `arm/reset`.
-pub const EMERGENCY_STOP_SERVICE: Service<Empty, ExecutionStatus> = Service::new("arm/emergency_stop");
-/// Clear an emergency stop.
-pub const RESET_SERVICE: Service<Empty, ExecutionStatus> = Service::new("arm/reset");
 
 /// Parameters of the arm driver.
 #[derive(Debug, Clone, Deserialize)]
@@ -179,9 +174,9 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     let statuses = ctx.bus.publisher(EXECUTION_STATUS).await?;
     let trajectories = ctx.bus.subscriber(TRAJECTORY, Buffering::Queue(8)).await?;
     let grippers = ctx.bus.subscriber(GRIPPER_COMMAND, Buffering::Queue(32)).await?;
-    let stops = ctx.bus.queryable(STOP_SERVICE).await?;
-    let estops = ctx.bus.queryable(EMERGENCY_STOP_SERVICE).await?;
-    let resets = ctx.bus.queryable(RESET_SERVICE).await?;
+    let stops = ctx.bus.queryable(ARM_STOP_SERVICE).await?;
+    let estops = ctx.bus.queryable(ARM_EMERGENCY_STOP_SERVICE).await?;
+    let resets = ctx.bus.queryable(ARM_RESET_SERVICE).await?;
     let mut tick = ctx.clock.interval(period);
     let mut sim_clock = ctx.clock.clone();
     let simulated = ctx.clock.is_simulated();

@@ -1,7 +1,7 @@
 //! Normal estimation node: surface normals at pixels of a depth frame, on query.
 //!
 //! The node keeps the newest depth frames with their calibration and answers
-//! [`NORMAL_SERVICE`] queries (one or several pixels, the newest frame or one by stamp) with
+//! `normal_est/query` ([`ugrasp_interfaces::NORMAL_SERVICE`]) queries (one or several pixels, the newest frame or one by stamp) with
 //! the normal, its fit quality and the approach rotation. Optionally it publishes a normal map
 //! for viewing.
 
@@ -11,8 +11,9 @@ mod service;
 
 use serde::Deserialize;
 use tracing::warn;
-use ugrasp_bus::{Buffering, Delivery, NodeContext, NodeParams, Service, Topic, CAMERA_INFO, DEPTH_IMAGE};
-use ugrasp_msgs::{CameraInfo, Image, NormalQuery, NormalResponse};
+use ugrasp_bus::{Buffering, NodeContext, NodeParams};
+use ugrasp_interfaces::{CAMERA_INFO, DEPTH_IMAGE, NORMAL_MAP, NORMAL_SERVICE};
+use ugrasp_msgs::{CameraInfo, Image};
 
 pub use normals::{
     approach_rotation, estimate_normal, shortest_arc, DepthView, NormalError, NormalEstimate, NormalParams, Pinhole,
@@ -21,12 +22,6 @@ pub use service::{DepthFrame, NormalService};
 
 /// The node kind.
 pub const KIND: &str = "normal-est";
-
-/// The service answering normal queries.
-pub const NORMAL_SERVICE: Service<NormalQuery, NormalResponse> = Service::new("normal_est/query");
-
-/// The normal map for viewing (rgb8: (n + 1) / 2 per axis; black where no estimate).
-pub const NORMAL_MAP: Topic<Image> = Topic::new("normal_est/normal_map", Delivery::Drop, 0.0);
 
 /// Parameters of the normal estimator.
 #[derive(Debug, Clone, Deserialize)]

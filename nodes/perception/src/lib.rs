@@ -15,9 +15,9 @@ use std::sync::Arc;
 
 use serde::Deserialize;
 use tracing::{info, warn};
-use ugrasp_bus::{
-    Buffering, NodeContext, NodeParams, CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, MASK_IMAGE,
-    OBJECT_MASK, QUALITY_IMAGE,
+use ugrasp_bus::{Buffering, NodeContext, NodeParams};
+use ugrasp_interfaces::{
+    CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, MASK_IMAGE, OBJECT_MASK, QUALITY_IMAGE,
 };
 use ugrasp_model::{Config, PostParams, Variant};
 use ugrasp_msgs::{GraspCandidates, Time};

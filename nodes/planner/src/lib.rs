@@ -13,12 +13,12 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use tracing::{info, warn};
-use ugrasp_bus::{
-    Buffering, NodeContext, NodeParams, CAMERA_INFO, EXECUTION_STATUS, GRASP_CANDIDATES, GRIPPER_COMMAND, JOINT_STATES,
-    PLAN_STATUS, TRAJECTORY,
+use ugrasp_bus::{Buffering, NodeContext, NodeParams};
+use ugrasp_interfaces::NORMAL_SERVICE;
+use ugrasp_interfaces::{
+    CAMERA_INFO, EXECUTION_STATUS, GRASP_CANDIDATES, GRIPPER_COMMAND, JOINT_STATES, PLAN_STATUS, TRAJECTORY,
 };
 use ugrasp_msgs::{NormalQuery, Pixel};
-use ugrasp_normal_est::NORMAL_SERVICE;
 use ugrasp_robot::nalgebra::{Quaternion, UnitQuaternion};
 use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, Orientation, PlanConfig};
 

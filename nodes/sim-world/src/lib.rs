@@ -19,13 +19,13 @@ use std::time::{Duration, Instant};
 
 use serde::Deserialize;
 use tracing::{info, warn};
-use ugrasp_bus::{
-    later, seconds_between, Buffering, NodeContext, NodeParams, Service, CAMERA_INFO, CLOCK, COLOR_IMAGE, DEPTH_IMAGE,
-    GRASP_CANDIDATES, GRASP_OUTCOME, GRIPPER_COMMAND, JOINT_STATES, OBJECT_MASK, PLAN_STATUS, SCENE,
+use ugrasp_bus::{later, seconds_between, Buffering, NodeContext, NodeParams, CLOCK};
+use ugrasp_interfaces::{
+    CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, GRASP_OUTCOME, GRIPPER_COMMAND, JOINT_STATES, OBJECT_MASK,
+    PLAN_STATUS, SCENE, WORLD_RESET_SERVICE,
 };
 use ugrasp_msgs::{
-    CameraInfo, GraspOutcome, Header, Image, Point, Pose, Quaternion, ResetWorld, SceneDescription, SceneObject, Time,
-    Vector3,
+    CameraInfo, GraspOutcome, Header, Image, Point, Pose, Quaternion, SceneDescription, SceneObject, Time, Vector3,
 };
 use ugrasp_robot::nalgebra::{Isometry3, Vector3 as V3};
 use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, BASE_LINK, GRIPPER_JOINT, OBSERVATION};
@@ -37,12 +37,6 @@ pub use scene::{Material, Object, ObjectKind, Part, Scene, SceneConfig, Shape, T
 
 /// The node kind.
 pub const KIND: &str = "sim-world";
-
-/// The optical frame of the eye-in-hand camera, as the shipped mount names it.
-pub const CAMERA_FRAME: &str = "camera_color_optical_frame";
-
-/// Reset the scene: a new random one from the given seed or the next.
-pub const RESET_SERVICE: Service<ResetWorld, SceneDescription> = Service::new("world/reset");
 
 /// Parameters of the simulated world.
 #[derive(Debug, Clone, Deserialize)]
@@ -231,7 +225,7 @@ pub fn observation_frame(camera: &Camera, seed: u64, stamp: Time) -> anyhow::Res
         &base_t_camera,
         &DepthSensor::default(),
         seed,
-        Header::new(stamp, CAMERA_FRAME),
+        Header::new(stamp, &CameraMount::shipped()?.frame),
         threads,
     ))
 }
@@ -352,7 +346,7 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
     let grippers = ctx.bus.subscriber(GRIPPER_COMMAND, Buffering::Queue(32)).await?;
     let plans = ctx.bus.subscriber(PLAN_STATUS, Buffering::Queue(16)).await?;
     let candidates = ctx.bus.subscriber(GRASP_CANDIDATES, Buffering::Queue(16)).await?;
-    let resets = ctx.bus.queryable(RESET_SERVICE).await?;
+    let resets = ctx.bus.queryable(WORLD_RESET_SERVICE).await?;
     let stats = ctx.bus.stats().clone();
 
     let frame_period = Duration::from_secs_f64(1.0 / params.rate_hz);
