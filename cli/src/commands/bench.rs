@@ -146,7 +146,7 @@ fn bench_frame() -> DepthFrame {
     let mut noise = Noise::new(42);
     let scene = [
         tilted_plane(0.6, 0.35, 0.4),
-        Surface::Sphere { centre: nalgebra::Vector3::new(0.05, 0.02, 0.5), radius: 0.06 },
+        Surface::Sphere { centre: ugrasp_robot::nalgebra::Vector3::new(0.05, 0.02, 0.5), radius: 0.06 },
         tilted_plane(0.45, -0.2, 1.2),
     ];
     let depth = render(&scene[..1])

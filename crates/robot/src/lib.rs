@@ -2,6 +2,7 @@
 
 mod arm;
 mod camera;
+mod convert;
 mod error;
 mod plan;
 mod trajectory;
@@ -14,6 +15,7 @@ pub use camera::{
     align_with_normal, grasp_in_base, grasp_in_camera, observation_at_pitch, Camera, CameraMount, ImageGrasp,
     Orientation, CAMERA_MOUNT_TOML, CAMERA_TOML,
 };
+pub use convert::{point_msg, pose_msg, quaternion_msg, rotation_of, transform_msg, vector_msg};
 pub use error::{Error, Result};
 /// The nalgebra that `k` is built on: every kinematic type of this crate is one of its types.
 pub use k::nalgebra;

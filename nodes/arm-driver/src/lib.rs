@@ -19,9 +19,7 @@ use ugrasp_interfaces::{
     ARM_EMERGENCY_STOP_SERVICE, ARM_RESET_SERVICE, ARM_STOP_SERVICE, EXECUTION_STATUS, GRIPPER_COMMAND, JOINT_STATES,
     TF, TRAJECTORY,
 };
-use ugrasp_msgs::{
-    ExecutionStatus, Header, JointState, Quaternion, TFMessage, Time, Transform, TransformStamped, Vector3,
-};
+use ugrasp_msgs::{ExecutionStatus, Header, JointState, TFMessage, Time, TransformStamped};
 use ugrasp_robot::{CameraMount, IkConfig, Jaco, BASE_LINK, DOF, END_EFFECTOR_LINK};
 
 pub use backend::{ArmBackend, Progress, SimJaco, Trajectory};
@@ -131,14 +129,10 @@ fn transform(
     stamp: Time,
     pose: &ugrasp_robot::nalgebra::Isometry3<f64>,
 ) -> TransformStamped {
-    let (t, r) = (pose.translation.vector, pose.rotation);
     TransformStamped {
         header: Header::new(stamp, parent),
         child_frame_id: child.into(),
-        transform: Transform {
-            translation: Vector3 { x: t.x, y: t.y, z: t.z },
-            rotation: Quaternion { x: r.i, y: r.j, z: r.k, w: r.w },
-        },
+        transform: ugrasp_robot::transform_msg(pose),
     }
 }
 

@@ -5,7 +5,7 @@
 //! a learned estimator (GeoNet, 470 ms per query). A plane fit over a window answers in
 //! microseconds and says how good its answer is (residual, points used).
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use ugrasp_robot::nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 /// A pinhole camera: focal lengths and principal point in pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -228,11 +228,11 @@ pub fn shortest_arc(from: &Vector3<f64>, to: &Vector3<f64>) -> UnitQuaternion<f6
     if dot < -1.0 + 1e-12 {
         // Any axis perpendicular to `a`: cross with the basis vector least aligned with it.
         let helper = if a.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
-        let axis = nalgebra::Unit::new_normalize(a.cross(&helper));
+        let axis = ugrasp_robot::nalgebra::Unit::new_normalize(a.cross(&helper));
         return UnitQuaternion::from_axis_angle(&axis, std::f64::consts::PI);
     }
     let c = a.cross(&b);
-    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(1.0 + dot, c.x, c.y, c.z))
+    UnitQuaternion::from_quaternion(ugrasp_robot::nalgebra::Quaternion::new(1.0 + dot, c.x, c.y, c.z))
 }
 
 /// The rotation that takes the optical axis (+z) onto the inward normal (−`normal`).

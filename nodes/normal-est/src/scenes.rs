@@ -1,6 +1,6 @@
 //! Depth images of simple scenes rendered exactly, for tests and benchmarks.
 
-use nalgebra::Vector3;
+use ugrasp_robot::nalgebra::Vector3;
 
 use crate::normals::Pinhole;
 
@@ -79,8 +79,8 @@ pub fn render(surfaces: &[Surface]) -> Vec<f32> {
 
 /// A plane `distance` m ahead, tilted by `tilt` rad about the axis (cos a, sin a, 0).
 pub fn tilted_plane(distance: f64, tilt: f64, axis_angle: f64) -> Surface {
-    let axis = nalgebra::Unit::new_normalize(Vector3::new(axis_angle.cos(), axis_angle.sin(), 0.0));
-    let normal = nalgebra::UnitQuaternion::from_axis_angle(&axis, tilt) * -Vector3::z();
+    let axis = ugrasp_robot::nalgebra::Unit::new_normalize(Vector3::new(axis_angle.cos(), axis_angle.sin(), 0.0));
+    let normal = ugrasp_robot::nalgebra::UnitQuaternion::from_axis_angle(&axis, tilt) * -Vector3::z();
     Surface::Plane { point: Vector3::new(0.0, 0.0, distance), normal }
 }
 

@@ -2,9 +2,8 @@
 
 use std::collections::VecDeque;
 
-use ugrasp_msgs::{
-    CameraInfo, Header, Image, NormalQuery, NormalResponse, Point, Quaternion, SurfaceNormal, Time, Vector3,
-};
+use ugrasp_msgs::{CameraInfo, Header, Image, NormalQuery, NormalResponse, SurfaceNormal, Time};
+use ugrasp_robot::{point_msg, quaternion_msg, vector_msg};
 
 use crate::normals::{approach_rotation, estimate_normal, DepthView, NormalParams, Pinhole};
 
@@ -55,9 +54,9 @@ impl DepthFrame {
                 SurfaceNormal {
                     valid: true,
                     error: String::new(),
-                    normal: Vector3 { x: est.normal.x, y: est.normal.y, z: est.normal.z },
-                    point: Point { x: est.point.x, y: est.point.y, z: est.point.z },
-                    approach: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w },
+                    normal: vector_msg(&est.normal),
+                    point: point_msg(&est.point),
+                    approach: quaternion_msg(&q),
                     residual_m: est.residual_m as f32,
                     points_used: est.points_used as u32,
                 }

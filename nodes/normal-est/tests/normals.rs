@@ -1,9 +1,9 @@
 //! The plane fit on exactly rendered scenes: tilted planes, a sphere, noise, holes, edges;
 //! and the shortest-arc rotation on cases computed by hand.
 
-use nalgebra::{UnitQuaternion, Vector3};
 use ugrasp_normal_est::scenes::{render, tilted_plane, Noise, Surface, CAMERA, HEIGHT, WIDTH};
 use ugrasp_normal_est::{approach_rotation, estimate_normal, shortest_arc, DepthView, NormalError, NormalParams};
+use ugrasp_robot::nalgebra::{UnitQuaternion, Vector3};
 
 fn angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     a.normalize().dot(&b.normalize()).clamp(-1.0, 1.0).acos().to_degrees()

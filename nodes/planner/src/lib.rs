@@ -19,7 +19,7 @@ use ugrasp_interfaces::{
     CAMERA_INFO, EXECUTION_STATUS, GRASP_CANDIDATES, GRIPPER_COMMAND, JOINT_STATES, PLAN_STATUS, TRAJECTORY,
 };
 use ugrasp_msgs::{NormalQuery, Pixel};
-use ugrasp_robot::nalgebra::{Quaternion, UnitQuaternion};
+use ugrasp_robot::nalgebra::UnitQuaternion;
 use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, Orientation, PlanConfig};
 
 pub use gate::{PlanGate, Skip};
@@ -190,14 +190,7 @@ async fn look_up_normals(
         Ok(response) => response
             .normals
             .iter()
-            .map(|n| {
-                if n.valid {
-                    let q = n.approach;
-                    Ok(UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z)))
-                } else {
-                    Err(n.error.clone())
-                }
-            })
+            .map(|n| if n.valid { Ok(ugrasp_robot::rotation_of(&n.approach)) } else { Err(n.error.clone()) })
             .collect(),
         Err(e) => vec![Err(e.to_string()); candidates.candidates.len()],
     }

@@ -24,9 +24,7 @@ use ugrasp_interfaces::{
     CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, GRASP_OUTCOME, GRIPPER_COMMAND, JOINT_STATES, OBJECT_MASK,
     PLAN_STATUS, SCENE, WORLD_RESET_SERVICE,
 };
-use ugrasp_msgs::{
-    CameraInfo, GraspOutcome, Header, Image, Point, Pose, Quaternion, SceneDescription, SceneObject, Time, Vector3,
-};
+use ugrasp_msgs::{CameraInfo, GraspOutcome, Header, Image, SceneDescription, SceneObject, Time};
 use ugrasp_robot::nalgebra::{Isometry3, Vector3 as V3};
 use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, BASE_LINK, GRIPPER_JOINT, OBSERVATION};
 
@@ -236,16 +234,12 @@ pub fn describe(scene: &Scene, attempts: u32, stamp: Time) -> SceneDescription {
         .objects
         .iter()
         .map(|o| {
-            let (t, r) = (o.pose.translation.vector, o.pose.rotation);
             let extent = |d: V3<f64>| o.support(&d) + o.support(&-d);
             SceneObject {
                 name: o.name.clone(),
                 kind: o.kind.name().into(),
-                pose: Pose {
-                    position: Point { x: t.x, y: t.y, z: t.z },
-                    orientation: Quaternion { x: r.i, y: r.j, z: r.k, w: r.w },
-                },
-                size: Vector3 { x: extent(V3::x()), y: extent(V3::y()), z: extent(V3::z()) },
+                pose: ugrasp_robot::pose_msg(&o.pose),
+                size: ugrasp_robot::vector_msg(&V3::new(extent(V3::x()), extent(V3::y()), extent(V3::z()))),
             }
         })
         .collect();
