@@ -6,6 +6,7 @@
 //! for viewing.
 
 mod normals;
+#[cfg(any(test, feature = "fixtures"))]
 pub mod scenes;
 mod service;
 

@@ -213,6 +213,7 @@ pub fn observation_camera_pose() -> anyhow::Result<Isometry3<f64>> {
 
 /// A frame of the random scene `seed` taken by `camera` from the observation pose through the
 /// SR300 model: the frame tests and benchmarks use.
+#[cfg(feature = "fixtures")]
 pub fn observation_frame(camera: &Camera, seed: u64, stamp: Time) -> anyhow::Result<Frame> {
     let base_t_camera = observation_camera_pose()?;
     let scene = Scene::random(&SceneConfig::default(), seed);
