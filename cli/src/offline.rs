@@ -227,7 +227,7 @@ fn perception(recording: &Recording, param_pairs: &[String]) -> anyhow::Result<O
         report.inputs += 1;
         pairing.push(input);
         // Each input forms at most one pair; refusals have no recorded output to compare.
-        if let Next::Ready(pair) = pairing.next() {
+        if let Next::Ready(pair) = pairing.take_pair() {
             formed += 1;
             pairs.push(pair.color.header.stamp.as_nanos(), pair);
         }

@@ -36,6 +36,8 @@ pub fn check_pair(color: &Image, depth: &Image) -> Result<(), String> {
 
 /// One input of the core. `A` is when a frame arrived, in whatever clock the caller keeps
 /// (the live node: `Instant`; offline replay: nothing).
+// Each input is moved once, never stored in bulk: boxing the small ones would buy nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum Input<A> {
     /// A color frame.
@@ -64,6 +66,7 @@ pub struct Pair<A> {
 }
 
 /// What the core says after an input.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
 pub enum Next<A> {
     /// Nothing to do yet.
@@ -112,7 +115,7 @@ impl<A: Copy + Ord> Pairing<A> {
     }
 
     /// The pair to work on now, if there is one; the frames it uses are taken out.
-    pub fn next(&mut self) -> Next<A> {
+    pub fn take_pair(&mut self) -> Next<A> {
         let (Some((c, _)), Some((d, _))) = (&self.color, &self.depth) else { return Next::Wait };
         if (c.header.stamp.as_secs_f64() - d.header.stamp.as_secs_f64()).abs() > self.tolerance_s {
             return Next::Wait;
@@ -233,20 +236,20 @@ mod tests {
         let mut p = Pairing::new(0.02, false);
         p.push(Input::Info(info()));
         p.push(Input::Color(color(1000), 10));
-        assert!(matches!(p.next(), Next::Wait), "no depth yet");
+        assert!(matches!(p.take_pair(), Next::Wait), "no depth yet");
         // A newer color arrives before any depth: it replaces the first.
         p.push(Input::Color(color(1100), 11));
         p.push(Input::Depth(depth(1000), 12));
-        assert!(matches!(p.next(), Next::Wait), "1.1 and 1.0 are 100 ms apart");
+        assert!(matches!(p.take_pair(), Next::Wait), "1.1 and 1.0 are 100 ms apart");
         p.push(Input::Depth(depth(1110), 13));
-        let pair = ready(p.next());
+        let pair = ready(p.take_pair());
         assert_eq!(pair.color.header.stamp, ms(1100));
         assert_eq!(pair.depth.header.stamp, ms(1110));
         assert_eq!(pair.arrived, 13, "the later arrival of the two");
         // Each frame is used once.
-        assert!(matches!(p.next(), Next::Wait));
+        assert!(matches!(p.take_pair(), Next::Wait));
         p.push(Input::Color(color(1200), 14));
-        assert!(matches!(p.next(), Next::Wait));
+        assert!(matches!(p.take_pair(), Next::Wait));
     }
 
     #[test]
@@ -254,12 +257,12 @@ mod tests {
         let mut p = Pairing::new(0.02, false);
         p.push(Input::Color(color(1000), 1));
         p.push(Input::Depth(depth(1000), 1));
-        assert!(matches!(p.next(), Next::BeforeCameraInfo));
-        assert!(matches!(p.next(), Next::Wait), "the pair was dropped, not kept");
+        assert!(matches!(p.take_pair(), Next::BeforeCameraInfo));
+        assert!(matches!(p.take_pair(), Next::Wait), "the pair was dropped, not kept");
         p.push(Input::Info(info()));
         p.push(Input::Color(color(2000), 2));
         p.push(Input::Depth(Image::from_depth_m(at(2000), 2, 2, &[f32::NAN; 4]), 2));
-        match p.next() {
+        match p.take_pair() {
             Next::Refused { stamp, reason } => {
                 assert_eq!(stamp, ms(2000));
                 assert!(reason.contains("missing"), "{reason}");
@@ -268,7 +271,7 @@ mod tests {
         }
         p.push(Input::Color(color(3000), 3));
         p.push(Input::Depth(depth(3000), 3));
-        assert_eq!(ready(p.next()).color.header.stamp, ms(3000), "good traffic right after");
+        assert_eq!(ready(p.take_pair()).color.header.stamp, ms(3000), "good traffic right after");
     }
 
     #[test]
@@ -278,9 +281,9 @@ mod tests {
         p.push(Input::Color(color(1000), 1));
         p.push(Input::Depth(depth(1000), 1));
         p.push(Input::Mask(Image::from_mono8(at(900), 2, 2, vec![0; 4])));
-        assert!(matches!(p.next(), Next::Wait), "the mask is of another frame");
+        assert!(matches!(p.take_pair(), Next::Wait), "the mask is of another frame");
         p.push(Input::Mask(Image::from_mono8(at(1000), 2, 2, vec![1; 4])));
-        let pair = ready(p.next());
+        let pair = ready(p.take_pair());
         assert_eq!(pair.mask.expect("mask").header.stamp, ms(1000));
     }
 }

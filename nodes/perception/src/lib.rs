@@ -200,7 +200,7 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
             Some(i) = infos.recv() => pairing.push(Input::Info(i.msg)),
             Some(m) = next_mask => pairing.push(Input::Mask(m.msg)),
         }
-        let pair = match pairing.next() {
+        let pair = match pairing.take_pair() {
             Next::Wait => continue,
             Next::BeforeCameraInfo => {
                 stats.add("frames_before_camera_info", 1);
