@@ -8,9 +8,10 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use clap::Args;
-use ugrasp_bus::recording::RecordedMessage;
-use ugrasp_bus::{open_session, type_name_of, BusArgs, RecordOptions, Recorder, Recording, Role, Sample, Shutdown};
-use zenoh::qos::CongestionControl;
+use ugrasp_bus::{
+    open_session, replay, type_name_of, BusArgs, RecordOptions, Recorder, Recording, ReplayOptions, Role, Sample,
+    Shutdown,
+};
 
 use crate::commands::introspect::resolve_key;
 use crate::offline::{replay_offline, OfflineNode};
@@ -260,105 +261,24 @@ impl ReplayArgs {
             );
             return Ok(());
         }
-        anyhow::ensure!(
-            self.rate > 0.0 && self.rate.is_finite(),
-            "--rate must be a positive number, got {}",
-            self.rate
-        );
-        let filters: Vec<zenoh::key_expr::OwnedKeyExpr> = self
-            .keys
-            .iter()
-            .map(|k| {
-                zenoh::key_expr::OwnedKeyExpr::autocanonize(k.clone()).map_err(|e| anyhow::anyhow!("key '{k}': {e}"))
-            })
-            .collect::<anyhow::Result<_>>()?;
-        let selected = |m: &RecordedMessage| {
-            filters.is_empty()
-                || zenoh::key_expr::keyexpr::new(m.path()).is_ok_and(|path| filters.iter().any(|f| f.intersects(path)))
+        let options = ReplayOptions {
+            rate: self.rate,
+            keys: self.keys.clone(),
+            repeat: self.repeat,
+            start_s: self.start,
+            duration_s: self.duration,
+            delay_s: self.delay,
+            wait_for_subscribers_s: self.wait_for_subscribers,
         };
         let ns = self.bus.namespace()?;
         let shutdown = Shutdown::on_signals()?;
         let session = open_session(&self.bus, Role::Tool).await?;
-        let mut publishers: std::collections::HashMap<String, zenoh::pubsub::Publisher<'static>> = Default::default();
-        let mut played = 0u64;
-        let mut first_pass = true;
-        'passes: loop {
-            let mut messages = recording.messages()?;
-            // The recording's first selected message, and (once playing) the log time and wall
-            // time that line up.
-            let mut origin: Option<u64> = None;
-            let mut clock: Option<(u64, Instant)> = None;
-            for m in messages.by_ref() {
-                if !selected(&m) {
-                    continue;
-                }
-                let offset_s = m.log_time.saturating_sub(*origin.get_or_insert(m.log_time)) as f64 / 1e9;
-                if offset_s < self.start {
-                    continue;
-                }
-                if self.duration.is_some_and(|d| offset_s > self.start + d) {
-                    break;
-                }
-                let key = ns.key(m.path());
-                if !publishers.contains_key(&key) {
-                    let encoding = zenoh::bytes::Encoding::APPLICATION_CDR.with_schema(m.type_name.clone());
-                    let publisher = session
-                        .declare_publisher(key.clone())
-                        .encoding(encoding)
-                        .congestion_control(CongestionControl::Block)
-                        .await
-                        .map_err(|e| anyhow::anyhow!("declaring publisher on '{key}': {e}"))?;
-                    if first_pass && publishers.is_empty() {
-                        ready_for_subscribers(&publisher, &key, self.delay, self.wait_for_subscribers, &shutdown).await;
-                    }
-                    publishers.insert(key.clone(), publisher);
-                }
-                let (t0, wall0) = *clock.get_or_insert_with(|| (m.log_time, Instant::now()));
-                let due = wall0 + Duration::from_secs_f64(m.log_time.saturating_sub(t0) as f64 / 1e9 / self.rate);
-                tokio::select! {
-                    _ = shutdown.wait() => break 'passes,
-                    _ = tokio::time::sleep_until(due.into()) => {}
-                }
-                publishers[&key].put(m.data).await.map_err(|e| anyhow::anyhow!("publishing on '{key}': {e}"))?;
-                played += 1;
-            }
-            if let Some(damage) = messages.damage() {
-                eprintln!("[replay] warning: {damage}");
-            }
-            first_pass = false;
-            if !self.repeat || shutdown.is_fired() {
-                break;
-            }
-        }
-        eprintln!("[replay] published {played} messages on {} keys", publishers.len());
-        for (_, p) in publishers {
-            let _ = p.undeclare().await;
-        }
+        let played = replay(&session, &ns, &recording, &options, &shutdown).await;
         let _ = session.close().await;
+        let played = played?;
+        eprintln!("[replay] published {} messages on {} keys", played.played, played.keys);
         Ok(())
     }
-}
-
-/// Waits for `--delay`, or until a subscriber matches `publisher` (at most `wait_s`).
-async fn ready_for_subscribers(
-    publisher: &zenoh::pubsub::Publisher<'static>,
-    key: &str,
-    delay: Option<f64>,
-    wait_s: f64,
-    shutdown: &Shutdown,
-) {
-    if let Some(d) = delay {
-        tokio::select! { _ = shutdown.wait() => {}, _ = tokio::time::sleep(Duration::from_secs_f64(d)) => {} }
-        return;
-    }
-    let deadline = Instant::now() + Duration::from_secs_f64(wait_s);
-    while Instant::now() < deadline && !shutdown.is_fired() {
-        if publisher.matching_status().await.is_ok_and(|s| s.matching()) {
-            return;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    eprintln!("[replay] no subscriber on '{key}' after {wait_s} s: playing anyway");
 }
 
 /// Print what a recording holds: channels, types, counts, rates, duration.

@@ -10,6 +10,7 @@ mod pubsub;
 mod query;
 pub mod recorder;
 pub mod recording;
+mod replay;
 mod shutdown;
 mod stats;
 mod topic;
@@ -24,6 +25,7 @@ pub use pubsub::{encoding_of, type_name_of, Buffering, Bus, Publisher, Received,
 pub use query::{Queryable, Request, Service};
 pub use recorder::{RecordOptions, Recorder, Sample};
 pub use recording::{Info, RecordedMessage, Recording};
+pub use replay::{replay, ReplayOptions, ReplayReport};
 pub use shutdown::{Shutdown, ShutdownTrigger};
 pub use stats::{NodeStats, StatsSnapshot};
 pub use topic::{status_topic, Delivery, Namespace, Topic, CLOCK, DEFAULT_NAMESPACE, NODE_PREFIX, STATUS_DELIVERY};
