@@ -7,7 +7,9 @@ use ugrasp_bus::Shutdown;
 
 use std::time::Duration;
 
-use crate::launch::{run_cycles, run_graph, summary, CycleConfig, CycleReport, LaunchFile, NodeOutcome, NodeSpec};
+use ugrasp_grasp_loop::{run_cycles, summary, CycleConfig, CycleReport};
+
+use crate::launch::{run_graph, LaunchFile, NodeOutcome, NodeSpec};
 use crate::node_kinds::NodeKind;
 
 /// Start the nodes of a launch file, each in its own process; Ctrl-C stops them in reverse order.
@@ -145,7 +147,7 @@ async fn run_with_cycles(
     let cycles = async {
         wait_for_nodes(&bus, &names, Duration::from_secs(60)).await?;
         println!("[attempts] all {} nodes up; running {} grasp cycles", names.len(), config.attempts);
-        run_cycles(&bus, &clock, config, &shutdown).await
+        run_cycles(&bus, &clock, config, &shutdown, &mut |r| println!("[attempts] {}", r.line(config.attempts))).await
     };
     let (reports, outcomes) = tokio::select! {
         reports = cycles => {

@@ -9,7 +9,9 @@ use std::time::Duration;
 use serde::Serialize;
 use ugrasp_bus::{Namespace, Shutdown};
 
-use crate::launch::{run_cycles, run_graph, CycleConfig, CycleReport, NodeSpec, Restart, ZenohSettings};
+use ugrasp_grasp_loop::{run_cycles, CycleConfig, CycleReport};
+
+use crate::launch::{run_graph, NodeSpec, Restart, ZenohSettings};
 use crate::node_kinds::NodeKind;
 
 /// A test set: which objects the world draws, one per scene, at a random pose.
@@ -428,7 +430,7 @@ pub async fn run_trials(plan: &TrialPlan, shutdown: &Shutdown) -> anyhow::Result
     };
     let cycles = async {
         crate::commands::launch::wait_for_nodes(&bus, &names, Duration::from_secs(120)).await?;
-        run_cycles(&bus, &clock, &config, shutdown).await
+        run_cycles(&bus, &clock, &config, shutdown, &mut |r| println!("[attempts] {}", r.line(config.attempts))).await
     };
     let reports = tokio::select! {
         reports = cycles => {
