@@ -1,9 +1,10 @@
 //! The arm's hardware interface, and the simulated Jaco behind it.
 //!
-//! A backend owns the arm: it reports joint states, executes a checked trajectory (a new one
-//! replaces the running one), drives the gripper and stops. The driver node talks only to this
-//! trait, so a real Kinova backend slots in where [`SimJaco`] is today (see the README's
-//! "Adding a hardware backend").
+//! A backend owns the arm, through three capabilities: [`Lifecycle`] (connect), [`ArmMotion`]
+//! (joint states, a checked trajectory that replaces the running one, stop, step) and
+//! [`Gripper`]. The driver reaches a backend only through the safety layer
+//! ([`crate::Guarded`]), so a real Kinova backend slots in where [`SimJaco`] is today (see the
+//! README's "Adding a hardware backend") and gets the same checks.
 
 use ugrasp_robot::DOF;
 
@@ -78,22 +79,70 @@ pub enum Progress {
     },
 }
 
-/// The arm as the driver sees it.
-pub trait ArmBackend: Send {
+/// Opening the connection to the hardware (after openrr's arci: each capability its own trait).
+pub trait Lifecycle {
     /// Opens the connection to the arm.
     fn connect(&mut self) -> Result<(), String>;
+}
+
+/// Following joint trajectories.
+pub trait ArmMotion {
     /// Joint positions and velocities now.
     fn joint_state(&self) -> ([f64; DOF], [f64; DOF]);
-    /// Gripper opening now (m).
-    fn gripper_opening(&self) -> f64;
     /// Starts a checked trajectory, replacing any running one; returns the replaced one's id.
     fn execute(&mut self, trajectory: Trajectory) -> Option<u64>;
-    /// Moves the gripper toward an opening (m).
-    fn set_gripper(&mut self, opening_m: f64);
     /// Stops at once and holds the current position; returns the stopped trajectory's id.
     fn stop(&mut self) -> Option<u64>;
     /// Advances by `dt` seconds (the simulator integrates; hardware polls).
     fn step(&mut self, dt: f64) -> Progress;
+}
+
+/// The gripper.
+pub trait Gripper {
+    /// Gripper opening now (m).
+    fn gripper_opening(&self) -> f64;
+    /// Moves the gripper toward an opening (m).
+    fn set_gripper(&mut self, opening_m: f64);
+    /// Stops the fingers where they are.
+    fn hold_gripper(&mut self);
+}
+
+/// The arm as the driver sees it: every capability. Any type with all three is one.
+pub trait ArmBackend: Lifecycle + ArmMotion + Gripper + Send {}
+
+impl<T: Lifecycle + ArmMotion + Gripper + Send + ?Sized> ArmBackend for T {}
+
+impl<T: Lifecycle + ?Sized> Lifecycle for Box<T> {
+    fn connect(&mut self) -> Result<(), String> {
+        (**self).connect()
+    }
+}
+
+impl<T: ArmMotion + ?Sized> ArmMotion for Box<T> {
+    fn joint_state(&self) -> ([f64; DOF], [f64; DOF]) {
+        (**self).joint_state()
+    }
+    fn execute(&mut self, trajectory: Trajectory) -> Option<u64> {
+        (**self).execute(trajectory)
+    }
+    fn stop(&mut self) -> Option<u64> {
+        (**self).stop()
+    }
+    fn step(&mut self, dt: f64) -> Progress {
+        (**self).step(dt)
+    }
+}
+
+impl<T: Gripper + ?Sized> Gripper for Box<T> {
+    fn gripper_opening(&self) -> f64 {
+        (**self).gripper_opening()
+    }
+    fn set_gripper(&mut self, opening_m: f64) {
+        (**self).set_gripper(opening_m)
+    }
+    fn hold_gripper(&mut self) {
+        (**self).hold_gripper()
+    }
 }
 
 /// The simulated Jaco: joints follow the trajectory exactly, the gripper moves at a finite speed.
@@ -115,29 +164,37 @@ impl SimJaco {
     }
 }
 
-impl ArmBackend for SimJaco {
+impl Lifecycle for SimJaco {
     fn connect(&mut self) -> Result<(), String> {
         Ok(())
     }
-    fn joint_state(&self) -> ([f64; DOF], [f64; DOF]) {
-        (self.q, self.qd)
-    }
+}
+
+impl Gripper for SimJaco {
     fn gripper_opening(&self) -> f64 {
         self.opening
-    }
-    fn execute(&mut self, trajectory: Trajectory) -> Option<u64> {
-        self.active.replace((trajectory, 0.0)).map(|(t, _)| t.goal_id)
     }
     fn set_gripper(&mut self, opening_m: f64) {
         self.target_opening = opening_m;
     }
-    fn stop(&mut self) -> Option<u64> {
-        // Everything holds, the fingers too (the safety property test found them moving on).
+    fn hold_gripper(&mut self) {
         self.target_opening = self.opening;
+    }
+}
+
+impl ArmMotion for SimJaco {
+    fn joint_state(&self) -> ([f64; DOF], [f64; DOF]) {
+        (self.q, self.qd)
+    }
+    fn execute(&mut self, trajectory: Trajectory) -> Option<u64> {
+        self.active.replace((trajectory, 0.0)).map(|(t, _)| t.goal_id)
+    }
+    fn stop(&mut self) -> Option<u64> {
         self.qd = [0.0; DOF];
         self.active.take().map(|(t, _)| t.goal_id)
     }
     fn step(&mut self, dt: f64) -> Progress {
+        // The fingers move on the arm's steps.
         let max_move = self.gripper_speed * dt;
         self.opening += (self.target_opening - self.opening).clamp(-max_move, max_move);
         let Some((trajectory, elapsed)) = &mut self.active else {

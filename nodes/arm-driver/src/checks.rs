@@ -149,7 +149,7 @@ fn check_between_points(arm: &Jaco, t: &Trajectory) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::backend::{ArmBackend, Progress, SimJaco};
+    use crate::backend::{ArmMotion, Progress, SimJaco};
     use ugrasp_msgs::{Header, Time};
     use ugrasp_robot::{time_path, to_joint_trajectory, IkConfig, MotionLimits, HOME};
 

@@ -6,12 +6,9 @@ use ugrasp_bus::seconds_between;
 use ugrasp_msgs::{ExecutionStatus, GripperCommand, Header, JointState, JointTrajectory, Time};
 use ugrasp_robot::{Jaco, DOF, GRIPPER_JOINT};
 
-use crate::backend::{ArmBackend, Progress, Trajectory};
-use crate::checks::check_trajectory;
+use crate::backend::{ArmBackend, ArmMotion, Gripper, Progress, Trajectory};
 use crate::joint_state_at;
-
-/// Most the gripper opens (m).
-pub const MAX_OPENING_M: f64 = 0.13;
+use crate::safety::{Guarded, MAX_OPENING_M};
 
 /// How the executor checks and times what it runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,8 +34,7 @@ pub struct Step {
 
 /// The driver's state over its backend.
 pub struct Executor {
-    backend: Box<dyn ArmBackend>,
-    arm: Jaco,
+    backend: Guarded<Box<dyn ArmBackend>>,
     config: ExecutorConfig,
     pending_gripper: Vec<GripperCommand>,
     /// A checked trajectory waiting for its start stamp.
@@ -62,9 +58,10 @@ fn status(now: Time, goal_id: u64, state: u8, error_code: i32, message: impl Int
 }
 
 impl Executor {
-    /// An executor over a connected backend.
+    /// An executor over a connected backend, behind the safety layer of `arm`.
     pub fn new(backend: Box<dyn ArmBackend>, arm: Jaco, config: ExecutorConfig) -> Self {
-        Self { backend, arm, config, pending_gripper: Vec::new(), pending: None, emergency: false, last_step: None }
+        let backend = Guarded::new(backend, arm, config.start_tolerance);
+        Self { backend, config, pending_gripper: Vec::new(), pending: None, emergency: false, last_step: None }
     }
 
     /// True while an emergency stop is latched.
@@ -88,7 +85,7 @@ impl Executor {
                 reason.into(),
             ));
         }
-        match check_trajectory(&self.arm, msg, &self.backend.joint_state().0, self.config.start_tolerance) {
+        match self.backend.check(msg) {
             Ok(trajectory) => {
                 let duration = trajectory.duration();
                 let mut out = Vec::new();
@@ -156,6 +153,7 @@ impl Executor {
         if self.emergency {
             return Err("emergency stop is latched: gripper command dropped; call arm/reset first".into());
         }
+        // Clamped here for the log and again by the safety layer when applied.
         let position = command.position.clamp(0.0, MAX_OPENING_M);
         self.pending_gripper.push(GripperCommand { position, ..command });
         Ok(())
@@ -257,8 +255,8 @@ mod tests {
     fn joint_move(ex: &Executor, delta: f64, start: Time) -> JointTrajectory {
         let mut goal = HOME.to_vec();
         goal[0] += delta;
-        let points = time_path(&[HOME.to_vec(), goal], &MotionLimits::for_arm(&ex.arm, 1.0, 1.0, 0.01), 0.0);
-        to_joint_trajectory(Header::new(start, BASE_LINK), ex.arm.joint_names(), &points)
+        let points = time_path(&[HOME.to_vec(), goal], &MotionLimits::for_arm(ex.backend.arm(), 1.0, 1.0, 0.01), 0.0);
+        to_joint_trajectory(Header::new(start, BASE_LINK), ex.backend.arm().joint_names(), &points)
     }
 
     fn states(s: &[ExecutionStatus]) -> Vec<u8> {

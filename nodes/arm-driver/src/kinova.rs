@@ -1,4 +1,4 @@
-//! The real Jaco behind [`ArmBackend`], built with `--features kinova`.
+//! The real Jaco behind the backend capabilities, built with `--features kinova`.
 //!
 //! This is where a Kinova driver goes: open the arm with Kinova's SDK (the Kinova-ROS
 //! `kinova_driver` API or Kortex for Gen3) in `connect`, read joint angles in `joint_state`,
@@ -8,7 +8,7 @@
 
 use ugrasp_robot::DOF;
 
-use crate::backend::{ArmBackend, Progress, Trajectory};
+use crate::backend::{ArmMotion, Gripper, Lifecycle, Progress, Trajectory};
 
 /// A Kinova Jaco on a USB or Ethernet link.
 #[derive(Debug, Clone)]
@@ -17,7 +17,7 @@ pub struct KinovaJaco {
     pub device: String,
 }
 
-impl ArmBackend for KinovaJaco {
+impl Lifecycle for KinovaJaco {
     fn connect(&mut self) -> Result<(), String> {
         Err(format!(
             "cannot open Kinova arm '{}': this build has the kinova backend's interface but no Kinova SDK binding; \
@@ -25,20 +25,27 @@ impl ArmBackend for KinovaJaco {
             self.device
         ))
     }
+}
+
+impl ArmMotion for KinovaJaco {
     fn joint_state(&self) -> ([f64; DOF], [f64; DOF]) {
         ([0.0; DOF], [0.0; DOF])
-    }
-    fn gripper_opening(&self) -> f64 {
-        0.0
     }
     fn execute(&mut self, _trajectory: Trajectory) -> Option<u64> {
         None
     }
-    fn set_gripper(&mut self, _opening_m: f64) {}
     fn stop(&mut self) -> Option<u64> {
         None
     }
     fn step(&mut self, _dt: f64) -> Progress {
         Progress::Idle
     }
+}
+
+impl Gripper for KinovaJaco {
+    fn gripper_opening(&self) -> f64 {
+        0.0
+    }
+    fn set_gripper(&mut self, _opening_m: f64) {}
+    fn hold_gripper(&mut self) {}
 }

@@ -9,6 +9,7 @@ mod checks;
 mod executor;
 #[cfg(feature = "kinova")]
 mod kinova;
+mod safety;
 
 use std::time::Duration;
 
@@ -22,11 +23,12 @@ use ugrasp_interfaces::{
 use ugrasp_msgs::{ExecutionStatus, Header, JointState, TFMessage, Time, TransformStamped};
 use ugrasp_robot::{CameraMount, IkConfig, Jaco, BASE_LINK, DOF, END_EFFECTOR_LINK};
 
-pub use backend::{ArmBackend, Progress, SimJaco, Trajectory};
+pub use backend::{ArmBackend, ArmMotion, Gripper, Lifecycle, Progress, SimJaco, Trajectory};
 pub use checks::{check_trajectory, Refusal};
-pub use executor::{Executor, ExecutorConfig, Step, MAX_OPENING_M};
+pub use executor::{Executor, ExecutorConfig, Step};
 #[cfg(feature = "kinova")]
 pub use kinova::KinovaJaco;
+pub use safety::{Guarded, MAX_OPENING_M};
 pub use ugrasp_robot::{GRIPPER_JOINT, HOME, JOINT_NAMES, OBSERVATION};
 
 /// The node kind, as `ugrasp node arm-driver` names it.
