@@ -7,9 +7,9 @@ use ugrasp_bus::Shutdown;
 
 use std::time::Duration;
 
-use ugrasp_grasp_loop::{run_cycles, summary, CycleConfig, CycleReport};
+use ugrasp_grasp_loop::{summary, CycleConfig, CycleReport};
 
-use crate::launch::{run_graph, LaunchFile, NodeOutcome, NodeSpec};
+use crate::launch::{run_graph, run_graph_with_cycles, LaunchFile};
 use crate::node_kinds::NodeKind;
 
 /// Start the nodes of a launch file, each in its own process; Ctrl-C stops them in reverse order.
@@ -78,7 +78,17 @@ impl LaunchArgs {
                     max_failed_plans: 20,
                     observation: ugrasp_robot::OBSERVATION,
                 };
-                let (outcomes, cycles) = run_with_cycles(nodes, &file.namespace, &config, shutdown).await?;
+                let mut print = |r: &CycleReport| println!("[attempts] {}", r.line(attempts));
+                let (outcomes, cycles) = run_graph_with_cycles(
+                    nodes,
+                    &file.namespace,
+                    &config,
+                    &shutdown,
+                    Duration::from_secs(60),
+                    &mut print,
+                )
+                .await?;
+                let cycles = cycles.unwrap_or_default();
                 println!("[attempts] done:");
                 for line in summary(&cycles) {
                     println!("[attempts] {line}");
@@ -105,76 +115,5 @@ impl LaunchArgs {
             anyhow::bail!("{} node(s) failed: {}", failed.len(), names.join(", "));
         }
         Ok(())
-    }
-}
-
-/// Runs the graph and, on a session of its own, the grasp cycles; stops the graph when the
-/// cycles are done, on Ctrl-C, or when the graph ends first.
-async fn run_with_cycles(
-    nodes: Vec<NodeSpec>,
-    namespace: &ugrasp_bus::Namespace,
-    config: &CycleConfig,
-    shutdown: Shutdown,
-) -> anyhow::Result<(Vec<NodeOutcome>, Vec<CycleReport>)> {
-    // Join the graph the way its nodes do.
-    let client = nodes
-        .iter()
-        .find(|n| n.kind != NodeKind::Router)
-        .ok_or_else(|| anyhow::anyhow!("--attempts needs nodes besides the router"))?;
-    let names: Vec<String> = nodes.iter().filter(|n| n.kind != NodeKind::Router).map(|n| n.name.clone()).collect();
-    let nodes_sim_time = nodes.iter().any(|n| n.sim_time);
-    let args = ugrasp_bus::BusArgs {
-        namespace: namespace.as_str().to_owned(),
-        config: client.zenoh.config.clone(),
-        mode: None,
-        connect: client.zenoh.connect.clone(),
-        listen: Vec::new(),
-        no_multicast_scouting: false,
-        cfg: Vec::new(),
-    };
-    let (graph_trigger, graph_stop) = Shutdown::manual();
-    let mut graph = tokio::spawn(run_graph(nodes, namespace.clone(), graph_stop));
-    let session = ugrasp_bus::open_session(&args, ugrasp_bus::Role::Node).await?;
-    let bus = ugrasp_bus::Bus::new(session, namespace.clone());
-    // The cycles read the graph's clock: simulated time when its nodes do.
-    let clock = if nodes_sim_time {
-        let (clock, setter) = ugrasp_bus::Clock::simulated(ugrasp_msgs::Time::default());
-        ugrasp_bus::follow_clock(&bus, std::sync::Arc::new(setter)).await?;
-        clock
-    } else {
-        ugrasp_bus::Clock::wall()
-    };
-    let cycles = async {
-        wait_for_nodes(&bus, &names, Duration::from_secs(60)).await?;
-        println!("[attempts] all {} nodes up; running {} grasp cycles", names.len(), config.attempts);
-        run_cycles(&bus, &clock, config, &shutdown, &mut |r| println!("[attempts] {}", r.line(config.attempts))).await
-    };
-    let (reports, outcomes) = tokio::select! {
-        reports = cycles => {
-            graph_trigger.fire();
-            (reports, graph.await?)
-        }
-        outcomes = &mut graph => (Ok(Vec::new()), outcomes?),
-    };
-    let _ = bus.session().close().await;
-    Ok((outcomes, reports?))
-}
-
-/// Waits until every named node's liveliness token is up.
-pub(crate) async fn wait_for_nodes(bus: &ugrasp_bus::Bus, names: &[String], timeout: Duration) -> anyhow::Result<()> {
-    let deadline = std::time::Instant::now() + timeout;
-    loop {
-        let up =
-            crate::commands::introspect::live_nodes(bus.session(), bus.namespace(), Duration::from_millis(500)).await?;
-        let missing: Vec<&str> = names.iter().filter(|n| !up.contains(n)).map(String::as_str).collect();
-        if missing.is_empty() {
-            return Ok(());
-        }
-        anyhow::ensure!(
-            std::time::Instant::now() < deadline,
-            "nodes not up within {timeout:?}: {}",
-            missing.join(", ")
-        );
-        tokio::time::sleep(Duration::from_millis(200)).await;
     }
 }

@@ -9,9 +9,9 @@ use std::time::Duration;
 use serde::Serialize;
 use ugrasp_bus::{Namespace, Shutdown};
 
-use ugrasp_grasp_loop::{run_cycles, CycleConfig, CycleReport};
+use ugrasp_grasp_loop::{CycleConfig, CycleReport};
 
-use crate::launch::{run_graph, NodeSpec, Restart, ZenohSettings};
+use crate::launch::{run_graph_with_cycles, NodeSpec, Restart, ZenohSettings};
 use crate::node_kinds::NodeKind;
 
 /// A test set: which objects the world draws, one per scene, at a random pose.
@@ -406,45 +406,20 @@ pub async fn run_trials(plan: &TrialPlan, shutdown: &Shutdown) -> anyhow::Result
     let observation =
         ugrasp_robot::observation_at_pitch(&arm, &ugrasp_robot::CameraMount::shipped()?, plan.set.pitch_deg)?;
     let nodes = graph(plan, &observation, port);
-    let names: Vec<String> = nodes.iter().filter(|n| n.kind != NodeKind::Router).map(|n| n.name.clone()).collect();
-    let (graph_trigger, graph_stop) = Shutdown::manual();
-    let mut running = tokio::spawn(run_graph(nodes, namespace.clone(), graph_stop));
-    let args = ugrasp_bus::BusArgs {
-        namespace: namespace.as_str().to_owned(),
-        config: None,
-        mode: None,
-        connect: vec![format!("tcp/127.0.0.1:{port}")],
-        listen: Vec::new(),
-        no_multicast_scouting: true,
-        cfg: Vec::new(),
-    };
-    let session = ugrasp_bus::open_session(&args, ugrasp_bus::Role::Node).await?;
-    let bus = ugrasp_bus::Bus::new(session, namespace);
-    let (clock, setter) = ugrasp_bus::Clock::simulated(ugrasp_msgs::Time::default());
-    ugrasp_bus::follow_clock(&bus, std::sync::Arc::new(setter)).await?;
     let config = CycleConfig {
         attempts: plan.trials,
         timeout: Duration::from_secs_f64(plan.trial_timeout_s),
         max_failed_plans: 20,
         observation,
     };
-    let cycles = async {
-        crate::commands::launch::wait_for_nodes(&bus, &names, Duration::from_secs(120)).await?;
-        run_cycles(&bus, &clock, &config, shutdown, &mut |r| println!("[attempts] {}", r.line(config.attempts))).await
+    let mut print = |r: &CycleReport| println!("[attempts] {}", r.line(config.attempts));
+    let (outcomes, reports) =
+        run_graph_with_cycles(nodes, &namespace, &config, shutdown, Duration::from_secs(120), &mut print).await?;
+    let Some(reports) = reports else {
+        let failed: Vec<String> =
+            outcomes.iter().filter(|o| o.failed).map(|o| format!("{} ({})", o.name, o.exit)).collect();
+        anyhow::bail!("the evaluation's graph ended before its trials: {}", failed.join(", "));
     };
-    let reports = tokio::select! {
-        reports = cycles => {
-            graph_trigger.fire();
-            let _ = (&mut running).await;
-            reports?
-        }
-        outcomes = &mut running => {
-            let outcomes = outcomes?;
-            let failed: Vec<String> = outcomes.iter().filter(|o| o.failed).map(|o| format!("{} ({})", o.name, o.exit)).collect();
-            anyhow::bail!("the evaluation's graph ended before its trials: {}", failed.join(", "));
-        }
-    };
-    let _ = bus.session().close().await;
     Ok(reports.iter().map(|r| TrialRow::new(plan, r)).collect())
 }
 

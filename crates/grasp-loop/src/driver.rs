@@ -84,7 +84,7 @@ pub async fn run_cycles(
             object,
             reason,
             stages: cycle.stages,
-            chosen: cycle.chosen.clone(),
+            chosen: cycle.chosen,
         };
         let report = match result {
             Ok(o) => report(o.success, o.object, o.reason),

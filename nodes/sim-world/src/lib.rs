@@ -10,6 +10,7 @@
 
 pub mod attempt;
 pub mod judge;
+mod lockstep;
 pub mod raycast;
 pub mod render;
 pub mod scene;
@@ -19,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use serde::Deserialize;
 use tracing::{info, warn};
-use ugrasp_bus::{later, seconds_between, Buffering, NodeContext, NodeParams, CLOCK};
+use ugrasp_bus::{later, Buffering, NodeContext, NodeParams, CLOCK};
 use ugrasp_interfaces::{
     CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, GRASP_OUTCOME, GRIPPER_COMMAND, JOINT_STATES, OBJECT_MASK,
     PLAN_STATUS, SCENE, WORLD_RESET_SERVICE,
@@ -30,6 +31,7 @@ use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, BASE_LINK, GRIPPER_JOINT
 
 pub use attempt::{AttemptTracker, FingerCommand, Outcome};
 pub use judge::{judge, judge_image_grasp, Failure, Gripper, Judgement};
+pub use lockstep::{Lockstep, LockstepConfig, Phase, Wake};
 pub use render::{look_at, looking_down, render, render_lit, DepthSensor, Lighting, View};
 pub use scene::{Material, Object, ObjectKind, Part, Scene, SceneConfig, Shape, Texture};
 
@@ -139,6 +141,19 @@ impl NodeParams for Params {
 }
 
 impl Params {
+    /// The lockstep these parameters give (simulated time).
+    pub fn lockstep(&self) -> LockstepConfig {
+        LockstepConfig {
+            step: Duration::from_secs_f64(self.step_s),
+            frame_period: Duration::from_secs_f64(1.0 / self.rate_hz),
+            arm_timeout: Duration::from_secs_f64(self.arm_timeout_s),
+            hold_for_plan: self.hold_for_plan,
+            hold_timeout: Duration::from_secs_f64(self.hold_timeout_s),
+            plan_grace: Duration::from_secs_f64(self.plan_grace_s),
+            real_time_factor: self.real_time_factor,
+        }
+    }
+
     /// The depth sensor these parameters name.
     pub fn sensor(&self) -> anyhow::Result<DepthSensor> {
         match self.depth_sensor.as_str() {
@@ -290,22 +305,15 @@ impl World {
         Ok(outcome)
     }
 
+    /// The reset an outcome scheduled, once its time has come.
+    fn reset_if_due(&mut self, now: Time) -> Option<SceneDescription> {
+        self.reset_at.is_some_and(|t| now >= t).then(|| self.reset(None, now))
+    }
+
     /// True when a frame now shows the scene to plan on: the arm still, no attempt under way.
     fn observing(&self) -> bool {
         self.tracker.idle() && self.reset_at.is_none() && self.latest.as_ref().is_none_or(|l| l.2)
     }
-}
-
-/// Where the lockstep simulation is (simulated time only).
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Phase {
-    /// Ready to advance time by one step.
-    Advance,
-    /// Waiting for the arm's joint state of time `t`.
-    WaitArm { t: Time },
-    /// Holding time for the plan of the frame stamped `frame` (`hold_for_plan`); `candidates`
-    /// says when perception's answer for it arrived.
-    Hold { frame: Time, candidates: Option<Instant> },
 }
 
 /// Runs the node until shutdown. On the wall clock it renders at `rate_hz`; under simulated
@@ -347,17 +355,10 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
     let frame_period = Duration::from_secs_f64(1.0 / params.rate_hz);
     let mut frame_tick = clock.interval(frame_period);
     let mut second = tokio::time::interval(Duration::from_secs(1));
-    let step = Duration::from_secs_f64(params.step_s);
-    // Simulated time: the phase, the next frame's time, when the arm last failed to answer, and
-    // the wall time at which simulated time started (for the real-time factor).
-    let mut phase = Phase::Advance;
-    let mut wake = Instant::now();
-    let mut next_frame = clock.now();
-    let mut arm_absent = false;
     if clock_source.is_some() {
         wait_for_graph(&ctx, &params).await;
     }
-    let (wall_start, sim_start) = (Instant::now(), clock.now());
+    let mut lockstep = Lockstep::new(params.lockstep(), clock.now(), Instant::now());
     let mut frames: u64 = 0;
     let mut render_ms = 0.0f64;
     info!(
@@ -428,9 +429,8 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
         }
     };
     loop {
-        // What to do once the arm has answered a step (or did not in time): reset, render when
-        // a frame is due, hold for its plan, then advance within the real-time factor.
-        let mut after_step = false;
+        // Under simulated time, whether the arm answered the step (or went silent).
+        let mut step_done = false;
         tokio::select! {
             _ = ctx.shutdown.wait() => break,
             Some(js) = joints.recv() => {
@@ -445,30 +445,13 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
                     }
                     Ok(None) => {}
                 }
-                if let Phase::WaitArm { t } = phase {
-                    if js.msg.header.stamp >= t {
-                        arm_absent = false;
-                        after_step = true;
-                    }
-                }
+                step_done = lockstep.joint_state(js.msg.header.stamp);
             }
             Some(g) = grippers.recv() => {
                 world.tracker.command(FingerCommand { at_s: g.msg.header.stamp.as_secs_f64(), opening_m: g.msg.position, effort: g.msg.max_effort });
             }
-            Some(p) = plans.recv() => {
-                if matches!(phase, Phase::Hold { frame, .. } if frame == p.msg.header.stamp) {
-                    phase = Phase::Advance;
-                    wake = pace(wall_start, sim_start, clock.now(), params.real_time_factor);
-                }
-            }
-            Some(c) = candidates.recv() => {
-                if let Phase::Hold { frame, candidates: None } = phase {
-                    if frame == c.msg.header.stamp {
-                        phase = Phase::Hold { frame, candidates: Some(Instant::now()) };
-                        wake = wake.min(Instant::now() + Duration::from_secs_f64(params.plan_grace_s));
-                    }
-                }
-            }
+            Some(p) = plans.recv() => lockstep.plan(p.msg.header.stamp, clock.now(), Instant::now()),
+            Some(c) = candidates.recv() => lockstep.candidates(c.msg.header.stamp, Instant::now()),
             Some(request) = resets.recv() => {
                 let seed = request.msg.use_seed.then_some(request.msg.seed);
                 let description = world.reset(seed, clock.now());
@@ -485,69 +468,61 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
             }
             // The wall clock: a frame every period.
             now = frame_tick.tick(), if clock_source.is_none() => {
-                if world.reset_at.is_some_and(|t| now >= t) {
-                    let description = world.reset(None, now);
-                    stats.add("resets", 1);
-                    if let Err(e) = scenes.put(&description).await { warn!("{e}"); }
-                }
+                reset_if_due(&mut world, now, &scenes, &stats).await;
                 render_ms = render_frame(&world, &mut frames, now).await.1;
             }
-            // Simulated time: the phase's deadline.
-            _ = tokio::time::sleep_until(wake.into()), if clock_source.is_some() => {
-                match phase {
-                    Phase::Advance => {
-                        let source = clock_source.as_ref().expect("simulated time has a source");
-                        let t = later(source.now(), step);
-                        source.set(t);
+            // Simulated time: the lockstep's deadline.
+            _ = tokio::time::sleep_until(lockstep.wake_at().into()), if clock_source.is_some() => {
+                match lockstep.wake(clock.now(), Instant::now()) {
+                    Wake::Advance(t) => {
+                        clock_source.as_ref().expect("simulated time has a source").set(t);
                         if let Err(e) = clock_pub.put(&ugrasp_msgs::Clock { clock: t }).await { warn!("{e}"); }
-                        phase = Phase::WaitArm { t };
-                        wake = Instant::now() + Duration::from_secs_f64(if arm_absent { 0.0 } else { params.arm_timeout_s });
                     }
-                    Phase::WaitArm { .. } => {
-                        if !arm_absent {
+                    Wake::ArmSilent { first } => {
+                        if first {
                             warn!("no joint state from the arm within {} s of a step: going on without waiting for it", params.arm_timeout_s);
                             stats.add("steps_without_arm", 1);
                         }
-                        arm_absent = true;
-                        after_step = true;
+                        step_done = true;
                     }
-                    Phase::Hold { frame, candidates } => {
-                        let why = if candidates.is_some() { "perception answered but no plan came" } else { "no answer from perception" };
+                    Wake::HoldTimedOut { frame, answered } => {
+                        let why = if answered { "perception answered but no plan came" } else { "no answer from perception" };
                         stats.add("holds_timed_out", 1);
                         tracing::debug!("frame at {:.3}: {why}; time goes on", frame.as_secs_f64());
-                        phase = Phase::Advance;
-                        wake = pace(wall_start, sim_start, clock.now(), params.real_time_factor);
                     }
                 }
             }
         }
-        if !after_step {
+        if !step_done {
             continue;
         }
         let now = clock.now();
-        if world.reset_at.is_some_and(|t| now >= t) {
-            let description = world.reset(None, now);
-            stats.add("resets", 1);
-            if let Err(e) = scenes.put(&description).await {
-                warn!("{e}");
-            }
-        }
-        phase = Phase::Advance;
-        wake = pace(wall_start, sim_start, now, params.real_time_factor);
-        if now >= next_frame {
-            next_frame = later(next_frame, frame_period);
+        reset_if_due(&mut world, now, &scenes, &stats).await;
+        if lockstep.step_done(now, Instant::now()) {
             let observing = world.observing();
             let (stamp, ms) = render_frame(&world, &mut frames, now).await;
             render_ms = ms;
             if let Some(stamp) = stamp {
-                if params.hold_for_plan && observing {
-                    phase = Phase::Hold { frame: stamp, candidates: None };
-                    wake = Instant::now() + Duration::from_secs_f64(params.hold_timeout_s);
-                }
+                lockstep.rendered(stamp, observing, Instant::now());
             }
         }
     }
     Ok(ctx)
+}
+
+/// Resets the scene when an outcome's reset is due, and says so on the scene topic.
+async fn reset_if_due(
+    world: &mut World,
+    now: Time,
+    scenes: &ugrasp_bus::Publisher<SceneDescription>,
+    stats: &ugrasp_bus::NodeStats,
+) {
+    if let Some(description) = world.reset_if_due(now) {
+        stats.add("resets", 1);
+        if let Err(e) = scenes.put(&description).await {
+            warn!("{e}");
+        }
+    }
 }
 
 /// Waits (wall time, at most `wait_for_s`) until every topic of `wait_for` has a subscriber.
@@ -577,14 +552,4 @@ async fn wait_for_graph(ctx: &NodeContext, params: &Params) {
             _ = tokio::time::sleep(Duration::from_millis(100)) => {}
         }
     }
-}
-
-/// The wall-clock instant by which simulated time `now` is due at `real_time_factor` (now when
-/// the factor is 0: as fast as possible).
-fn pace(wall_start: Instant, sim_start: Time, now: Time, real_time_factor: f64) -> Instant {
-    if real_time_factor <= 0.0 {
-        return Instant::now();
-    }
-    let sim = seconds_between(sim_start, now).max(0.0);
-    wall_start + Duration::from_secs_f64(sim / real_time_factor)
 }

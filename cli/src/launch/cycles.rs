@@ -1,0 +1,82 @@
+//! A launched graph with the grasp loop beside it: `ugrasp launch --attempts` and each run of
+//! `ugrasp eval` start the nodes, join them on a session of their own, wait for every node,
+//! run the cycles on the graph's clock, then stop the graph.
+
+use std::time::Duration;
+
+use ugrasp_bus::{Namespace, Shutdown};
+use ugrasp_grasp_loop::{run_cycles, CycleConfig, CycleReport};
+
+use crate::launch::{run_graph, NodeOutcome, NodeSpec};
+use crate::node_kinds::NodeKind;
+
+/// Runs `nodes` and `config`'s cycles on them; stops the graph when the cycles are done or on
+/// `shutdown`. The reports are `None` when the graph ended first. `wait_for` bounds the wait
+/// for every node's liveliness; `on_report` sees each cycle's report as it comes.
+pub async fn run_graph_with_cycles(
+    nodes: Vec<NodeSpec>,
+    namespace: &Namespace,
+    config: &CycleConfig,
+    shutdown: &Shutdown,
+    wait_for: Duration,
+    on_report: &mut dyn FnMut(&CycleReport),
+) -> anyhow::Result<(Vec<NodeOutcome>, Option<Vec<CycleReport>>)> {
+    // Join the graph the way its nodes do.
+    let client = nodes
+        .iter()
+        .find(|n| n.kind != NodeKind::Router)
+        .ok_or_else(|| anyhow::anyhow!("the grasp loop needs nodes besides the router"))?;
+    let names: Vec<String> = nodes.iter().filter(|n| n.kind != NodeKind::Router).map(|n| n.name.clone()).collect();
+    let sim_time = nodes.iter().any(|n| n.sim_time);
+    let args = ugrasp_bus::BusArgs {
+        namespace: namespace.as_str().to_owned(),
+        config: client.zenoh.config.clone(),
+        connect: client.zenoh.connect.clone(),
+        ..ugrasp_bus::BusArgs::default()
+    };
+    let (graph_trigger, graph_stop) = Shutdown::manual();
+    let mut graph = tokio::spawn(run_graph(nodes, namespace.clone(), graph_stop));
+    let session = ugrasp_bus::open_session(&args, ugrasp_bus::Role::Node).await?;
+    let bus = ugrasp_bus::Bus::new(session, namespace.clone());
+    // The cycles read the graph's clock: simulated time when its nodes do.
+    let clock = if sim_time {
+        let (clock, setter) = ugrasp_bus::Clock::simulated(ugrasp_msgs::Time::default());
+        ugrasp_bus::follow_clock(&bus, std::sync::Arc::new(setter)).await?;
+        clock
+    } else {
+        ugrasp_bus::Clock::wall()
+    };
+    let cycles = async {
+        wait_for_nodes(&bus, &names, wait_for).await?;
+        tracing::info!("all {} nodes up; running {} grasp cycles", names.len(), config.attempts);
+        run_cycles(&bus, &clock, config, shutdown, on_report).await
+    };
+    let (reports, outcomes) = tokio::select! {
+        reports = cycles => {
+            graph_trigger.fire();
+            (Some(reports), graph.await?)
+        }
+        outcomes = &mut graph => (None, outcomes?),
+    };
+    let _ = bus.session().close().await;
+    Ok((outcomes, reports.transpose()?))
+}
+
+/// Waits until every named node's liveliness token is up.
+pub async fn wait_for_nodes(bus: &ugrasp_bus::Bus, names: &[String], timeout: Duration) -> anyhow::Result<()> {
+    let deadline = std::time::Instant::now() + timeout;
+    loop {
+        let up =
+            crate::commands::introspect::live_nodes(bus.session(), bus.namespace(), Duration::from_millis(500)).await?;
+        let missing: Vec<&str> = names.iter().filter(|n| !up.contains(n)).map(String::as_str).collect();
+        if missing.is_empty() {
+            return Ok(());
+        }
+        anyhow::ensure!(
+            std::time::Instant::now() < deadline,
+            "nodes not up within {timeout:?}: {}",
+            missing.join(", ")
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+}
