@@ -80,7 +80,16 @@ params = {{ speed_scale = 1.0 }}
             .unwrap_or_else(|| panic!("no line for attempt {attempt}:\n{tail}"));
         // Every stage of the cycle was timed, or the line says why the attempt stopped short.
         assert!(line.contains("total "), "{line}");
-        assert!(line.contains("HELD") || line.contains("FAILED"), "{line}");
+        // The loop reports what the world judged: the same verdict, object and reason as the
+        // world's own log line for that attempt, or (no attempt reached the world) why not.
+        let (verdict, rest) = line.split_once(": ").unwrap().1.split_at(6);
+        let judged = rest.trim_start().rsplit_once(" [").map_or(rest.trim_start(), |(j, _)| j);
+        if judged.contains("timed out") || judged.contains("no candidate could be planned") {
+            assert_eq!(verdict, "FAILED", "{line}");
+        } else {
+            let world = format!("attempt {}: {} {judged}", world_attempt(&out, judged), verdict.trim_end());
+            assert!(out.contains(&world), "the world did not judge '{world}':\n{tail}");
+        }
     }
     let rate = out.lines().find(|l| l.contains("success rate: ")).unwrap_or_else(|| panic!("no success rate:\n{tail}"));
     assert!(rate.contains("/2 ("), "{rate}");
@@ -237,4 +246,13 @@ fn the_closed_loop_evaluation_writes_its_report_and_every_trial() {
     let q = ugrasp_data::codec::read_rgb8(&dir.path().join("q-full-household.png")).unwrap();
     assert_eq!((q.width, q.height), (1280, 480));
     assert!(!dir.path().join("q-oracle-household.png").exists(), "the oracle has no Q map");
+}
+
+/// The number the world gave the attempt it judged with `judged` ("object: reason").
+fn world_attempt(out: &str, judged: &str) -> u32 {
+    out.lines()
+        .filter_map(|l| l.split_once("INFO attempt ").map(|(_, r)| r))
+        .find(|r| r.ends_with(judged))
+        .and_then(|r| r.split_once(':')?.0.parse().ok())
+        .unwrap_or_else(|| panic!("no world judgement ends with '{judged}'"))
 }

@@ -258,8 +258,7 @@ impl EvalArgs {
             };
             let figures = match &self.figures {
                 Some(root) => {
-                    let stem = path.file_stem().map_or("model".into(), |s| s.to_string_lossy().into_owned());
-                    let dir = root.join(stem);
+                    let dir = root.join(crate::launch::trials::model_name(&path.display().to_string()));
                     std::fs::create_dir_all(&dir).with_context(|| format!("{}: cannot create", dir.display()))?;
                     Some(dir)
                 }
