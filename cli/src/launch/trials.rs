@@ -269,6 +269,18 @@ fn kind_of(object: &str) -> &str {
     object.rsplit_once('_').map_or(object, |(k, _)| k)
 }
 
+/// The distinct keys of `rows`, in the order they first appear.
+fn first_seen<K: PartialEq>(rows: &[TrialRow], key: impl Fn(&TrialRow) -> K) -> Vec<K> {
+    let mut keys = Vec::new();
+    for r in rows {
+        let k = key(r);
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    keys
+}
+
 /// A bar chart of the success rate per object kind, a bar per model and pose option (PNG).
 pub fn success_chart(rows: &[TrialRow], file: &Path) -> anyhow::Result<()> {
     use plotters::prelude::*;
@@ -276,13 +288,7 @@ pub fn success_chart(rows: &[TrialRow], file: &Path) -> anyhow::Result<()> {
     let mut kinds: Vec<&str> = rows.iter().filter(|r| !r.object.is_empty()).map(|r| kind_of(&r.object)).collect();
     kinds.sort_unstable();
     kinds.dedup();
-    let mut runs: Vec<(String, String)> = Vec::new();
-    for r in rows {
-        let key = (r.model.clone(), r.orientation.clone());
-        if !runs.contains(&key) {
-            runs.push(key);
-        }
-    }
+    let runs = first_seen(rows, |r| (r.model.clone(), r.orientation.clone()));
     let (w, h) = (900u32, 420u32);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
@@ -454,13 +460,7 @@ const PUBLISHED: [(&str, &str, &str, &str); 4] = [
 /// The markdown report: per run (model × pose option × set) SR, RGR and PT, per model and set
 /// the RGG, with the command and the trials' file.
 pub fn report(rows: &[TrialRow], rgg: &[(String, &'static str, Repeatability)], command: &str, csv: &Path) -> String {
-    let mut runs: Vec<(String, String, &'static str)> = Vec::new();
-    for r in rows {
-        let key = (r.model.clone(), r.orientation.clone(), r.set);
-        if !runs.contains(&key) {
-            runs.push(key);
-        }
-    }
+    let runs = first_seen(rows, |r| (r.model.clone(), r.orientation.clone(), r.set));
     let run_figures = |model: &str, orientation: &str, set: &str| {
         let of: Vec<TrialRow> =
             rows.iter().filter(|r| r.model == model && r.orientation == orientation && r.set == set).cloned().collect();
