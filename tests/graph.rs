@@ -57,7 +57,7 @@ async fn liveliness_appears_and_vanishes_when_the_process_is_killed() {
             break;
         }
     }
-    let up = ugrasp::commands::introspect::live_nodes(bus.session(), &ns, Duration::from_secs(1)).await.unwrap();
+    let up = ugrasp_bus::live_nodes(bus.session(), &ns, Duration::from_secs(1)).await.unwrap();
     assert!(!up.contains(&"normals".to_owned()), "{up:?}");
     bus.session().close().await.unwrap();
 }

@@ -12,6 +12,7 @@ use clap::{Parser, Subcommand};
 use commands::bench::BenchArgs;
 use commands::data::{LabelArgs, SynthArgs};
 use commands::eval::EvalArgs;
+use commands::fuzz::FuzzArgs;
 use commands::introspect::{EchoArgs, HzArgs, NodesArgs, TopicsArgs};
 use commands::launch::LaunchArgs;
 use commands::model::ModelArgs;
@@ -59,6 +60,9 @@ pub enum Command {
     Train(TrainArgs),
     /// Score trained models on a dataset: top-1 rectangle accuracy (the paper's dataset metric).
     Eval(EvalArgs),
+    /// Send malformed and hostile payloads to every key and service of a running graph; fail if
+    /// a node is lost.
+    Fuzz(FuzzArgs),
     /// Measure speed: `ugrasp bench normals|ik|perception|world|synth [--json]`.
     Bench(BenchArgs),
     /// Inspect the networks: `ugrasp model info`.
@@ -83,6 +87,7 @@ impl Command {
             Command::Label(c) => c.execute(),
             Command::Train(c) => c.execute(),
             Command::Eval(c) => c.execute().await,
+            Command::Fuzz(c) => c.execute().await,
             Command::Bench(c) => c.execute().await,
             Command::Model(c) => c.execute(),
         }

@@ -112,9 +112,7 @@ pub async fn test_bus(port: u16, ns: &Namespace) -> Bus {
 pub async fn wait_for_nodes(bus: &Bus, names: &[&str], timeout: Duration) {
     let deadline = Instant::now() + timeout;
     loop {
-        let up = ugrasp::commands::introspect::live_nodes(bus.session(), bus.namespace(), Duration::from_millis(500))
-            .await
-            .unwrap();
+        let up = ugrasp_bus::live_nodes(bus.session(), bus.namespace(), Duration::from_millis(500)).await.unwrap();
         if names.iter().all(|n| up.iter().any(|u| u == n)) {
             return;
         }

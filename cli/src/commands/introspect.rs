@@ -32,28 +32,6 @@ pub struct NodesArgs {
     pub bus: BusArgs,
 }
 
-/// Names of the nodes whose liveliness tokens are up in the namespace.
-pub async fn live_nodes(session: &zenoh::Session, ns: &Namespace, timeout: Duration) -> anyhow::Result<Vec<String>> {
-    let pattern = ns.node_key("*");
-    let replies = session
-        .liveliness()
-        .get(&pattern)
-        .timeout(timeout)
-        .await
-        .map_err(|e| anyhow::anyhow!("liveliness query '{pattern}': {e}"))?;
-    let mut names = Vec::new();
-    while let Ok(reply) = replies.recv_async().await {
-        if let Ok(sample) = reply.result() {
-            if let Some(name) = ns.strip(sample.key_expr().as_str()).and_then(|p| p.strip_prefix("node/")) {
-                names.push(name.to_owned());
-            }
-        }
-    }
-    names.sort();
-    names.dedup();
-    Ok(names)
-}
-
 impl NodesArgs {
     /// Runs the command.
     pub async fn execute(self) -> anyhow::Result<()> {
@@ -61,7 +39,7 @@ impl NodesArgs {
         let session = open_session(&self.bus, Role::Tool).await?;
         let timeout = Duration::from_secs_f64(self.timeout_s);
         let bus = Bus::new(session.clone(), ns.clone());
-        let names = live_nodes(&session, &ns, timeout).await?;
+        let names = ugrasp_bus::live_nodes(&session, &ns, timeout).await?;
         let mut rows = Vec::new();
         for name in &names {
             let status = bus.query_at::<Empty, NodeStatus>(ns.status_key(name), &Empty::default(), timeout).await;

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod data;
 pub mod eval;
+pub mod fuzz;
 pub mod introspect;
 pub mod launch;
 pub mod model;

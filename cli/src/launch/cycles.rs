@@ -66,8 +66,7 @@ pub async fn run_graph_with_cycles(
 pub async fn wait_for_nodes(bus: &ugrasp_bus::Bus, names: &[String], timeout: Duration) -> anyhow::Result<()> {
     let deadline = std::time::Instant::now() + timeout;
     loop {
-        let up =
-            crate::commands::introspect::live_nodes(bus.session(), bus.namespace(), Duration::from_millis(500)).await?;
+        let up = ugrasp_bus::live_nodes(bus.session(), bus.namespace(), Duration::from_millis(500)).await?;
         let missing: Vec<&str> = names.iter().filter(|n| !up.contains(n)).map(String::as_str).collect();
         if missing.is_empty() {
             return Ok(());

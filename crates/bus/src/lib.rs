@@ -19,7 +19,7 @@ pub use args::{open_session, BusArgs, Mode, Role, DEFAULT_ROUTER_ENDPOINT};
 pub use clock::{later, seconds_between, Clock, ClockSetter, Interval};
 pub use error::{Error, Result};
 pub use logging::Throttle;
-pub use node::{follow_clock, hostname, run_node, NodeArgs, NodeContext, STATUS_PERIOD};
+pub use node::{follow_clock, hostname, live_nodes, run_node, NodeArgs, NodeContext, STATUS_PERIOD};
 pub use params::{param_value, parse_params, NodeParams};
 pub use pubsub::{encoding_of, type_name_of, Buffering, Bus, Publisher, Received, Subscriber};
 pub use query::{Queryable, Request, Service};

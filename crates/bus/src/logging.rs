@@ -40,6 +40,13 @@ impl Throttle {
     }
 }
 
+impl Default for Throttle {
+    /// One line per kind every five seconds.
+    fn default() -> Self {
+        Self::new(std::time::Duration::from_secs(5))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

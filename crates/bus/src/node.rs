@@ -207,3 +207,29 @@ where
     ctx.stop().await;
     Ok(())
 }
+
+/// Names of the nodes whose liveliness tokens are up in the namespace.
+pub async fn live_nodes(
+    session: &zenoh::Session,
+    ns: &crate::topic::Namespace,
+    timeout: Duration,
+) -> anyhow::Result<Vec<String>> {
+    let pattern = ns.node_key("*");
+    let replies = session
+        .liveliness()
+        .get(&pattern)
+        .timeout(timeout)
+        .await
+        .map_err(|e| anyhow::anyhow!("liveliness query '{pattern}': {e}"))?;
+    let mut names = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            if let Some(name) = ns.strip(sample.key_expr().as_str()).and_then(|p| p.strip_prefix("node/")) {
+                names.push(name.to_owned());
+            }
+        }
+    }
+    names.sort();
+    names.dedup();
+    Ok(names)
+}

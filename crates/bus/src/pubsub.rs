@@ -4,7 +4,6 @@ use std::marker::PhantomData;
 use std::sync::Arc;
 use std::time::Instant;
 
-use tracing::warn;
 use ugrasp_msgs::{decode, encode, Message};
 use zenoh::bytes::Encoding;
 use zenoh::handlers::{FifoChannel, FifoChannelHandler, RingChannel, RingChannelHandler};
@@ -201,8 +200,7 @@ impl<M: Message> Subscriber<M> {
                 Err(e) => {
                     let reason =
                         format!("'{key}': payload of {} bytes is not a {}: {e}", bytes.len(), M::DEFINITION.name);
-                    warn!("dropped {reason}");
-                    self.stats.count_decode_error(reason);
+                    self.stats.count_decode_error(&key, reason);
                 }
             }
         }

@@ -153,8 +153,7 @@ impl<Req: Message, Resp: Message> Queryable<Req, Resp> {
                         bytes.len(),
                         Req::DEFINITION.name
                     );
-                    warn!("refused {reason}");
-                    self.bus.stats().count_decode_error(reason.clone());
+                    self.bus.stats().count_decode_error(&self.key, reason.clone());
                     if let Err(e) = query.reply_err(reason).await {
                         warn!("replying to '{}': {e}", self.key);
                     }

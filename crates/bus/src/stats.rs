@@ -15,6 +15,9 @@ pub struct NodeStats {
     rejected: AtomicU64,
     last_error: Mutex<String>,
     counters: Mutex<BTreeMap<String, u64>>,
+    /// Decode errors are logged at most once per key and period: a flood of bad payloads must
+    /// not flood the log.
+    log: Mutex<crate::Throttle>,
 }
 
 /// A snapshot of [`NodeStats`].
@@ -45,9 +48,13 @@ impl NodeStats {
         self.published.fetch_add(1, Ordering::Relaxed);
     }
 
-    /// Counts a payload that did not decode, remembering why.
-    pub fn count_decode_error(&self, reason: String) {
+    /// Counts a payload on `key` that did not decode, remembering why, and logs it (throttled
+    /// per key).
+    pub fn count_decode_error(&self, key: &str, reason: String) {
         self.decode_errors.fetch_add(1, Ordering::Relaxed);
+        if let Some(line) = self.log.lock().ok().and_then(|mut t| t.pass(key, format!("dropped {reason}"))) {
+            tracing::warn!("{line}");
+        }
         self.set_last_error(reason);
     }
 

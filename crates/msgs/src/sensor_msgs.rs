@@ -73,7 +73,8 @@ impl Image {
     /// Depth in metres, row-major, NaN where missing, from a 32FC1 (m) or 16UC1 (mm) image.
     pub fn depth_m(&self) -> Result<Vec<f32>, String> {
         self.validate()?;
-        let row_bytes = (self.width * encodings::bytes_per_pixel(&self.encoding).unwrap_or(1)) as usize;
+        // Validated: width × bytes per pixel fits in the step.
+        let row_bytes = self.width as usize * encodings::bytes_per_pixel(&self.encoding).unwrap_or(1) as usize;
         let rows = self.data.chunks_exact(self.step as usize).map(|row| &row[..row_bytes]);
         let missing_to_nan = |d: f32| if d.is_finite() && d > 0.0 { d } else { f32::NAN };
         match self.encoding.as_str() {
@@ -95,11 +96,16 @@ impl Image {
     pub fn validate(&self) -> Result<(), String> {
         let bpp = encodings::bytes_per_pixel(&self.encoding)
             .ok_or_else(|| format!("unknown encoding '{}'", self.encoding))?;
-        if self.step < self.width * bpp {
+        // No reader can use an image without pixels (and its rows would be 0 bytes long).
+        if self.width == 0 || self.height == 0 {
+            return Err(format!("the image has no pixels ({}×{})", self.width, self.height));
+        }
+        // In 64 bits: a hostile width or height must not overflow the check itself.
+        if u64::from(self.step) < u64::from(self.width) * u64::from(bpp) {
             return Err(format!("step {} is shorter than width {} × {} bytes", self.step, self.width, bpp));
         }
-        let needed = self.step as usize * self.height as usize;
-        if self.data.len() != needed {
+        let needed = u64::from(self.step) * u64::from(self.height);
+        if self.data.len() as u64 != needed {
             return Err(format!(
                 "data holds {} bytes, {}×{} at step {} needs {}",
                 self.data.len(),

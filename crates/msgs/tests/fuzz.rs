@@ -104,10 +104,15 @@ fn apply(mut bytes: Vec<u8>, m: &Mutation) -> Vec<u8> {
     bytes
 }
 
-/// Every registered type's decoder on `bytes`: each returns, none panics.
+/// Every registered type's decoder on `bytes`: each returns, none panics; an image that decodes
+/// is also checked and read as depth (what every image subscriber does first).
 fn decode_with_every_type(bytes: &[u8]) {
     for t in TYPES {
         let _ = (t.to_json)(bytes);
+    }
+    if let Ok(image) = decode::<Image>(bytes) {
+        let _ = image.validate();
+        let _ = image.depth_m();
     }
 }
 
@@ -131,6 +136,22 @@ proptest! {
         framed.extend_from_slice(&bytes);
         decode_with_every_type(&framed);
     }
+}
+
+#[test]
+fn an_image_whose_sizes_overflow_is_refused_not_a_crash() {
+    // Found by `ugrasp fuzz`: width × height at u32::MAX overflowed the size check itself.
+    let h = Header::default();
+    let mut huge = Image::from_rgb8(h.clone(), 2, 2, vec![0; 12]);
+    (huge.width, huge.height, huge.step) = (u32::MAX, u32::MAX, u32::MAX);
+    assert!(huge.validate().unwrap_err().contains("shorter than width"));
+    huge.step = 2;
+    huge.width = 1;
+    huge.encoding = "16UC1".into();
+    assert!(huge.depth_m().unwrap_err().contains("needs"), "{:?}", huge.validate());
+    // Also found by it: an empty image passed the check and its 0-byte rows crashed the reader.
+    let empty = Image::from_depth_m(h, 0, 0, &[]);
+    assert!(empty.depth_m().unwrap_err().contains("no pixels"));
 }
 
 #[test]
