@@ -239,3 +239,87 @@ fn offline_planner_replay_reproduces_plans_and_catches_a_changed_parameter() {
     let e = replay_offline(&recording, OfflineNode::Planner, &["orientation=\"surface-normal\"".into()]).unwrap_err();
     assert!(e.to_string().contains("orientation=viewpoint"), "{e}");
 }
+
+/// Messages readable in a file, and the damage that ended the reading.
+fn readable(file: &Path) -> (u64, Option<String>) {
+    let mut messages = Recording::open(file).unwrap().messages().unwrap();
+    let n = messages.by_ref().count() as u64;
+    (n, messages.damage().map(str::to_owned))
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_killed_recorder_loses_at_most_its_open_chunk() {
+    let (port, ns) = (free_port(), unique_namespace("record-kill"));
+    let _router = spawn_router(port, &ns);
+    let _arm = spawn_node("arm-driver", "arm", port, &ns, &["rate_hz=100"]);
+    let bus = test_bus(port, &ns).await;
+    wait_for_nodes(&bus, &["arm"], Duration::from_secs(30)).await;
+    let joints = bus.subscriber(ugrasp_interfaces::JOINT_STATES, ugrasp_bus::Buffering::Queue(4096)).await.unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("killed.mcap");
+    let mut recorder = record(port, ns.as_str(), &file, &["joint_states"]);
+    // Count what the arm published while the recorder ran, then kill it without warning.
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let mut seen = 0u64;
+    let until = std::time::Instant::now() + Duration::from_secs(3);
+    while std::time::Instant::now() < until {
+        if tokio::time::timeout(Duration::from_millis(100), joints.recv()).await.is_ok() {
+            seen += 1;
+        }
+    }
+    recorder.signal(Signal::SIGKILL);
+    recorder.wait_timeout(Duration::from_secs(10)).expect("SIGKILL ends the recorder");
+    let (read, damage) = readable(&file);
+    // Chunks close every second: at most about 1 s of 100 Hz joint states is lost, and the
+    // file says it was not finished.
+    assert!(read + 150 >= seen, "read {read} of the {seen}+ joint states published in the last 3 s");
+    assert!(damage.is_some(), "a killed recorder's file has no summary");
+    let info = ugrasp().args(["info"]).arg(&file).output().unwrap();
+    assert!(info.status.success(), "{}", String::from_utf8_lossy(&info.stderr));
+    assert!(String::from_utf8_lossy(&info.stdout).contains("/joint_states"));
+    bus.session().close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_full_disk_ends_the_recording_with_a_clear_error_and_a_readable_file() {
+    if !nix::unistd::geteuid().is_root() {
+        // CI runs as root: there a skip would hide the test, so it fails instead.
+        assert!(std::env::var_os("CI").is_none(), "CI must run this test as root (a tmpfs mount)");
+        eprintln!("SKIPPED: needs root to mount a small tmpfs (CI runs as root)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let disk = dir.path().join("disk");
+    std::fs::create_dir(&disk).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=6m", "tmpfs"])
+        .arg(&disk)
+        .status()
+        .expect("run mount");
+    assert!(mounted.success(), "mount a 6 MB tmpfs");
+    struct Unmount(std::path::PathBuf);
+    impl Drop for Unmount {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new("umount").arg(&self.0).status();
+        }
+    }
+    let _unmount = Unmount(disk.clone());
+
+    let (port, ns) = (free_port(), unique_namespace("record-full"));
+    let _router = spawn_router(port, &ns);
+    let _world = spawn_node("sim-world", "world", port, &ns, &["rate_hz=10", "threads=1"]);
+    let bus = test_bus(port, &ns).await;
+    wait_for_nodes(&bus, &["world"], Duration::from_secs(30)).await;
+    let file = disk.join("full.mcap");
+    let mut recorder = record(port, ns.as_str(), &file, &["camera/**"]);
+    // Frames of ~2.4 MB fill 6 MB within seconds: the recorder must stop by itself.
+    let exit = recorder.wait_timeout(Duration::from_secs(60)).expect("the recorder did not stop on a full disk");
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(recorder.child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert!(!exit.success(), "a full disk is an error");
+    assert!(stderr.contains("recording stopped") && stderr.contains("No space left on device"), "{stderr}");
+    assert!(stderr.contains(&file.display().to_string()), "the error names the file: {stderr}");
+    let (read, _) = readable(&file);
+    assert!(read >= 1, "the chunks written before the disk filled are readable");
+    bus.session().close().await.unwrap();
+}

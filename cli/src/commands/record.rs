@@ -78,6 +78,7 @@ impl RecordArgs {
         let mut options = RecordOptions::new(&self.output, ns.as_str());
         options.split_size = self.split_size;
         options.split_duration = self.split_duration.map(Duration::from_secs_f64);
+        let idle_flush = options.chunk_interval;
         let recorder = Recorder::create(options)?;
         let shutdown = Shutdown::on_signals()?;
         let session = open_session(&self.bus, Role::Tool).await?;
@@ -116,19 +117,26 @@ impl RecordArgs {
         drop(tx);
         let progress = Arc::new((AtomicU64::new(0), AtomicU64::new(0)));
         let writer_progress = progress.clone();
-        let writer = std::thread::spawn(move || -> anyhow::Result<(Recorder, Vec<String>)> {
+        // The first write error (a full disk, a removed drive) ends the recording: later writes
+        // would only fail too, and the file must stay readable up to it.
+        let (failed_tx, mut failed) = tokio::sync::mpsc::unbounded_channel::<String>();
+        let writer = std::thread::spawn(move || -> anyhow::Result<(Recorder, Option<String>)> {
             let mut recorder = recorder;
-            let mut errors = Vec::new();
-            for sample in rx {
-                if let Err(e) = recorder.write(&sample) {
-                    if errors.len() < 5 {
-                        errors.push(e.to_string());
-                    }
+            loop {
+                let written = match rx.recv_timeout(idle_flush) {
+                    Ok(sample) => recorder.write(&sample),
+                    // Quiet topics: the open chunk still reaches the disk every interval.
+                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => recorder.flush(),
+                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+                };
+                if let Err(e) = written {
+                    let _ = failed_tx.send(e.to_string());
+                    return Ok((recorder, Some(e.to_string())));
                 }
                 writer_progress.0.store(recorder.messages, Ordering::Relaxed);
                 writer_progress.1.store(recorder.bytes, Ordering::Relaxed);
             }
-            Ok((recorder, errors))
+            Ok((recorder, None))
         });
         eprintln!("[record] recording {} to {} (Ctrl-C to stop)", keys.join(", "), self.output.display());
 
@@ -140,6 +148,7 @@ impl RecordArgs {
         loop {
             tokio::select! {
                 _ = shutdown.wait() => break,
+                Some(_) = failed.recv() => break,
                 _ = async { match deadline { Some(d) => tokio::time::sleep_until(d.into()).await, None => std::future::pending().await } } => break,
                 _ = tick.tick() => {
                     let (messages, bytes) = (progress.0.load(Ordering::Relaxed), progress.1.load(Ordering::Relaxed));
@@ -168,12 +177,21 @@ impl RecordArgs {
             let _ = subscriber.undeclare().await;
         }
         let _ = session.close().await;
-        let (recorder, errors) = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
+        let (recorder, failure) = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
         let (messages, bytes, unknown) = (recorder.messages, recorder.bytes, recorder.unknown_types().to_vec());
-        let files = recorder.finish()?;
-        for e in &errors {
-            eprintln!("[record] write error: {e}");
+        let current = recorder.current_file().display().to_string();
+        if let Some(failure) = failure {
+            // The summary may not fit either; the chunks written before stay readable.
+            let summary = match recorder.finish() {
+                Ok(_) => "with its summary".to_owned(),
+                Err(e) => format!("without its summary ({e})"),
+            };
+            anyhow::bail!(
+                "recording stopped: {failure}\n  {current} keeps what was written before it (up to {messages} messages), {summary}; \
+                 `ugrasp info {current}` reads them"
+            );
         }
+        let files = recorder.finish()?;
         if !unknown.is_empty() {
             eprintln!("[record] no schema for {}: recorded with an empty schema", unknown.join(", "));
         }

@@ -35,18 +35,22 @@ pub struct RecordOptions {
     pub split_duration: Option<Duration>,
     /// Uncompressed chunk size (bytes).
     pub chunk_size: u64,
+    /// A chunk is closed (and the file flushed) at least this often: what a crash of the
+    /// recorder can lose.
+    pub chunk_interval: Duration,
     /// The namespace the keys were recorded from, kept in the file's metadata for remapping.
     pub namespace: String,
 }
 
 impl RecordOptions {
-    /// Options for one unsplit file with 4 MiB chunks.
+    /// Options for one unsplit file with chunks of 4 MiB or 1 s, whichever comes first.
     pub fn new(path: impl Into<PathBuf>, namespace: &str) -> Self {
         Self {
             path: path.into(),
             split_size: None,
             split_duration: None,
             chunk_size: 4 << 20,
+            chunk_interval: Duration::from_secs(1),
             namespace: namespace.into(),
         }
     }
@@ -78,6 +82,18 @@ pub struct RecordError {
     pub reason: String,
 }
 
+/// An error with its causes, `: `-separated: the writer's "I/O error" says little without the
+/// OS's "No space left on device" under it.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text.push_str(&format!(": {c}"));
+        cause = c.source();
+    }
+    text
+}
+
 /// Writes samples to MCAP files.
 pub struct Recorder {
     options: RecordOptions,
@@ -86,6 +102,8 @@ pub struct Recorder {
     index: usize,
     file_start: Option<u64>,
     file_bytes: u64,
+    /// Log time of the open chunk's first message.
+    chunk_start: Option<u64>,
     files: Vec<PathBuf>,
     /// Messages written, over all files.
     pub messages: u64,
@@ -110,6 +128,7 @@ impl Recorder {
             index: 0,
             file_start: None,
             file_bytes: 0,
+            chunk_start: None,
             files: Vec::new(),
             messages: 0,
             bytes: 0,
@@ -132,7 +151,7 @@ impl Recorder {
             .profile("ros2")
             .library(concat!("ugrasp ", env!("CARGO_PKG_VERSION")));
         let mut writer =
-            mcap::Writer::with_options(BufWriter::new(file), options).map_err(|e| Self::error(&path, e))?;
+            mcap::Writer::with_options(BufWriter::new(file), options).map_err(|e| Self::error(&path, chain(&e)))?;
         let metadata = mcap::records::Metadata {
             name: METADATA_NAME.into(),
             metadata: BTreeMap::from([
@@ -140,7 +159,7 @@ impl Recorder {
                 ("file_index".to_owned(), self.index.to_string()),
             ]),
         };
-        writer.write_metadata(&metadata).map_err(|e| Self::error(&path, e))?;
+        writer.write_metadata(&metadata).map_err(|e| Self::error(&path, chain(&e)))?;
         self.writer = Some(writer);
         self.channels.clear();
         self.file_start = None;
@@ -152,7 +171,7 @@ impl Recorder {
     fn close_current(&mut self) -> Result<(), RecordError> {
         if let Some(mut writer) = self.writer.take() {
             let path = self.files.last().cloned().unwrap_or_default();
-            writer.finish().map_err(|e| Self::error(&path, e))?;
+            writer.finish().map_err(|e| Self::error(&path, chain(&e)))?;
         }
         Ok(())
     }
@@ -183,7 +202,7 @@ impl Recorder {
         let channel = match self.channels.get(&sample.key) {
             Some(&id) => id,
             None => {
-                let id = self.add_channel(sample).map_err(|e| Self::error(&path, e))?;
+                let id = self.add_channel(sample).map_err(|e| Self::error(&path, chain(&e)))?;
                 self.channels.insert(sample.key.clone(), id);
                 id
             }
@@ -195,12 +214,26 @@ impl Recorder {
             log_time: sample.log_time,
             publish_time: sample.publish_time,
         };
-        writer.write_to_known_channel(&header, &sample.data).map_err(|e| Self::error(&path, e))?;
+        writer.write_to_known_channel(&header, &sample.data).map_err(|e| Self::error(&path, chain(&e)))?;
         self.file_start.get_or_insert(sample.log_time);
+        let chunk_start = *self.chunk_start.get_or_insert(sample.log_time);
+        if sample.log_time.saturating_sub(chunk_start) >= self.options.chunk_interval.as_nanos() as u64 {
+            self.flush()?;
+        }
         self.file_bytes += sample.data.len() as u64;
         self.messages += 1;
         self.bytes += sample.data.len() as u64;
         Ok(())
+    }
+
+    /// Closes the open chunk and flushes the file: everything written so far survives a crash.
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.chunk_start = None;
+        let path = self.current_file().to_path_buf();
+        match self.writer.as_mut() {
+            Some(w) => w.flush().map_err(|e| Self::error(&path, chain(&e))),
+            None => Ok(()),
+        }
     }
 
     fn add_channel(&mut self, sample: &Sample) -> mcap::McapResult<u16> {
