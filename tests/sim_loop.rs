@@ -256,3 +256,95 @@ fn world_attempt(out: &str, judged: &str) -> u32 {
         .and_then(|r| r.split_once(':')?.0.parse().ok())
         .unwrap_or_else(|| panic!("no world judgement ends with '{judged}'"))
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn an_arm_killed_mid_trajectory_fails_its_cycle_with_why_restarts_and_the_next_cycle_runs() {
+    let (port, ns) = (free_port(), unique_namespace("kill-arm"));
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_launch(
+        dir.path(),
+        &format!(
+            r#"
+namespace = "{ns}"
+sim_time = true
+[zenoh]
+connect = ["tcp/127.0.0.1:{port}"]
+
+[[node]]
+name = "router"
+kind = "router"
+zenoh = {{ listen = ["tcp/127.0.0.1:{port}"] }}
+
+[[node]]
+name = "world"
+kind = "sim-world"
+params = {{ rate_hz = 5.0, seed = 11, objects = [1, 1], kinds = ["box"], real_time_factor = 1.0, threads = 1 }}
+
+[[node]]
+name = "arm"
+kind = "arm-driver"
+params = {{ start = "observation" }}
+restart = {{ policy = "on-failure", max = 2, delay_s = 0.5 }}
+
+[[node]]
+name = "perception"
+kind = "perception"
+params = {{ weights = "oracle" }}
+
+[[node]]
+name = "normals"
+kind = "normal-est"
+
+[[node]]
+name = "planner"
+kind = "planner"
+"#
+        ),
+    );
+    let mut cmd = ugrasp();
+    cmd.arg("launch").arg(&file).args(["--attempts", "2", "--attempt-timeout", "30"]);
+    let mut launcher = spawn(cmd, "launch");
+    let mut stdout = launcher.child.stdout.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut out = String::new();
+        stdout.read_to_string(&mut out).unwrap();
+        out
+    });
+    // Kill the arm driver without warning as soon as the first grasp trajectory runs.
+    let bus = test_bus(port, &ns).await;
+    let executions =
+        bus.subscriber(ugrasp_interfaces::EXECUTION_STATUS, ugrasp_bus::Buffering::Queue(64)).await.unwrap();
+    let running = async {
+        while let Some(e) = executions.recv().await {
+            if e.msg.state == ugrasp_msgs::ExecutionStatus::EXECUTING {
+                return;
+            }
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(120), running).await.expect("no trajectory ran");
+    let arm = status(&bus, "arm").await;
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(arm.pid as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
+    bus.session().close().await.unwrap();
+
+    let exit = launcher.wait_timeout(Duration::from_secs(300)).expect("the loop did not finish");
+    let out = reader.join().unwrap();
+    let tail: String = out
+        .lines()
+        .filter(|l| l.starts_with("[attempts]") || l.contains("[arm") || l.contains("[launch"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let restarted = out.lines().any(|l| l.starts_with("[arm") && l.contains("restarting (1/2)"));
+    assert!(restarted, "the launcher did not restart the arm:\n{tail}");
+    let line = |n: u32| {
+        out.lines()
+            .find(|l| l.starts_with(&format!("[attempts] attempt {n}/2: ")))
+            .unwrap_or_else(|| panic!("no line for attempt {n}:\n{tail}"))
+    };
+    // The cycle the kill cut short is failed, with why; the next one reaches the world's judge.
+    assert!(line(1).contains("FAILED") && line(1).contains("execution"), "{}", line(1));
+    let second = line(2);
+    let judged = second.split_once(": ").unwrap().1[6..].trim_start();
+    assert!(!judged.starts_with(':'), "the second cycle made no attempt: {second}");
+    assert!(out.contains("restarts 1"), "the summary counts the restart:\n{tail}");
+    assert!(exit.success() || out.contains("restarts 1"), "exit {exit}:\n{tail}");
+}
