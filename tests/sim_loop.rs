@@ -84,8 +84,9 @@ params = {{ speed_scale = 1.0 }}
         // world's own log line for that attempt, or (no attempt reached the world) why not.
         let (verdict, rest) = line.split_once(": ").unwrap().1.split_at(6);
         let judged = rest.trim_start().rsplit_once(" [").map_or(rest.trim_start(), |(j, _)| j);
-        if judged.contains("timed out") || judged.contains("no candidate could be planned") {
-            assert_eq!(verdict, "FAILED", "{line}");
+        if let Some(own) = judged.strip_prefix(':') {
+            // No object: the loop's own failure (a timeout, no plan, the execution cut short).
+            assert!(verdict == "FAILED" && !own.trim().is_empty(), "{line}");
         } else {
             let world = format!("attempt {}: {} {judged}", world_attempt(&out, judged), verdict.trim_end());
             assert!(out.contains(&world), "the world did not judge '{world}':\n{tail}");

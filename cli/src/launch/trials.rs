@@ -269,6 +269,59 @@ fn kind_of(object: &str) -> &str {
     object.rsplit_once('_').map_or(object, |(k, _)| k)
 }
 
+/// The paper's Table I laid out for this run: a row per model and pose option, SR (RGR) per
+/// set, RGG per set, PT over all the model's trials. Empty for fewer than two models.
+fn ablation_table(rows: &[TrialRow], rgg: &[(String, &'static str, Repeatability)]) -> String {
+    let models = first_seen(rows, |r| r.model.clone());
+    if models.len() < 2 {
+        return String::new();
+    }
+    let sets = first_seen(rows, |r| r.set);
+    let mut out = String::from(
+        "\n## Table I: the ablation\n\nSR (RGR) per set, a row per model and pose option, on the same scenes; RGG \
+         (px²) of each set's static observation; PT median over all the model's trials. The paper's Table I \
+         compares the same variants (baseline, +confidence net, +background module, full) on its adversarial \
+         set.\n\n| model | pose |",
+    );
+    for set in &sets {
+        out.push_str(&format!(" {set} |"));
+    }
+    for set in &sets {
+        out.push_str(&format!(" RGG {set} |"));
+    }
+    out.push_str(" PT median |\n|---|---|");
+    out.push_str(&"---|".repeat(2 * sets.len() + 1));
+    out.push('\n');
+    for (model, orientation) in first_seen(rows, |r| (r.model.clone(), r.orientation.clone())) {
+        out.push_str(&format!("| {model} | {orientation} |"));
+        for set in &sets {
+            let of: Vec<TrialRow> = rows
+                .iter()
+                .filter(|r| r.model == model && r.orientation == orientation && r.set == *set)
+                .cloned()
+                .collect();
+            let cell = if of.is_empty() {
+                "–".to_owned()
+            } else {
+                let f = figures(&of);
+                format!("{} ({})", pct(f.sr), pct(f.rgr))
+            };
+            out.push_str(&format!(" {cell} |"));
+        }
+        for set in &sets {
+            let cell = rgg
+                .iter()
+                .find(|(m, s, _)| *m == model && s == set)
+                .map_or("–".to_owned(), |(_, _, r)| format!("{:.2}", r.position_var_px2));
+            out.push_str(&format!(" {cell} |"));
+        }
+        let all: Vec<TrialRow> =
+            rows.iter().filter(|r| r.model == model && r.orientation == orientation).cloned().collect();
+        out.push_str(&format!(" {} |\n", ms(figures(&all).pt_median_s)));
+    }
+    out
+}
+
 /// The distinct keys of `rows`, in the order they first appear.
 fn first_seen<K: PartialEq>(rows: &[TrialRow], key: impl Fn(&TrialRow) -> K) -> Vec<K> {
     let mut keys = Vec::new();
@@ -491,6 +544,7 @@ pub fn report(rows: &[TrialRow], rgg: &[(String, &'static str, Repeatability)], 
             ms(f.pt_p90_s)
         ));
     }
+    out.push_str(&ablation_table(rows, rgg));
     if !rgg.is_empty() {
         out.push_str(
             "\n## RGG: repeatability of one static observation\n\nThe top grasp of one scene of the set, seen from the \
@@ -598,5 +652,18 @@ mod tests {
             text.contains("| full | viewpoint | adversarial | 1 | 100 % (1/1) | 100 % | 200 ms | 200 ms |"),
             "{text}"
         );
+        assert!(!text.contains("## Table I:"), "one model: no ablation table");
+        // A second model: Table I, a row per model, SR (RGR) per set, RGG where measured.
+        let mut base = row(false, Some(0.1), Some(0.4));
+        base.model = "baseline".into();
+        rows.push(base);
+        let rgg = [("full".to_owned(), "household", repeatability(&[Some((98.0, 5.0, 0.0)), Some((102.0, 5.0, 0.0))]))];
+        let text = report(&rows, &rgg, "ugrasp eval", Path::new("trials.csv"));
+        assert!(
+            text.contains("| model | pose | household | adversarial | RGG household | RGG adversarial | PT median |"),
+            "{text}"
+        );
+        assert!(text.contains("| full | viewpoint | 50 % (50 %) | 100 % (100 %) | 4.00 | – | 200 ms |"), "{text}");
+        assert!(text.contains("| baseline | viewpoint | 0 % (0 %) | – | – | – | 400 ms |"), "{text}");
     }
 }
