@@ -83,28 +83,3 @@ pub fn tilted_plane(distance: f64, tilt: f64, axis_angle: f64) -> Surface {
     let normal = ugrasp_robot::nalgebra::UnitQuaternion::from_axis_angle(&axis, tilt) * -Vector3::z();
     Surface::Plane { point: Vector3::new(0.0, 0.0, distance), normal }
 }
-
-/// A reproducible source of uniform and Gaussian noise (xorshift64*, Box–Muller).
-#[derive(Debug, Clone)]
-pub struct Noise(u64);
-
-impl Noise {
-    /// A generator from a seed.
-    pub fn new(seed: u64) -> Self {
-        Self(seed.max(1))
-    }
-
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Standard normal.
-    pub fn gaussian(&mut self) -> f64 {
-        let (a, b) = (self.uniform().max(1e-300), self.uniform());
-        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-    }
-}

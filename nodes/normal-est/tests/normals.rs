@@ -1,9 +1,10 @@
 //! The plane fit on exactly rendered scenes: tilted planes, a sphere, noise, holes, edges;
 //! and the shortest-arc rotation on cases computed by hand.
 
-use ugrasp_normal_est::scenes::{render, tilted_plane, Noise, Surface, CAMERA, HEIGHT, WIDTH};
+use ugrasp_normal_est::scenes::{render, tilted_plane, Surface, CAMERA, HEIGHT, WIDTH};
 use ugrasp_normal_est::{approach_rotation, estimate_normal, shortest_arc, DepthView, NormalError, NormalParams};
 use ugrasp_robot::nalgebra::{UnitQuaternion, Vector3};
+use ugrasp_robot::SplitMix;
 
 fn angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     a.normalize().dot(&b.normalize()).clamp(-1.0, 1.0).acos().to_degrees()
@@ -57,8 +58,8 @@ fn a_noisy_plane_stays_within_the_stated_bound() {
     // stride 2, 29 px wide). Theory: slope error ≈ σ / (lateral spread · √N) ≈ 0.6° per axis.
     // Stated bound: mean error under 1°, worst of 200 pixels under 4° (measured: 0.70°, 2.53°).
     let plane = tilted_plane(0.5, 30f64.to_radians(), 0.7);
-    let mut noise = Noise::new(7);
-    let depth: Vec<f32> = render(&[plane]).iter().map(|&d| d + (0.001 * noise.gaussian()) as f32).collect();
+    let mut noise = SplitMix(7);
+    let depth: Vec<f32> = render(&[plane]).iter().map(|&d| d + (0.001 * noise.normal()) as f32).collect();
     let params = NormalParams::default();
     let errors: Vec<f64> = (0..200)
         .map(|_| (40.0 + noise.uniform() * 560.0, 40.0 + noise.uniform() * 400.0))
@@ -74,7 +75,7 @@ fn a_noisy_plane_stays_within_the_stated_bound() {
 fn a_plane_with_holes_even_at_the_pixel() {
     let plane = tilted_plane(0.6, 40f64.to_radians(), 2.0);
     let mut depth = render(&[plane]);
-    let mut noise = Noise::new(3);
+    let mut noise = SplitMix(3);
     for d in depth.iter_mut() {
         if noise.uniform() < 0.4 {
             *d = f32::NAN;
@@ -146,9 +147,9 @@ fn shortest_arc_on_hand_computed_cases() {
         assert!(q.axis().unwrap().dot(&a).abs() < 1e-12);
     }
     // Random pairs: lands on the target, by the angle between them, about their common normal.
-    let mut noise = Noise::new(11);
+    let mut noise = SplitMix(11);
     for _ in 0..100 {
-        let mut random = || Vector3::new(noise.gaussian(), noise.gaussian(), noise.gaussian()).normalize();
+        let mut random = || Vector3::new(noise.normal(), noise.normal(), noise.normal()).normalize();
         let (a, b) = (random(), random());
         let q = shortest_arc(&a, &b);
         assert!((q * a - b).norm() < 1e-9);

@@ -9,8 +9,9 @@ use super::{Latency, Machine};
 use ugrasp_bus::{Bus, Namespace};
 use ugrasp_interfaces::NORMAL_SERVICE;
 use ugrasp_msgs::{Header, NormalQuery, Pixel, Time};
-use ugrasp_normal_est::scenes::{render, tilted_plane, Noise, Surface, CAMERA, HEIGHT, WIDTH};
+use ugrasp_normal_est::scenes::{render, tilted_plane, Surface, CAMERA, HEIGHT, WIDTH};
 use ugrasp_normal_est::{DepthFrame, NormalParams, NormalService};
+use ugrasp_robot::SplitMix;
 
 /// Surface-normal query latency on a 640×480 frame.
 #[derive(Debug, Args)]
@@ -37,7 +38,7 @@ struct NormalsReport {
 /// The benchmark's scene: a tilted table with a sphere and a box face on it, 1 mm noise,
 /// 5 % of pixels missing.
 fn bench_frame() -> DepthFrame {
-    let mut noise = Noise::new(42);
+    let mut noise = SplitMix(42);
     let scene = [
         tilted_plane(0.6, 0.35, 0.4),
         Surface::Sphere { centre: ugrasp_robot::nalgebra::Vector3::new(0.05, 0.02, 0.5), radius: 0.06 },
@@ -60,7 +61,7 @@ fn bench_frame() -> DepthFrame {
             if noise.uniform() < 0.05 {
                 f32::NAN
             } else {
-                d + (0.001 * noise.gaussian()) as f32
+                d + (0.001 * noise.normal()) as f32
             }
         })
         .collect();
@@ -78,7 +79,7 @@ impl NormalsBench {
     pub async fn execute(self) -> anyhow::Result<()> {
         let frame = bench_frame();
         let params = NormalParams::default();
-        let mut noise = Noise::new(9);
+        let mut noise = SplitMix(9);
         let pixels: Vec<(f64, f64)> = (0..self.n)
             .map(|_| (noise.uniform() * (WIDTH - 1) as f64, noise.uniform() * (HEIGHT - 1) as f64))
             .collect();
