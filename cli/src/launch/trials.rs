@@ -312,6 +312,7 @@ fn ablation_table(rows: &[TrialRow], rgg: &[(String, &'static str, Repeatability
             let cell = rgg
                 .iter()
                 .find(|(m, s, _)| *m == model && s == set)
+                .filter(|(_, _, r)| r.found > 0)
                 .map_or("–".to_owned(), |(_, _, r)| format!("{:.2}", r.position_var_px2));
             out.push_str(&format!(" {cell} |"));
         }
@@ -553,10 +554,12 @@ pub fn report(rows: &[TrialRow], rgg: &[(String, &'static str, Repeatability)], 
              | model | set | generations | with a grasp | RGG (px²) | angle σ |\n|---|---|---|---|---|---|\n",
         );
         for (model, set, r) in rgg {
-            out.push_str(&format!(
-                "| {model} | {set} | {} | {} | {:.2} | {:.1}° |\n",
-                r.generations, r.found, r.position_var_px2, r.angle_std_deg
-            ));
+            let (rgg, sigma) = if r.found == 0 {
+                ("–".to_owned(), "–".to_owned())
+            } else {
+                (format!("{:.2}", r.position_var_px2), format!("{:.1}°", r.angle_std_deg))
+            };
+            out.push_str(&format!("| {model} | {set} | {} | {} | {rgg} | {sigma} |\n", r.generations, r.found));
         }
     }
     out.push_str("\n## Against the paper's Table II (adversarial set)\n\n");
