@@ -115,3 +115,25 @@ async fn an_image_frame_reaches_perception_whole() {
     assert_eq!(s.decode_errors, 0, "{}", s.last_error);
     bus.session().close().await.unwrap();
 }
+
+#[test]
+fn the_load_benchmark_samples_the_whole_graph_in_two_halves_as_json() {
+    let out = ugrasp().args(["bench", "load", "--minutes", "0.4", "--sample-s", "4", "--json"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // Standard output is the report alone: the graph's lines went to standard error.
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is one JSON report");
+    let samples = report["samples"].as_array().unwrap();
+    assert!(samples.len() >= 5, "{report}");
+    assert!(samples.iter().any(|s| s["slow_reader"] == false) && samples.iter().any(|s| s["slow_reader"] == true));
+    let nodes: Vec<&str> =
+        report["rss_first_last_mb"].as_array().unwrap().iter().map(|n| n[0].as_str().unwrap()).collect();
+    assert_eq!(nodes, ["router", "world", "arm", "perception", "normals", "planner"]);
+    for node in report["rss_first_last_mb"].as_array().unwrap() {
+        assert!(node[1].as_f64().unwrap() > 1.0, "no memory read for {node}");
+    }
+    // The world published and this benchmark received frames in both halves.
+    for half in report["halves"].as_array().unwrap() {
+        assert!(half["camera_hz"].as_f64().unwrap() > 0.5, "{half}");
+    }
+    assert!(report["slow_reader_alive"].as_bool().unwrap(), "{report}");
+}

@@ -155,4 +155,19 @@ fn the_shipped_launch_files_parse_and_split_by_host() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}");
     assert!(text.contains("ugrasp node perception --name perception") && !text.contains("node planner"), "{text}");
+    // Secured: each node presents its own identity from the file's keystore.
+    assert!(text.contains("--keystore") && text.contains("--identity perception"), "{text}");
+}
+
+#[test]
+fn a_secured_launch_without_its_keystore_says_how_to_make_one_and_starts_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_launch(dir.path(), "keystore = \"lab-keys\"\n[[node]]\nname = \"planner\"\nkind = \"planner\"\n");
+    let out = ugrasp().arg("launch").arg(&file).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("node 'planner'") && err.contains("lab-keys: no such folder"), "{err}");
+    assert!(err.contains("ugrasp security create-keystore"), "{err}");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(!text.contains("started (pid"), "a node was started: {text}");
 }

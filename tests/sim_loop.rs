@@ -258,10 +258,14 @@ fn world_attempt(out: &str, judged: &str) -> u32 {
         .unwrap_or_else(|| panic!("no world judgement ends with '{judged}'"))
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn an_arm_killed_mid_trajectory_fails_its_cycle_with_why_restarts_and_the_next_cycle_runs() {
-    let (port, ns) = (free_port(), unique_namespace("kill-arm"));
+/// Runs two cycles on simulated time with every node under a restart policy, kills `victims`
+/// (node names) with SIGKILL as soon as the first grasp trajectory runs, and returns the
+/// launcher's output once the loop is done, after checking what holds whoever was killed:
+/// each victim was restarted, both cycles were reported, the second reached the world's judge.
+async fn kill_mid_trajectory(test: &str, victims: &[&str]) -> String {
+    let (port, ns) = (free_port(), unique_namespace(test));
     let dir = tempfile::tempdir().unwrap();
+    let restart = r#"restart = { policy = "on-failure", max = 2, delay_s = 0.5 }"#;
     let file = write_launch(
         dir.path(),
         &format!(
@@ -285,20 +289,23 @@ params = {{ rate_hz = 5.0, seed = 11, objects = [1, 1], kinds = ["box"], real_ti
 name = "arm"
 kind = "arm-driver"
 params = {{ start = "observation" }}
-restart = {{ policy = "on-failure", max = 2, delay_s = 0.5 }}
+{restart}
 
 [[node]]
 name = "perception"
 kind = "perception"
 params = {{ weights = "oracle" }}
+{restart}
 
 [[node]]
 name = "normals"
 kind = "normal-est"
+{restart}
 
 [[node]]
 name = "planner"
 kind = "planner"
+{restart}
 "#
         ),
     );
@@ -311,7 +318,7 @@ kind = "planner"
         stdout.read_to_string(&mut out).unwrap();
         out
     });
-    // Kill the arm driver without warning as soon as the first grasp trajectory runs.
+    // Kill without warning as soon as the first grasp trajectory runs.
     let bus = test_bus(port, &ns).await;
     let executions =
         bus.subscriber(ugrasp_interfaces::EXECUTION_STATUS, ugrasp_bus::Buffering::Queue(64)).await.unwrap();
@@ -323,29 +330,54 @@ kind = "planner"
         }
     };
     tokio::time::timeout(Duration::from_secs(120), running).await.expect("no trajectory ran");
-    let arm = status(&bus, "arm").await;
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(arm.pid as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
+    for victim in victims {
+        let pid = status(&bus, victim).await.pid;
+        nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
+    }
     bus.session().close().await.unwrap();
 
     let exit = launcher.wait_timeout(Duration::from_secs(300)).expect("the loop did not finish");
     let out = reader.join().unwrap();
     let tail: String = out
         .lines()
-        .filter(|l| l.starts_with("[attempts]") || l.contains("[arm") || l.contains("[launch"))
+        .filter(|l| l.starts_with("[attempts]") || victims.iter().any(|v| l.starts_with(&format!("[{v}"))))
+        .chain(out.lines().filter(|l| l.contains("[launch") || l.contains("restarts")))
         .collect::<Vec<_>>()
         .join("\n");
-    let restarted = out.lines().any(|l| l.starts_with("[arm") && l.contains("restarting (1/2)"));
-    assert!(restarted, "the launcher did not restart the arm:\n{tail}");
-    let line = |n: u32| {
-        out.lines()
-            .find(|l| l.starts_with(&format!("[attempts] attempt {n}/2: ")))
-            .unwrap_or_else(|| panic!("no line for attempt {n}:\n{tail}"))
-    };
-    // The cycle the kill cut short is failed, with why; the next one reaches the world's judge.
-    assert!(line(1).contains("FAILED") && line(1).contains("execution"), "{}", line(1));
-    let second = line(2);
+    for victim in victims {
+        let restarted = out.lines().any(|l| l.starts_with(&format!("[{victim}")) && l.contains("restarting (1/2)"));
+        assert!(restarted, "the launcher did not restart {victim}:\n{tail}");
+        let summary = out.lines().any(|l| l.trim_start().starts_with(victim) && l.contains("restarts 1"));
+        assert!(summary, "the summary does not count {victim}'s restart:\n{tail}");
+    }
+    let second = attempt_line(&out, 2, &tail);
     let judged = second.split_once(": ").unwrap().1[6..].trim_start();
-    assert!(!judged.starts_with(':'), "the second cycle made no attempt: {second}");
-    assert!(out.contains("restarts 1"), "the summary counts the restart:\n{tail}");
+    assert!(!judged.starts_with(':'), "the second cycle made no attempt: {second}\n{tail}");
     assert!(exit.success() || out.contains("restarts 1"), "exit {exit}:\n{tail}");
+    out
+}
+
+/// The line of attempt `n` of 2.
+fn attempt_line<'a>(out: &'a str, n: u32, tail: &str) -> &'a str {
+    out.lines()
+        .find(|l| l.starts_with(&format!("[attempts] attempt {n}/2: ")))
+        .unwrap_or_else(|| panic!("no line for attempt {n}:\n{tail}"))
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn an_arm_killed_mid_trajectory_fails_its_cycle_with_why_restarts_and_the_next_cycle_runs() {
+    let out = kill_mid_trajectory("kill-arm", &["arm"]).await;
+    // The cycle the kill cut short is failed, with why: the loop's timeout on the execution, or
+    // the world's judgement of the grasp the arm never finished.
+    let first = attempt_line(&out, 1, "");
+    let why = first.split_once("FAILED").map(|(_, why)| why.trim_start_matches([':', ' '])).unwrap_or_default();
+    assert!(!why.is_empty() && !why.starts_with('['), "the cut cycle did not fail with a reason: {first}");
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn perception_and_the_planner_killed_mid_trajectory_are_restarted_and_the_next_cycle_runs() {
+    // The running trajectory is the arm's own: the cut cycle may still hold; the next one needs
+    // both back, and the restarted planner must not replace the running trajectory (it never
+    // saw it start: its gate learns it from the arm's moving joints).
+    kill_mid_trajectory("kill-perception-planner", &["perception", "planner"]).await;
 }

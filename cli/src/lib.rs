@@ -13,11 +13,12 @@ use commands::bench::BenchArgs;
 use commands::data::{LabelArgs, SynthArgs};
 use commands::eval::EvalArgs;
 use commands::fuzz::FuzzArgs;
-use commands::introspect::{EchoArgs, HzArgs, NodesArgs, TopicsArgs};
+use commands::introspect::{CallArgs, EchoArgs, HzArgs, NodesArgs, PubArgs, TopicsArgs};
 use commands::launch::LaunchArgs;
 use commands::model::ModelArgs;
 use commands::node::{NodeCommand, RouterCommand};
 use commands::record::{InfoArgs, RecordArgs, ReplayArgs};
+use commands::security::SecurityArgs;
 use commands::train::TrainArgs;
 
 /// ugrasp: RGB-D grasping for the Kinova Jaco, distributed over Zenoh.
@@ -46,6 +47,10 @@ pub enum Command {
     Echo(EchoArgs),
     /// Print the publication rate of a key.
     Hz(HzArgs),
+    /// Publish a message on a topic: `ugrasp pub planner/gripper_command '{"position": 0.1}'`.
+    Pub(PubArgs),
+    /// Call a service: `ugrasp call arm/reset`, `ugrasp call --list`.
+    Call(CallArgs),
     /// Record topics to an MCAP file (Foxglove and ROS 2 tools read it).
     Record(RecordArgs),
     /// Publish a recording with its timing, or feed it through a node offline and compare.
@@ -67,6 +72,8 @@ pub enum Command {
     Bench(BenchArgs),
     /// Inspect the networks: `ugrasp model info`.
     Model(ModelArgs),
+    /// Keys and certificates of a secured graph: `ugrasp security create-keystore DIR`.
+    Security(SecurityArgs),
 }
 
 impl Command {
@@ -80,6 +87,8 @@ impl Command {
             Command::Topics(c) => c.execute().await,
             Command::Echo(c) => c.execute().await,
             Command::Hz(c) => c.execute().await,
+            Command::Pub(c) => c.execute().await,
+            Command::Call(c) => c.execute().await,
             Command::Record(c) => c.execute().await,
             Command::Replay(c) => c.execute().await,
             Command::Info(c) => c.execute(),
@@ -90,6 +99,7 @@ impl Command {
             Command::Fuzz(c) => c.execute().await,
             Command::Bench(c) => c.execute().await,
             Command::Model(c) => c.execute(),
+            Command::Security(c) => c.execute(),
         }
     }
 }

@@ -1,4 +1,4 @@
-//! Introspection as ROS users know it: `nodes`, `topics`, `echo`, `hz`.
+//! Introspection as ROS users know it: `nodes`, `topics`, `echo`, `hz`, `pub`, `call`.
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -330,5 +330,162 @@ mod tests {
         let ns = Namespace::new("ugrasp/jaco").unwrap();
         assert_eq!(resolve_key(&ns, "joint_states"), "ugrasp/jaco/joint_states");
         assert_eq!(resolve_key(&ns, "/other/robot/tf"), "other/robot/tf");
+    }
+}
+
+/// Call a service of the graph, as `ros2 service call` does: `ugrasp call arm/reset`,
+/// `ugrasp call world/reset '{"use_seed": true, "seed": 3}'`.
+#[derive(Debug, Args)]
+pub struct CallArgs {
+    /// The service's path under the namespace (`ugrasp call --list` lists them).
+    #[arg(required_unless_present = "list")]
+    pub service: Option<String>,
+    /// The request as JSON, its fields over the request type's defaults (default `{}`).
+    pub request: Option<String>,
+    /// List the graph's services with their request and response types.
+    #[arg(long)]
+    pub list: bool,
+    /// How long to wait for the answer (s).
+    #[arg(long, default_value_t = 5.0)]
+    pub timeout_s: f64,
+    /// Print the answer as JSON instead of YAML.
+    #[arg(long)]
+    pub json: bool,
+    /// Network flags.
+    #[command(flatten)]
+    pub bus: BusArgs,
+}
+
+impl CallArgs {
+    /// Sends one request and prints the answer; a refusal or no answer is an error.
+    pub async fn execute(self) -> anyhow::Result<()> {
+        let services = ugrasp_interfaces::all_services();
+        if self.list {
+            for s in services.iter().filter(|s| !s.path.contains('<')) {
+                println!("{:<22} {} -> {}", s.path, s.request, s.response);
+            }
+            return Ok(());
+        }
+        let path = self.service.as_deref().unwrap_or_default();
+        let known: Vec<&str> = services.iter().filter(|s| !s.path.contains('<')).map(|s| s.path).collect();
+        let service = services
+            .iter()
+            .find(|s| s.path == path)
+            .ok_or_else(|| anyhow::anyhow!("no service '{path}'; the graph's services: {}", known.join(", ")))?;
+        let (request_type, response_type) = (registered(service.request)?, registered(service.response)?);
+        let request: serde_json::Value = serde_json::from_str(self.request.as_deref().unwrap_or("{}"))
+            .map_err(|e| anyhow::anyhow!("request: not JSON: {e}"))?;
+        let payload = (request_type.from_json)(&request).map_err(|e| anyhow::anyhow!("request: {e}"))?;
+        let ns = self.bus.namespace()?;
+        let key = ns.key(service.path);
+        let session = open_session(&self.bus, Role::Tool).await?;
+        let encoding = zenoh::bytes::Encoding::APPLICATION_CDR.with_schema(service.request);
+        let timeout = Duration::from_secs_f64(self.timeout_s.max(0.0));
+        let answer = async {
+            let replies = session
+                .get(&key)
+                .payload(payload)
+                .encoding(encoding)
+                .timeout(timeout)
+                .await
+                .map_err(|e| anyhow::anyhow!("calling '{key}': {e}"))?;
+            let reply = replies.recv_async().await.map_err(|_| {
+                anyhow::anyhow!(
+                    "'{key}': no answer within {:.1} s (is the node up, and may this identity call it?)",
+                    timeout.as_secs_f64()
+                )
+            })?;
+            match reply.result() {
+                Ok(sample) => (response_type.to_json)(&sample.payload().to_bytes())
+                    .map_err(|e| anyhow::anyhow!("'{key}': the answer does not decode as {}: {e}", service.response)),
+                Err(err) => {
+                    let reason = err.payload().try_to_string().map(|s| s.into_owned()).unwrap_or_default();
+                    Err(anyhow::anyhow!("'{key}' refused the request: {reason}"))
+                }
+            }
+        }
+        .await;
+        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let value = summarize(answer?);
+        if self.json {
+            println!("{value}");
+        } else {
+            print!("{}", to_yaml(&value));
+        }
+        Ok(())
+    }
+}
+
+fn registered(type_name: &str) -> anyhow::Result<&'static ugrasp_msgs::RegisteredType> {
+    ugrasp_msgs::lookup(type_name).ok_or_else(|| anyhow::anyhow!("type '{type_name}' is not registered"))
+}
+
+/// Publish a message on a topic of the graph, as `ros2 topic pub` does:
+/// `ugrasp pub planner/gripper_command '{"position": 0.1}'`, `ugrasp pub planner/trajectory @move.json`.
+#[derive(Debug, Args)]
+pub struct PubArgs {
+    /// The topic's path under the namespace (the README's topic table).
+    pub topic: String,
+    /// The message as JSON, its fields over the type's defaults (default `{}`); `@FILE` reads it
+    /// from a file.
+    pub message: Option<String>,
+    /// How many times to publish it.
+    #[arg(short = 'n', long, default_value_t = 1)]
+    pub times: u64,
+    /// Rate (Hz) when publishing more than once.
+    #[arg(long, default_value_t = 1.0)]
+    pub rate_hz: f64,
+    /// Wait up to this long for a subscriber before the first message (s), so it is not lost.
+    #[arg(long, default_value_t = 5.0)]
+    pub wait_s: f64,
+    /// Network flags.
+    #[command(flatten)]
+    pub bus: BusArgs,
+}
+
+impl PubArgs {
+    /// Publishes the message `--times` times.
+    pub async fn execute(self) -> anyhow::Result<()> {
+        let topics = ugrasp_interfaces::all_topics();
+        let known: Vec<&str> = topics.iter().filter(|t| !t.path.contains('<')).map(|t| t.path).collect();
+        let topic = topics
+            .iter()
+            .find(|t| t.path == self.topic)
+            .ok_or_else(|| anyhow::anyhow!("no topic '{}'; the graph's topics: {}", self.topic, known.join(", ")))?;
+        let text = match self.message.as_deref() {
+            Some(file) if file.starts_with('@') => {
+                std::fs::read_to_string(&file[1..]).map_err(|e| anyhow::anyhow!("message file {}: {e}", &file[1..]))?
+            }
+            Some(json) => json.to_owned(),
+            None => "{}".to_owned(),
+        };
+        let value: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("message: not JSON: {e}"))?;
+        let payload = (registered(topic.type_name)?.from_json)(&value).map_err(|e| anyhow::anyhow!("message: {e}"))?;
+        anyhow::ensure!(self.rate_hz > 0.0 && self.rate_hz.is_finite(), "--rate-hz must be positive");
+        let key = self.bus.namespace()?.key(topic.path);
+        let session = open_session(&self.bus, Role::Tool).await?;
+        let published = async {
+            let publisher = session
+                .declare_publisher(key.clone())
+                .encoding(zenoh::bytes::Encoding::APPLICATION_CDR.with_schema(topic.type_name))
+                .congestion_control(zenoh::qos::CongestionControl::Block)
+                .await
+                .map_err(|e| anyhow::anyhow!("declaring a publisher on '{key}': {e}"))?;
+            let deadline = Instant::now() + Duration::from_secs_f64(self.wait_s.max(0.0));
+            while !publisher.matching_status().await.is_ok_and(|s| s.matching()) && Instant::now() < deadline {
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / self.rate_hz));
+            for _ in 0..self.times {
+                tick.tick().await;
+                publisher.put(payload.clone()).await.map_err(|e| anyhow::anyhow!("publishing on '{key}': {e}"))?;
+            }
+            println!("published {} × {} on '{key}'", self.times, topic.type_name);
+            anyhow::Ok(())
+        }
+        .await;
+        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        published
     }
 }

@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use anyhow::Context;
 use clap::Args;
 use ugrasp_bus::Shutdown;
 
@@ -9,7 +10,7 @@ use std::time::Duration;
 
 use ugrasp_grasp_loop::{summary, CycleConfig, CycleReport};
 
-use crate::launch::{run_graph, run_graph_with_cycles, LaunchFile};
+use crate::launch::{run_graph, run_graph_with_cycles, LaunchFile, SUPERVISOR_IDENTITY};
 use crate::node_kinds::NodeKind;
 
 /// Start the nodes of a launch file, each in its own process; Ctrl-C stops them in reverse order.
@@ -67,6 +68,19 @@ impl LaunchArgs {
                 println!("  {}: ugrasp {}", spec.name, args.join(" "));
             }
             return Ok(());
+        }
+        // A node without its certificate would only fail and restart: say so before starting any.
+        for spec in &nodes {
+            if let Some(keystore) = &spec.zenoh.keystore {
+                ugrasp_bus::Keystore::new(keystore)
+                    .check(&spec.name)
+                    .with_context(|| format!("{}: node '{}'", self.file.display(), spec.name))?;
+                if self.attempts.is_some() {
+                    ugrasp_bus::Keystore::new(keystore)
+                        .check(SUPERVISOR_IDENTITY)
+                        .with_context(|| format!("{}: the grasp loop", self.file.display()))?;
+                }
+            }
         }
         let shutdown = Shutdown::on_signals()?;
         let outcomes = match self.attempts {

@@ -9,4 +9,5 @@ pub mod launch;
 pub mod model;
 pub mod node;
 pub mod record;
+pub mod security;
 pub mod train;

@@ -10,6 +10,10 @@ use ugrasp_grasp_loop::{run_cycles, CycleConfig, CycleReport};
 use crate::launch::{run_graph, NodeOutcome, NodeSpec};
 use crate::node_kinds::NodeKind;
 
+/// The identity the grasp loop presents in a secured graph (it moves the arm to the
+/// observation pose and resets the world between attempts).
+pub const SUPERVISOR_IDENTITY: &str = "supervisor";
+
 /// Runs `nodes` and `config`'s cycles on them; stops the graph when the cycles are done or on
 /// `shutdown`. The reports are `None` when the graph ended first. `wait_for` bounds the wait
 /// for every node's liveliness; `on_report` sees each cycle's report as it comes.
@@ -32,6 +36,8 @@ pub async fn run_graph_with_cycles(
         namespace: namespace.as_str().to_owned(),
         config: client.zenoh.config.clone(),
         connect: client.zenoh.connect.clone(),
+        keystore: client.zenoh.keystore.clone(),
+        identity: Some(SUPERVISOR_IDENTITY.to_owned()),
         ..ugrasp_bus::BusArgs::default()
     };
     let (graph_trigger, graph_stop) = Shutdown::manual();

@@ -25,6 +25,8 @@ struct RawLaunch {
     /// Every node reads simulated time from the `clock` topic (ROS 2's `use_sim_time`).
     #[serde(default)]
     sim_time: bool,
+    /// The keystore of a secured graph: every node on TLS with its own certificate.
+    keystore: Option<String>,
     /// The nodes, in start order.
     #[serde(rename = "node", default)]
     nodes: Vec<RawNode>,
@@ -88,6 +90,9 @@ pub struct ZenohSettings {
     pub connect: Vec<String>,
     /// Endpoints to listen on.
     pub listen: Vec<String>,
+    /// The graph's keystore (the file's `keystore`), resolved against the launch file's folder:
+    /// the node presents the certificate of its name.
+    pub keystore: Option<PathBuf>,
 }
 
 /// One node of a checked launch file.
@@ -116,6 +121,31 @@ pub struct NodeSpec {
 }
 
 impl NodeSpec {
+    /// A node of a graph on loopback at `port` that a command builds for itself (the
+    /// evaluation, the load benchmark): the router listens there, the others connect; quiet
+    /// logs, no restarts.
+    pub fn on_loopback(name: &str, kind: NodeKind, params: toml::Table, port: u16, sim_time: bool) -> Self {
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let router = kind == NodeKind::Router;
+        NodeSpec {
+            name: name.into(),
+            kind,
+            args: Vec::new(),
+            params,
+            env: [("RUST_LOG".to_owned(), "warn".to_owned())].into(),
+            restart: Restart::Never,
+            host: None,
+            zenoh: ZenohSettings {
+                config: None,
+                connect: if router { Vec::new() } else { vec![endpoint.clone()] },
+                listen: if router { vec![endpoint] } else { Vec::new() },
+                keystore: None,
+            },
+            required: false,
+            sim_time: sim_time && !router,
+        }
+    }
+
     /// The delay before a restart.
     pub fn restart_delay(&self) -> Duration {
         match self.restart {
@@ -187,6 +217,8 @@ impl LaunchFile {
             None => Namespace::new(DEFAULT_NAMESPACE).map_err(|e| err(0, e))?,
         };
         let file_zenoh = resolve_zenoh(&raw.zenoh, base, &err)?;
+        // Checked when the graph starts, not here: a keystore is made per lab and kept out of git.
+        let keystore = raw.keystore.as_ref().map(|k| base.join(k));
         if raw.nodes.is_empty() {
             return Err(err(0, "no nodes: add at least one [[node]] table".into()));
         }
@@ -226,10 +258,11 @@ impl LaunchFile {
                     *r.get_ref()
                 }
             };
-            let zenoh = match &node.zenoh {
+            let mut zenoh = match &node.zenoh {
                 Some(z) => resolve_zenoh(z, base, &err)?,
                 None => file_zenoh.clone(),
             };
+            zenoh.keystore = keystore.clone();
             let mut env = raw.env.clone();
             env.extend(node.env);
             nodes.push(NodeSpec {
@@ -290,7 +323,7 @@ fn resolve_zenoh(
         }
         None => None,
     };
-    Ok(ZenohSettings { config, connect: raw.connect.clone(), listen: raw.listen.clone() })
+    Ok(ZenohSettings { config, connect: raw.connect.clone(), listen: raw.listen.clone(), keystore: None })
 }
 
 #[cfg(test)]

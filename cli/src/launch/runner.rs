@@ -45,6 +45,9 @@ pub fn node_command(spec: &NodeSpec, namespace: &Namespace) -> anyhow::Result<Co
     for ep in &spec.zenoh.listen {
         cmd.arg("--listen").arg(ep);
     }
+    if let Some(keystore) = &spec.zenoh.keystore {
+        cmd.arg("--keystore").arg(keystore).arg("--identity").arg(&spec.name);
+    }
     if spec.sim_time {
         cmd.arg("--sim-time");
     }
@@ -75,11 +78,29 @@ fn prefix(name: &str, index: usize, width: usize) -> String {
     }
 }
 
-fn forward<R: AsyncRead + Unpin + Send + 'static>(stream: R, prefix: String) -> tokio::task::JoinHandle<()> {
+/// Where the launcher writes its own lines and the nodes' output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Log {
+    /// Standard output (`ugrasp launch`, the evaluation).
+    Stdout,
+    /// Standard error, leaving standard output to a command's own result (`bench load --json`).
+    Stderr,
+}
+
+impl Log {
+    fn line(self, text: std::fmt::Arguments<'_>) {
+        match self {
+            Log::Stdout => println!("{text}"),
+            Log::Stderr => eprintln!("{text}"),
+        }
+    }
+}
+
+fn forward<R: AsyncRead + Unpin + Send + 'static>(stream: R, prefix: String, log: Log) -> tokio::task::JoinHandle<()> {
     tokio::spawn(async move {
         let mut lines = BufReader::new(stream).lines();
         while let Ok(Some(line)) = lines.next_line().await {
-            println!("{prefix} {line}");
+            log.line(format_args!("{prefix} {line}"));
         }
     })
 }
@@ -116,6 +137,7 @@ async fn supervise(
     prefix: String,
     mut stop: watch::Receiver<bool>,
     ended: mpsc::UnboundedSender<NodeOutcome>,
+    log: Log,
 ) -> NodeOutcome {
     let mut restarts = 0;
     let outcome = loop {
@@ -123,10 +145,10 @@ async fn supervise(
             Ok(child) => child,
             Err(e) => break NodeOutcome { name: spec.name.clone(), restarts, exit: format!("{e:#}"), failed: true },
         };
-        println!("{prefix} started (pid {})", child.id().unwrap_or(0));
+        log.line(format_args!("{prefix} started (pid {})", child.id().unwrap_or(0)));
         let outputs = [
-            child.stdout.take().map(|s| forward(s, prefix.clone())),
-            child.stderr.take().map(|s| forward(s, prefix.clone())),
+            child.stdout.take().map(|s| forward(s, prefix.clone(), log)),
+            child.stderr.take().map(|s| forward(s, prefix.clone(), log)),
         ];
         let started = Instant::now();
         let waited = tokio::select! {
@@ -147,7 +169,7 @@ async fn supervise(
         for output in outputs.into_iter().flatten() {
             let _ = output.await;
         }
-        println!("{prefix} {exit} after {:.1} s", started.elapsed().as_secs_f64());
+        log.line(format_args!("{prefix} {exit} after {:.1} s", started.elapsed().as_secs_f64()));
         let outcome = NodeOutcome { name: spec.name.clone(), restarts, exit, failed };
         if stopped || !failed {
             break outcome;
@@ -155,14 +177,15 @@ async fn supervise(
         match spec.restart {
             Restart::OnFailure { max, .. } if restarts < max => {
                 restarts += 1;
-                println!("{prefix} restarting ({restarts}/{max}) in {:.1} s", spec.restart_delay().as_secs_f64());
+                let delay = spec.restart_delay().as_secs_f64();
+                log.line(format_args!("{prefix} restarting ({restarts}/{max}) in {delay:.1} s"));
                 tokio::select! {
                     _ = tokio::time::sleep(spec.restart_delay()) => {}
                     _ = stop.wait_for(|s| *s) => break outcome,
                 }
             }
             Restart::OnFailure { max, .. } => {
-                println!("{prefix} gave up after {max} restarts");
+                log.line(format_args!("{prefix} gave up after {max} restarts"));
                 break outcome;
             }
             Restart::Never => break outcome,
@@ -173,8 +196,19 @@ async fn supervise(
 }
 
 /// Starts `nodes` in order and runs them until `shutdown` fires, a required node ends, or
-/// every node has ended; then stops them in reverse order. Returns each node's outcome.
+/// every node has ended; then stops them in reverse order. Returns each node's outcome. The
+/// launcher's lines and the nodes' output go to standard output.
 pub async fn run_graph(nodes: Vec<NodeSpec>, namespace: Namespace, shutdown: Shutdown) -> Vec<NodeOutcome> {
+    run_graph_logging_to(nodes, namespace, shutdown, Log::Stdout).await
+}
+
+/// [`run_graph`], its lines going to `log`.
+pub async fn run_graph_logging_to(
+    nodes: Vec<NodeSpec>,
+    namespace: Namespace,
+    shutdown: Shutdown,
+    log: Log,
+) -> Vec<NodeOutcome> {
     let width = nodes.iter().map(|n| n.name.len()).max().unwrap_or(0);
     let (ended_tx, mut ended_rx) = mpsc::unbounded_channel();
     let mut running = Vec::with_capacity(nodes.len());
@@ -186,6 +220,7 @@ pub async fn run_graph(nodes: Vec<NodeSpec>, namespace: Namespace, shutdown: Shu
             prefix(&spec.name, i, width),
             stop_rx,
             ended_tx.clone(),
+            log,
         ));
         running.push((spec.name.clone(), spec.required, stop_tx, task));
     }
@@ -198,7 +233,10 @@ pub async fn run_graph(nodes: Vec<NodeSpec>, namespace: Namespace, shutdown: Shu
                 left -= 1;
                 let required = running.iter().any(|(name, required, ..)| *required && *name == outcome.name);
                 if required {
-                    println!("[launch] required node '{}' ended ({}): stopping the graph", outcome.name, outcome.exit);
+                    log.line(format_args!(
+                        "[launch] required node '{}' ended ({}): stopping the graph",
+                        outcome.name, outcome.exit
+                    ));
                     break;
                 }
                 if left == 0 {

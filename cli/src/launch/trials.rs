@@ -11,7 +11,7 @@ use ugrasp_bus::{Namespace, Shutdown};
 
 use ugrasp_grasp_loop::{CycleConfig, CycleReport};
 
-use crate::launch::{run_graph_with_cycles, NodeSpec, Restart, ZenohSettings};
+use crate::launch::{run_graph_with_cycles, NodeSpec};
 use crate::node_kinds::NodeKind;
 
 /// A test set: which objects the world draws, one per scene, at a random pose.
@@ -413,30 +413,14 @@ pub fn success_chart(rows: &[TrialRow], file: &Path) -> anyhow::Result<()> {
 }
 
 /// A free TCP port on the loopback.
-fn free_port() -> anyhow::Result<u16> {
+pub fn free_port() -> anyhow::Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
 }
 
 /// The graph of one run: router, world (one object per scene, simulated time held for each
 /// plan, as fast as the nodes go), arm, perception, normals, planner.
 fn graph(plan: &TrialPlan, observation: &[f64; ugrasp_robot::DOF], port: u16) -> Vec<NodeSpec> {
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let node = |name: &str, kind: NodeKind, params: toml::Table| NodeSpec {
-        name: name.into(),
-        kind,
-        args: Vec::new(),
-        params,
-        env: [("RUST_LOG".to_owned(), "warn".to_owned())].into(),
-        restart: Restart::Never,
-        host: None,
-        zenoh: ZenohSettings {
-            config: None,
-            connect: if kind == NodeKind::Router { Vec::new() } else { vec![endpoint.clone()] },
-            listen: if kind == NodeKind::Router { vec![endpoint.clone()] } else { Vec::new() },
-        },
-        required: false,
-        sim_time: kind != NodeKind::Router,
-    };
+    let node = |name: &str, kind: NodeKind, params: toml::Table| NodeSpec::on_loopback(name, kind, params, port, true);
     let table = |text: &str| -> toml::Table { text.parse().expect("the evaluation's own parameters parse") };
     let kinds: Vec<String> = plan.set.kinds.iter().map(|k| format!("\"{k}\"")).collect();
     vec![

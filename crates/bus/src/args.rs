@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 
+use crate::keystore::{Keystore, TOOL_IDENTITY};
 use crate::topic::{Namespace, DEFAULT_NAMESPACE};
 
 /// The endpoint of the router that `launch/sim.toml` starts, which tools connect to by default.
@@ -57,6 +58,14 @@ pub struct BusArgs {
     /// Any Zenoh setting as KEY:VALUE, VALUE in JSON5 (repeatable), e.g. `--cfg transport/shared_memory/enabled:true`.
     #[cfg_attr(feature = "clap", arg(long = "cfg", value_name = "KEY:VALUE"))]
     pub cfg: Vec<String>,
+    /// Keystore of a secured graph (`ugrasp security create-keystore`): every link is QUIC
+    /// (TLS 1.3) with this keystore's certificates on both ends; every endpoint must be `quic/…`.
+    #[cfg_attr(feature = "clap", arg(long, env = "UGRASP_KEYSTORE"))]
+    pub keystore: Option<PathBuf>,
+    /// Whose certificate in the keystore to present, the name the router's access control
+    /// knows (default: the node's name; `operator` for tools).
+    #[cfg_attr(feature = "clap", arg(long, env = "UGRASP_IDENTITY"))]
+    pub identity: Option<String>,
 }
 
 /// What the session is for, which sets its defaults when no file or flag says otherwise.
@@ -78,6 +87,8 @@ impl Default for BusArgs {
             listen: Vec::new(),
             no_multicast_scouting: false,
             cfg: Vec::new(),
+            keystore: None,
+            identity: None,
         }
     }
 }
@@ -91,7 +102,9 @@ impl BusArgs {
     /// The Zenoh configuration these flags describe.
     ///
     /// Without a file: client mode, connecting to [`DEFAULT_ROUTER_ENDPOINT`] unless `--connect`
-    /// or `--listen` is given, multicast scouting off. Flags override the file.
+    /// or `--listen` is given, multicast scouting off. Flags override the file. With a keystore:
+    /// QUIC (TLS 1.3) with mutual certificates, the default endpoint on `quic/`, and every
+    /// endpoint checked to be QUIC.
     pub fn zenoh_config(&self, role: Role) -> anyhow::Result<zenoh::Config> {
         let mut config = match &self.config {
             Some(path) => zenoh::Config::from_file(path)
@@ -103,7 +116,7 @@ impl BusArgs {
                 insert(&mut c, "mode", &format!("\"{}\"", mode.as_str()))?;
                 insert(&mut c, "scouting/multicast/enabled", "false")?;
                 if self.connect.is_empty() && self.listen.is_empty() && mode != Mode::Router {
-                    insert(&mut c, "connect/endpoints", &format!("[\"{DEFAULT_ROUTER_ENDPOINT}\"]"))?;
+                    insert(&mut c, "connect/endpoints", &format!("[\"{}\"]", self.default_endpoint()))?;
                 }
                 let timeout = match role {
                     Role::Node => "-1",
@@ -131,7 +144,23 @@ impl BusArgs {
             };
             insert(&mut config, key, value).with_context(|| format!("--cfg '{kv}'"))?;
         }
+        if let Some(dir) = &self.keystore {
+            let identity = match (&self.identity, role) {
+                (Some(identity), _) => identity.as_str(),
+                (None, Role::Tool) => TOOL_IDENTITY,
+                (None, Role::Node) => bail!("--keystore {}: a node needs --identity", dir.display()),
+            };
+            secure(&mut config, &Keystore::new(dir), identity)?;
+        }
         Ok(config)
+    }
+
+    /// The router endpoint tools and nodes use when nothing names one: QUIC with a keystore.
+    fn default_endpoint(&self) -> String {
+        match &self.keystore {
+            Some(_) => DEFAULT_ROUTER_ENDPOINT.replacen("tcp/", SECURE_LINK, 1),
+            None => DEFAULT_ROUTER_ENDPOINT.to_owned(),
+        }
     }
 
     /// Where the session will connect, for error messages.
@@ -141,9 +170,54 @@ impl BusArgs {
         } else if let Some(path) = &self.config {
             format!("the endpoints of {}", path.display())
         } else {
-            DEFAULT_ROUTER_ENDPOINT.to_owned()
+            self.default_endpoint()
         }
     }
+}
+
+/// The link of a secured graph: QUIC, which is TLS 1.3 over UDP. Not Zenoh's `tls/` link: in
+/// Zenoh 1.10 it reads and writes one rustls connection from two tasks at once (eclipse-zenoh/
+/// zenoh#2557), which crashed our router within seconds of camera traffic.
+pub const SECURE_LINK: &str = "quic/";
+
+/// Turns on QUIC's TLS with mutual certificates from `keystore` as `identity`, and refuses an
+/// endpoint that would bypass it.
+fn secure(config: &mut zenoh::Config, keystore: &Keystore, identity: &str) -> anyhow::Result<()> {
+    keystore.check(identity)?;
+    let path = |p: PathBuf| serde_json::to_string(&p.to_string_lossy()).unwrap_or_default();
+    let (ca, cert, key) =
+        (path(keystore.ca_certificate()), path(keystore.certificate(identity)), path(keystore.private_key(identity)));
+    for (k, v) in [
+        ("root_ca_certificate", ca.as_str()),
+        ("listen_certificate", cert.as_str()),
+        ("listen_private_key", key.as_str()),
+        ("connect_certificate", cert.as_str()),
+        ("connect_private_key", key.as_str()),
+        ("enable_mtls", "true"),
+        ("verify_name_on_connect", "true"),
+    ] {
+        insert(config, &format!("transport/link/tls/{k}"), v)?;
+    }
+    let mode = config.get_json("mode").unwrap_or_default().trim_matches('"').to_owned();
+    for field in ["connect/endpoints", "listen/endpoints"] {
+        let value: serde_json::Value =
+            serde_json::from_str(&config.get_json(field).unwrap_or_default()).unwrap_or(serde_json::Value::Null);
+        // Zenoh's defaults are per mode ({router: [...], peer: [...]}); only this mode's count.
+        let list = match &value {
+            serde_json::Value::Object(per_mode) => per_mode.get(&mode).cloned().unwrap_or_default(),
+            other => other.clone(),
+        };
+        for endpoint in list.as_array().into_iter().flatten().filter_map(|e| e.as_str()) {
+            if !endpoint.starts_with(SECURE_LINK) {
+                bail!(
+                    "--keystore {}: {field} has '{endpoint}': a secured graph uses {SECURE_LINK} endpoints only \
+                     (QUIC, TLS 1.3 with certificates on both ends)",
+                    keystore.dir().display()
+                );
+            }
+        }
+    }
+    Ok(())
 }
 
 fn insert(config: &mut zenoh::Config, key: &str, value: &str) -> anyhow::Result<()> {
@@ -184,5 +258,30 @@ mod tests {
         assert_eq!(config.get_json("scouting/multicast/enabled").unwrap(), "false");
         let bad = BusArgs { cfg: vec!["nonsense".into()], ..Default::default() };
         assert!(bad.zenoh_config(Role::Tool).is_err());
+    }
+
+    #[test]
+    fn a_keystore_turns_on_mutual_tls_and_refuses_plain_endpoints() {
+        let dir = tempfile::tempdir().unwrap();
+        Keystore::new(dir.path()).create(&["arm".into(), TOOL_IDENTITY.into()], &[]).unwrap();
+        let secured = |connect: &str, identity: Option<&str>| BusArgs {
+            connect: if connect.is_empty() { Vec::new() } else { vec![connect.into()] },
+            keystore: Some(dir.path().to_owned()),
+            identity: identity.map(str::to_owned),
+            ..Default::default()
+        };
+        let config = secured("", Some("arm")).zenoh_config(Role::Node).unwrap();
+        assert_eq!(config.get_json("connect/endpoints").unwrap(), "[\"quic/127.0.0.1:7447\"]");
+        assert_eq!(config.get_json("transport/link/tls/enable_mtls").unwrap(), "true");
+        let cert = config.get_json("transport/link/tls/connect_certificate").unwrap();
+        assert!(cert.ends_with("arm.pem\""), "{cert}");
+        // A tool presents the operator's certificate unless told otherwise.
+        let tool = secured("quic/10.0.0.1:7447", None).zenoh_config(Role::Tool).unwrap();
+        assert!(tool.get_json("transport/link/tls/connect_private_key").unwrap().ends_with("operator.key\""));
+        let plain = secured("tcp/10.0.0.1:7447", Some("arm")).zenoh_config(Role::Node).unwrap_err().to_string();
+        assert!(plain.contains("'tcp/10.0.0.1:7447'") && plain.contains("quic/"), "{plain}");
+        let unknown = secured("", Some("intruder")).zenoh_config(Role::Node).unwrap_err().to_string();
+        assert!(unknown.contains("intruder.pem is missing"), "{unknown}");
+        assert!(secured("", None).zenoh_config(Role::Node).unwrap_err().to_string().contains("--identity"));
     }
 }

@@ -3,6 +3,7 @@
 mod args;
 mod clock;
 mod error;
+pub mod keystore;
 mod logging;
 mod node;
 mod params;
@@ -15,9 +16,10 @@ mod shutdown;
 mod stats;
 mod topic;
 
-pub use args::{open_session, BusArgs, Mode, Role, DEFAULT_ROUTER_ENDPOINT};
+pub use args::{open_session, BusArgs, Mode, Role, DEFAULT_ROUTER_ENDPOINT, SECURE_LINK};
 pub use clock::{later, seconds_between, Clock, ClockSetter, Interval};
 pub use error::{Error, Result};
+pub use keystore::Keystore;
 pub use logging::Throttle;
 pub use node::{follow_clock, hostname, live_nodes, run_node, NodeArgs, NodeContext, STATUS_PERIOD};
 pub use params::{param_value, parse_params, NodeParams};

@@ -187,7 +187,7 @@ pub fn hostname() -> String {
 
 /// Runs a node process: parses its parameters, opens the session, declares the node, runs
 /// `body` until it returns (it should return when `ctx.shutdown` fires), then closes cleanly.
-pub async fn run_node<P, F, Fut>(kind: &'static str, args: NodeArgs, body: F) -> anyhow::Result<()>
+pub async fn run_node<P, F, Fut>(kind: &'static str, mut args: NodeArgs, body: F) -> anyhow::Result<()>
 where
     P: NodeParams,
     F: FnOnce(NodeContext, P) -> Fut,
@@ -198,6 +198,8 @@ where
     let name = args.name.clone().unwrap_or_else(|| kind.to_owned());
     let shutdown = Shutdown::on_signals().context("installing signal handlers")?;
     let ns = args.bus.namespace()?;
+    // In a secured graph a node presents the certificate of its own name unless told otherwise.
+    args.bus.identity.get_or_insert_with(|| name.clone());
     let config = args.bus.zenoh_config(Role::Node)?;
     let session = zenoh::open(config).await.map_err(|e| {
         anyhow::anyhow!("node '{name}': opening Zenoh session to {}: {e}", args.bus.describe_endpoints())

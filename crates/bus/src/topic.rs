@@ -115,6 +115,11 @@ impl<M: Message> Topic<M> {
         Self { path, delivery, rate_hz, _msg: PhantomData }
     }
 
+    /// The same topic published with another delivery (e.g. blocking in a lockstep simulation).
+    pub const fn with_delivery(self, delivery: Delivery) -> Self {
+        Self { delivery, ..self }
+    }
+
     /// The ROS 2 type name of its messages.
     pub fn type_name(&self) -> &'static str {
         M::DEFINITION.name

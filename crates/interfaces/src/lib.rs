@@ -14,12 +14,16 @@ use ugrasp_msgs::{
 
 pub use ugrasp_bus::{status_topic, CLOCK};
 
-/// Color frames of the eye-in-hand camera (rgb8).
-pub const COLOR_IMAGE: Topic<Image> = Topic::new("camera/color/image_raw", Delivery::Block, 30.0);
-/// Depth frames registered to color (32FC1, metres; 0 or NaN where missing).
-pub const DEPTH_IMAGE: Topic<Image> = Topic::new("camera/depth/image_raw", Delivery::Block, 30.0);
-/// Calibration of the color camera, one per frame.
-pub const CAMERA_INFO: Topic<CameraInfo> = Topic::new("camera/color/camera_info", Delivery::Block, 30.0);
+/// Color frames of the eye-in-hand camera (rgb8). Best effort, as ROS 2's sensor-data QoS: a
+/// subscriber that cannot keep up loses frames instead of holding up the camera and everyone
+/// else (`ugrasp bench load`); the simulated world on simulated time publishes them blocking,
+/// since its lockstep waits for every consumer anyway.
+pub const COLOR_IMAGE: Topic<Image> = Topic::new("camera/color/image_raw", Delivery::Drop, 30.0);
+/// Depth frames registered to color (32FC1, metres; 0 or NaN where missing); delivered as
+/// [`COLOR_IMAGE`].
+pub const DEPTH_IMAGE: Topic<Image> = Topic::new("camera/depth/image_raw", Delivery::Drop, 30.0);
+/// Calibration of the color camera, one per frame; delivered as [`COLOR_IMAGE`].
+pub const CAMERA_INFO: Topic<CameraInfo> = Topic::new("camera/color/camera_info", Delivery::Drop, 30.0);
 /// Joint positions and velocities of the arm and fingers.
 pub const JOINT_STATES: Topic<JointState> = Topic::new("joint_states", Delivery::Drop, 100.0);
 /// End-effector and camera transforms in the base frame.

@@ -173,6 +173,17 @@ impl Executor {
         )
     }
 
+    /// Halts what runs, for `reason` (the contact watchdog): the status to publish, or `None`
+    /// when nothing was running.
+    pub fn halt(&mut self, now: Time, reason: &str) -> Option<ExecutionStatus> {
+        let (mut s, stopped) = self.stop(now);
+        stopped.then(|| {
+            s.error_code = ExecutionStatus::PATH_TOLERANCE_VIOLATED;
+            s.message = reason.to_owned();
+            s
+        })
+    }
+
     /// Emergency stop: halts, drops pending gripper commands and trajectories, and refuses
     /// trajectories until [`reset`](Self::reset).
     pub fn emergency_stop(&mut self, now: Time) -> ExecutionStatus {
@@ -300,6 +311,22 @@ mod tests {
         assert!(abort.message.contains("took 70 ms (limit 50 ms)"), "{}", abort.message);
         let held = s.positions;
         assert_eq!(ex.step(at(90)).positions, held, "moved after the halt");
+    }
+
+    #[test]
+    fn a_halt_stops_what_runs_with_its_reason_and_is_silent_when_nothing_does() {
+        let mut ex = executor();
+        ex.step(at(0));
+        assert!(ex.halt(at(5), "lost contact").is_none());
+        ex.trajectory(&joint_move(&ex, 0.5, Time::default()), at(0)).unwrap();
+        ex.step(at(10));
+        let s = ex.halt(at(20), "lost contact with 'planner'").expect("a running trajectory was halted");
+        assert_eq!((s.state, s.error_code), (ExecutionStatus::ABORTED, ExecutionStatus::PATH_TOLERANCE_VIOLATED));
+        assert_eq!(s.message, "lost contact with 'planner'");
+        let held = ex.step(at(30)).positions;
+        assert_eq!(ex.step(at(40)).positions, held, "moved after the halt");
+        assert!(ex.halt(at(50), "again").is_none());
+        assert!(!ex.emergency(), "a halt is not an emergency stop: it does not latch");
     }
 
     #[test]

@@ -2,10 +2,11 @@
 //! publishes joint states and the end-effector and camera transforms at `rate_hz`, checks and
 //! executes trajectories (a new one replaces the running one), applies gripper commands at
 //! their stamps, stops on request or latched emergency stop, and halts the arm when a control
-//! step falls behind. It reports execution in the ros2_control manner on `arm/execution_status`.
+//! step falls behind or a node it needs goes silent (`halt_without`). It reports execution in the ros2_control manner on `arm/execution_status`.
 
 mod backend;
 mod checks;
+mod contact;
 mod executor;
 #[cfg(feature = "kinova")]
 mod kinova;
@@ -20,11 +21,12 @@ use ugrasp_interfaces::{
     ARM_EMERGENCY_STOP_SERVICE, ARM_RESET_SERVICE, ARM_STOP_SERVICE, EXECUTION_STATUS, GRIPPER_COMMAND, JOINT_STATES,
     TF, TRAJECTORY,
 };
-use ugrasp_msgs::{ExecutionStatus, Header, JointState, TFMessage, Time, TransformStamped};
+use ugrasp_msgs::{ExecutionStatus, Header, JointState, NodeStatus, TFMessage, Time, TransformStamped};
 use ugrasp_robot::{CameraMount, IkConfig, Jaco, BASE_LINK, DOF, END_EFFECTOR_LINK};
 
 pub use backend::{ArmBackend, ArmMotion, Gripper, Lifecycle, Progress, SimJaco, Trajectory};
 pub use checks::{check_trajectory, Refusal};
+pub use contact::Contact;
 pub use executor::{Executor, ExecutorConfig, Step};
 #[cfg(feature = "kinova")]
 pub use kinova::KinovaJaco;
@@ -52,6 +54,12 @@ pub struct Params {
     pub backend: String,
     /// The real arm to open (serial number or address), for the `kinova` backend.
     pub device: String,
+    /// Nodes the arm needs while it moves (e.g. `["planner"]` across a network that may split):
+    /// when one has published no status for `contact_timeout_s`, a running trajectory halts.
+    pub halt_without: Vec<String>,
+    /// Silence (wall-clock s) after which a node of `halt_without` counts as lost; nodes
+    /// publish their status every second.
+    pub contact_timeout_s: f64,
 }
 
 impl Default for Params {
@@ -64,6 +72,8 @@ impl Default for Params {
             watchdog_periods: 5.0,
             backend: "sim".into(),
             device: String::new(),
+            halt_without: Vec::new(),
+            contact_timeout_s: 2.5,
         }
     }
 }
@@ -76,6 +86,12 @@ impl NodeParams for Params {
             self.rate_hz
         );
         anyhow::ensure!(self.watchdog_periods >= 1.0, "watchdog_periods must be at least 1");
+        let status_period = ugrasp_bus::STATUS_PERIOD.as_secs_f64();
+        anyhow::ensure!(
+            self.contact_timeout_s > status_period && self.contact_timeout_s.is_finite(),
+            "contact_timeout_s must be longer than the {status_period} s between two statuses, got {}",
+            self.contact_timeout_s
+        );
         self.start.positions()?;
         match self.backend.as_str() {
             "sim" => {}
@@ -173,6 +189,12 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     let stops = ctx.bus.queryable(ARM_STOP_SERVICE).await?;
     let estops = ctx.bus.queryable(ARM_EMERGENCY_STOP_SERVICE).await?;
     let resets = ctx.bus.queryable(ARM_RESET_SERVICE).await?;
+    let node_statuses =
+        ctx.bus.subscriber_at::<NodeStatus>(ctx.bus.namespace().status_key("*"), Buffering::Queue(64)).await?;
+    // Contact is a property of the network, so it runs on the wall clock even in simulation.
+    let wall = std::time::Instant::now();
+    let wall_s = || wall.elapsed().as_secs_f64();
+    let mut contact = Contact::new(&params.halt_without, params.contact_timeout_s, wall_s());
     let mut tick = ctx.clock.interval(period);
     let mut sim_clock = ctx.clock.clone();
     let simulated = ctx.clock.is_simulated();
@@ -237,7 +259,16 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
                 let _ = request.reply(&executor.reset(ctx.clock.now())).await;
                 continue;
             }
+            Some(s) = node_statuses.recv() => {
+                contact.heard(&s.msg.node, wall_s());
+                continue;
+            }
         };
+        if let Some(reason) = contact.lost(wall_s()) {
+            if let Some(s) = executor.halt(now, &reason) {
+                publish(vec![s]).await;
+            }
+        }
         let step = executor.step(now);
         publish(step.statuses).await;
         let sent = async {

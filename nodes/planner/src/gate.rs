@@ -1,4 +1,5 @@
-//! When the planner may plan: not while a trajectory runs (its own or anyone's), and not on a
+//! When the planner may plan: not while a trajectory runs (its own or anyone's), not while the
+//! arm moves (a planner restarted mid-trajectory never saw that trajectory start), and not on a
 //! frame taken before the last one ended (the scene it shows has changed). Pure, the time passed
 //! in, so it runs on either clock and is tested without a bus.
 
@@ -9,6 +10,8 @@ use ugrasp_msgs::{ExecutionStatus, Time};
 pub enum Skip {
     /// A trajectory is running.
     Executing,
+    /// The arm's joint states say it moves.
+    ArmMoving,
     /// The frame was taken before the last trajectory ended.
     OlderThanLastPlan,
 }
@@ -18,6 +21,7 @@ impl Skip {
     pub fn counter(self) -> &'static str {
         match self {
             Skip::Executing => "skipped_while_executing",
+            Skip::ArmMoving => "skipped_while_arm_moves",
             Skip::OlderThanLastPlan => "skipped_older_than_last_plan",
         }
     }
@@ -31,7 +35,12 @@ pub struct PlanGate {
     executing: Option<(u64, Time)>,
     /// When the last trajectory ended.
     ended_at: Option<Time>,
+    /// The newest joint state said the arm moves.
+    arm_moving: bool,
 }
+
+/// Joint speed (rad/s) under which the arm counts as at rest.
+pub const AT_REST_RAD_S: f64 = 0.01;
 
 impl PlanGate {
     /// An execution status at `now`: the end of the running trajectory, or someone else's
@@ -47,10 +56,23 @@ impl PlanGate {
         }
     }
 
+    /// A joint state stamped `stamp` with the arm joints' `velocities`: the arm coming to rest
+    /// counts as the end of a motion, so frames taken while it moved are not planned on.
+    pub fn joint_state(&mut self, velocities: &[f64], stamp: Time) {
+        let moving = velocities.iter().any(|v| v.abs() > AT_REST_RAD_S);
+        if self.arm_moving && !moving {
+            self.ended_at = Some(self.ended_at.map_or(stamp, |t| t.max(stamp)));
+        }
+        self.arm_moving = moving;
+    }
+
     /// Whether a frame stamped `frame` may be planned on at `now`.
     pub fn admit(&mut self, frame: Time, now: Time) -> Result<(), Skip> {
         if self.executing.is_some_and(|(_, deadline)| now < deadline) {
             return Err(Skip::Executing);
+        }
+        if self.arm_moving {
+            return Err(Skip::ArmMoving);
         }
         if self.executing.take().is_some() {
             // Its end was never reported: stop waiting, as if it had ended now.
@@ -92,6 +114,20 @@ mod tests {
         // A late frame, taken while the arm still moved, shows a scene that has changed.
         assert_eq!(g.admit(t(9), t(11)), Err(Skip::OlderThanLastPlan));
         assert_eq!(g.admit(t(10), t(11)), Ok(()));
+    }
+
+    #[test]
+    fn no_plan_while_the_arm_moves_even_on_a_trajectory_never_seen_starting() {
+        // A planner started mid-trajectory: no ACCEPTED seen, only moving joint states.
+        let mut g = PlanGate::default();
+        g.joint_state(&[0.0, 0.3, 0.0], t(5));
+        assert_eq!(g.admit(t(5), t(5)), Err(Skip::ArmMoving));
+        g.joint_state(&[0.0; 3], t(8));
+        // The frame taken while it moved shows a view from before the end of the motion.
+        assert_eq!(g.admit(t(7), t(9)), Err(Skip::OlderThanLastPlan));
+        assert_eq!(g.admit(t(9), t(9)), Ok(()));
+        g.joint_state(&[0.005; 3], t(10));
+        assert_eq!(g.admit(t(10), t(10)), Ok(()), "below the rest threshold");
     }
 
     #[test]

@@ -20,7 +20,7 @@ use ugrasp_interfaces::{
 };
 use ugrasp_msgs::{NormalQuery, Pixel};
 use ugrasp_robot::nalgebra::UnitQuaternion;
-use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, Orientation, PlanConfig};
+use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, Orientation, PlanConfig, DOF};
 
 pub use gate::{PlanGate, Skip};
 pub use planning::{camera_from_info, FrameInputs, JointHistory, PlanInputs, PlanOutcome, PlanRequest, Planner};
@@ -128,6 +128,7 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
         tokio::select! {
             _ = ctx.shutdown.wait() => break,
             Some(js) = joints.recv() => {
+                gate.joint_state(js.msg.velocity.get(..DOF).unwrap_or(&[]), js.msg.header.stamp);
                 match inputs.joint_state(&planner.arm, &js.msg) {
                     Ok(()) => stats.add("joint_states", 1),
                     Err(reason) => stats.count_rejected(format!("'{}': {reason}", js.key)),

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use serde::Deserialize;
 use tracing::{info, warn};
-use ugrasp_bus::{later, Buffering, NodeContext, NodeParams, CLOCK};
+use ugrasp_bus::{later, Buffering, Delivery, NodeContext, NodeParams, CLOCK};
 use ugrasp_interfaces::{
     CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, GRASP_OUTCOME, GRIPPER_COMMAND, JOINT_STATES, OBJECT_MASK,
     PLAN_STATUS, SCENE, WORLD_RESET_SERVICE,
@@ -338,9 +338,12 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
     };
     let clock_source = ctx.clock_source();
     let clock = ctx.clock.clone();
-    let color = ctx.bus.publisher(COLOR_IMAGE).await?;
-    let depth = ctx.bus.publisher(DEPTH_IMAGE).await?;
-    let info_pub = ctx.bus.publisher(CAMERA_INFO).await?;
+    // On simulated time every frame must reach its consumers (the lockstep waits for them);
+    // on the wall clock the camera is best effort, as a real one is.
+    let frames = if ctx.clock.is_simulated() { Delivery::Block } else { Delivery::Drop };
+    let color = ctx.bus.publisher(COLOR_IMAGE.with_delivery(frames)).await?;
+    let depth = ctx.bus.publisher(DEPTH_IMAGE.with_delivery(frames)).await?;
+    let info_pub = ctx.bus.publisher(CAMERA_INFO.with_delivery(frames)).await?;
     let mask = ctx.bus.publisher(OBJECT_MASK).await?;
     let outcomes = ctx.bus.publisher(GRASP_OUTCOME).await?;
     let scenes = ctx.bus.publisher(SCENE).await?;

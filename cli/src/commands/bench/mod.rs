@@ -1,6 +1,7 @@
 //! `ugrasp bench …`: speed figures, printed for people or as JSON (`--json`) for records.
 
 mod ik;
+mod load;
 mod normals;
 mod perception;
 mod synth;
@@ -13,6 +14,7 @@ use clap::{Args, Subcommand};
 use serde::Serialize;
 
 pub use ik::IkBench;
+pub use load::LoadBench;
 pub use normals::NormalsBench;
 pub use perception::{parse_variant, sgemm_peak_gflops, PerceptionBench};
 pub use synth::SynthBench;
@@ -43,6 +45,9 @@ pub enum BenchCommand {
     /// The synthetic data generator: samples per second on every core (render, SR300 model,
     /// labels, judged grasps, PNG files), and each stage's share.
     Synth(SynthBench),
+    /// The whole graph for minutes at a high camera rate, alone then with a slow subscriber:
+    /// camera rate, perception's frame age and latency, every node's memory over time.
+    Load(LoadBench),
     /// Training at batch 4: seconds per sample of a full step (forward, backward, Adam) and of
     /// the forward alone, their ratio, and the peak memory.
     Train(TrainBench),
@@ -58,6 +63,7 @@ impl BenchArgs {
             BenchCommand::World(b) => b.execute(),
             BenchCommand::Synth(b) => b.execute(),
             BenchCommand::Train(b) => b.execute(),
+            BenchCommand::Load(b) => b.execute().await,
         }
     }
 }
