@@ -9,10 +9,16 @@ use std::time::Duration;
 
 use common::*;
 
-/// `ugrasp launch FILE --attempts N`, its exit and everything it printed.
-fn launch_attempts(file: &std::path::Path, attempts: u32, limit_s: u64) -> (std::process::ExitStatus, String) {
+/// Starts `ugrasp launch FILE --attempts N --attempt-timeout T`; the launcher and a reader of
+/// everything it prints.
+fn start_attempts(
+    file: &std::path::Path,
+    attempts: u32,
+    attempt_timeout_s: u32,
+) -> (Proc, std::thread::JoinHandle<String>) {
     let mut cmd = ugrasp();
-    cmd.arg("launch").arg(file).args(["--attempts", &attempts.to_string(), "--attempt-timeout", "60"]);
+    cmd.arg("launch").arg(file).args(["--attempts", &attempts.to_string()]);
+    cmd.args(["--attempt-timeout", &attempt_timeout_s.to_string()]);
     let mut launcher = spawn(cmd, "launch");
     // Read as it comes, so a full pipe never stalls the launcher.
     let mut stdout = launcher.child.stdout.take().unwrap();
@@ -21,6 +27,12 @@ fn launch_attempts(file: &std::path::Path, attempts: u32, limit_s: u64) -> (std:
         stdout.read_to_string(&mut out).unwrap();
         out
     });
+    (launcher, reader)
+}
+
+/// `ugrasp launch FILE --attempts N`, its exit and everything it printed.
+fn launch_attempts(file: &std::path::Path, attempts: u32, limit_s: u64) -> (std::process::ExitStatus, String) {
+    let (mut launcher, reader) = start_attempts(file, attempts, 60);
     let exit = launcher.wait_timeout(Duration::from_secs(limit_s)).expect("the loop did not finish");
     (exit, reader.join().unwrap())
 }
@@ -309,15 +321,7 @@ kind = "planner"
 "#
         ),
     );
-    let mut cmd = ugrasp();
-    cmd.arg("launch").arg(&file).args(["--attempts", "2", "--attempt-timeout", "30"]);
-    let mut launcher = spawn(cmd, "launch");
-    let mut stdout = launcher.child.stdout.take().unwrap();
-    let reader = std::thread::spawn(move || {
-        let mut out = String::new();
-        stdout.read_to_string(&mut out).unwrap();
-        out
-    });
+    let (mut launcher, reader) = start_attempts(&file, 2, 30);
     // Kill without warning as soon as the first grasp trajectory runs.
     let bus = test_bus(port, &ns).await;
     let executions =
