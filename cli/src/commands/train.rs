@@ -6,7 +6,7 @@ use std::sync::Arc;
 use clap::{Args, ValueEnum};
 use ugrasp_data::{Augment, Dataset, SplitBy};
 use ugrasp_model::Config;
-use ugrasp_train::{train, AdamConfig, Event, Lambdas, Stage, TrainOptions};
+use ugrasp_train::{train, AdamConfig, AngleWeighting, Event, Lambdas, Stage, TrainOptions};
 
 use super::bench::parse_variant;
 use super::data::progress_bar;
@@ -18,6 +18,15 @@ pub enum StageArg {
     Background,
     /// Train the main network (the background module loaded and frozen but for its last decoder layer).
     Main,
+}
+
+/// How the angle terms weight each pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AngleWeightArg {
+    /// Every pixel alike (the paper).
+    Uniform,
+    /// Inside a label window by its object's elongation: a disc's arbitrary label angle is not taught.
+    Elongation,
 }
 
 /// How the split is drawn.
@@ -102,6 +111,9 @@ pub struct TrainArgs {
     /// λ_w.
     #[arg(long, default_value_t = 1.0)]
     pub lambda_width: f64,
+    /// How the cos 2φ and sin 2φ terms weight each pixel.
+    #[arg(long, value_enum, default_value = "uniform")]
+    pub angle_weight: AngleWeightArg,
     /// No rotation or zoom augmentation.
     #[arg(long)]
     pub no_augment: bool,
@@ -149,6 +161,10 @@ impl TrainArgs {
                 cos: self.lambda_cos,
                 sin: self.lambda_sin,
                 width: self.lambda_width,
+                angle: match self.angle_weight {
+                    AngleWeightArg::Uniform => AngleWeighting::Uniform,
+                    AngleWeightArg::Elongation => AngleWeighting::Elongation,
+                },
             },
             seed: self.split.seed,
             train_fraction: self.split.train_fraction,

@@ -530,6 +530,7 @@ pub fn report(rows: &[TrialRow], rgg: &[(String, &'static str, Repeatability)], 
         ));
     }
     out.push_str(&ablation_table(rows, rgg));
+    out.push_str(&failure_table(rows));
     if !rgg.is_empty() {
         out.push_str(
             "\n## RGG: repeatability of one static observation\n\nThe top grasp of one scene of the set, seen from the \
@@ -564,6 +565,55 @@ pub fn report(rows: &[TrialRow], rgg: &[(String, &'static str, Repeatability)], 
             pct(f.rgr),
             ms(f.pt_median_s)
         ));
+    }
+    out
+}
+
+/// Why a trial failed, from its reason (the world's judge and the grasp loop word each cause
+/// one way): the causes in the order the report lists them.
+pub const FAILURE_CAUSES: [(&str, &str); 8] = [
+    ("slips: a contact is", "slipped (a contact outside the friction cone)"),
+    ("on the way down", "the fingers hit something on the way down"),
+    ("wide along the closing line", "wider than the opening"),
+    ("crosses no object", "closed on nothing"),
+    ("close on two objects", "closed on two objects"),
+    ("could be planned", "no candidate could be planned"),
+    ("no candidates", "no candidate could be planned"),
+    ("timed out", "timed out"),
+];
+
+/// The cause of a failed trial's `reason` ([`FAILURE_CAUSES`]), "other" if none fits.
+pub fn failure_cause(reason: &str) -> &'static str {
+    FAILURE_CAUSES.iter().find(|(pattern, _)| reason.contains(pattern)).map_or("other", |(_, cause)| cause)
+}
+
+/// The table of why grasps failed: a row per model and pose option, a column per cause seen.
+fn failure_table(rows: &[TrialRow]) -> String {
+    let failed: Vec<&TrialRow> = rows.iter().filter(|r| !r.success).collect();
+    if failed.is_empty() {
+        return String::new();
+    }
+    let mut causes: Vec<&'static str> = Vec::new();
+    for (_, cause) in FAILURE_CAUSES.iter().copied().chain(std::iter::once(("", "other"))) {
+        if !causes.contains(&cause) && failed.iter().any(|r| failure_cause(&r.reason) == cause) {
+            causes.push(cause);
+        }
+    }
+    let mut out = String::from(
+        "\n## Why grasps failed\n\nFailed trials by cause (the judge's or the loop's reason; every reason is in the CSV), \
+         over all sets.\n\n| model | pose | failed |",
+    );
+    for c in &causes {
+        out.push_str(&format!(" {c} |"));
+    }
+    out.push_str(&format!("\n|---|---|---|{}\n", "---|".repeat(causes.len())));
+    for (model, orientation) in first_seen(rows, |r| (r.model.clone(), r.orientation.clone())) {
+        let of: Vec<&&TrialRow> = failed.iter().filter(|r| r.model == model && r.orientation == orientation).collect();
+        out.push_str(&format!("| {model} | {orientation} | {} |", of.len()));
+        for c in &causes {
+            out.push_str(&format!(" {} |", of.iter().filter(|r| failure_cause(&r.reason) == *c).count()));
+        }
+        out.push('\n');
     }
     out
 }
@@ -625,6 +675,38 @@ mod tests {
         // +89° and −89° are 2° apart, not 178°.
         let wrap = repeatability(&[Some((0.0, 0.0, 89f64.to_radians())), Some((0.0, 0.0, (-89f64).to_radians()))]);
         assert!(wrap.angle_std_deg < 1.5, "{wrap:?}");
+    }
+
+    #[test]
+    fn failures_are_counted_by_cause() {
+        // The reasons as the judge and the grasp loop word them.
+        let reasons = [
+            "bottle_1 slips: a contact is 40° off the closing line, outside the 27° friction cone",
+            "a finger hit bottle_1 on the way down",
+            "the fingers hit the table (3.0 mm deep) on the way down",
+            "no candidate could be planned in 20 frames; last: #0 at (1, 2): unreachable",
+            "a cosmic ray",
+        ];
+        let causes: Vec<&str> = reasons.iter().map(|r| failure_cause(r)).collect();
+        assert_eq!(
+            causes,
+            [
+                "slipped (a contact outside the friction cone)",
+                "the fingers hit something on the way down",
+                "the fingers hit something on the way down",
+                "no candidate could be planned",
+                "other"
+            ]
+        );
+        let mut rows: Vec<TrialRow> =
+            reasons.iter().map(|r| TrialRow { reason: (*r).into(), ..row(false, None, None) }).collect();
+        rows.push(row(true, Some(0.9), None));
+        let text = report(&rows, &[], "ugrasp eval", Path::new("trials.csv"));
+        assert!(
+            text.contains("| model | pose | failed | slipped (a contact outside the friction cone) | the fingers hit something on the way down | no candidate could be planned | other |"),
+            "{text}"
+        );
+        assert!(text.contains("| full | viewpoint | 5 | 1 | 2 | 1 | 1 |"), "{text}");
     }
 
     #[test]

@@ -42,7 +42,26 @@ impl ObjectLabel {
 
     /// The elliptical window: the label's grasp line, centre, angle and opening.
     pub fn window(&self) -> Window {
-        Window { x: self.centre[0], y: self.centre[1], angle: self.angle, length: self.width_px }
+        Window {
+            x: self.centre[0],
+            y: self.centre[1],
+            angle: self.angle,
+            length: self.width_px,
+            elongation: self.elongation(),
+        }
+    }
+
+    /// 1 − short/long side of the minimum-area rectangle: 0 for a disc or a square, whose
+    /// shortest line has no preferred direction, towards 1 for a thin bar.
+    pub fn elongation(&self) -> f64 {
+        let side = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+        let (s0, s1) = (side(self.min_rect[0], self.min_rect[1]), side(self.min_rect[1], self.min_rect[2]));
+        let long = s0.max(s1);
+        if long > 0.0 {
+            1.0 - s0.min(s1) / long
+        } else {
+            0.0
+        }
     }
 }
 
@@ -58,6 +77,14 @@ pub struct Window {
     pub angle: f64,
     /// Length of the grasp line, the opening (px).
     pub length: f64,
+    /// How well the object's shape defines the angle ([`ObjectLabel::elongation`]; 1 for a
+    /// rectangle given by a dataset).
+    #[serde(default = "defined")]
+    pub elongation: f64,
+}
+
+fn defined() -> f64 {
+    1.0
 }
 
 impl Window {
@@ -65,7 +92,7 @@ impl Window {
     /// centre through the crop, its angle turned and its length scaled with it.
     pub fn in_crop(&self, crop: &CropResize) -> Self {
         let (x, y) = crop.to_input(self.x, self.y);
-        Self { x, y, angle: wrap_angle(self.angle + crop.angle), length: self.length * crop.scale() }
+        Self { x, y, angle: wrap_angle(self.angle + crop.angle), length: self.length * crop.scale(), ..*self }
     }
 
     /// (x/a)² + (y/b)² of a point in the window's axes: ≤ 1 inside.
@@ -95,14 +122,34 @@ pub struct GraspMaps {
     pub sin: Vec<f32>,
     /// Opening / `width_scale_px` inside a window, 0 outside.
     pub opening: Vec<f32>,
+    /// The angle terms' weight: inside a window how well its object defines the angle
+    /// ([`angle_weight`] of its elongation), 1 outside.
+    pub angle_weight: Vec<f32>,
+}
+
+/// Elongation from which an object's angle counts fully in the angle terms: a shape whose short
+/// side is 3/4 of its long one or less.
+pub const ELONGATION_DEFINED: f64 = 0.25;
+
+/// The angle terms' weight of a window of `elongation`: 0 for a disc, rising to 1 at
+/// [`ELONGATION_DEFINED`].
+pub fn angle_weight(elongation: f64) -> f32 {
+    (elongation / ELONGATION_DEFINED).clamp(0.0, 1.0) as f32
 }
 
 /// Fills the grasp maps of a `width`×`height` image over `windows`; where windows overlap, a
 /// pixel takes the window it lies deepest in. `width_scale_px` is the opening that maps to 1.
 pub fn grasp_maps(windows: &[Window], width: usize, height: usize, width_scale_px: f64) -> GraspMaps {
     let n = width * height;
-    let mut maps =
-        GraspMaps { width, height, q: vec![0.0; n], cos: vec![0.0; n], sin: vec![0.0; n], opening: vec![0.0; n] };
+    let mut maps = GraspMaps {
+        width,
+        height,
+        q: vec![0.0; n],
+        cos: vec![0.0; n],
+        sin: vec![0.0; n],
+        opening: vec![0.0; n],
+        angle_weight: vec![1.0; n],
+    };
     let mut depth_in = vec![f64::INFINITY; n];
     for w in windows {
         let reach = w.length / 2.0 + 1.0;
@@ -112,6 +159,7 @@ pub fn grasp_maps(windows: &[Window], width: usize, height: usize, width_scale_p
         let y1 = ((w.y + reach).ceil().max(0.0) as usize).min(height);
         let (c2, s2) = ((2.0 * w.angle).cos() as f32, (2.0 * w.angle).sin() as f32);
         let opening = (w.length / width_scale_px).clamp(0.0, 1.0) as f32;
+        let weight = angle_weight(w.elongation);
         for y in y0..y1 {
             for x in x0..x1 {
                 let r2 = w.radius2(x as f64, y as f64);
@@ -122,6 +170,7 @@ pub fn grasp_maps(windows: &[Window], width: usize, height: usize, width_scale_p
                     maps.cos[i] = c2;
                     maps.sin[i] = s2;
                     maps.opening[i] = opening;
+                    maps.angle_weight[i] = weight;
                 }
             }
         }

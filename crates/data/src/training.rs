@@ -26,6 +26,8 @@ pub struct Targets {
     pub sin: Vec<f32>,
     /// Opening / `width_scale_px` over the windows.
     pub width: Vec<f32>,
+    /// Weight of the angle terms per pixel (`GraspMaps::angle_weight`).
+    pub angle_weight: Vec<f32>,
     /// Object (1) or table (0): the background module's target.
     pub mask: Vec<f32>,
     /// Depth, scaled like the input depth: the auxiliary head's target.
@@ -90,7 +92,11 @@ pub fn sample_windows(sample: &Sample, min_area_px: usize) -> Result<Vec<Window>
     if sample.rects.is_empty() {
         return Err("no object mask and no grasp rectangles to label from".into());
     }
-    Ok(sample.rects.iter().map(|r| Window { x: r.x, y: r.y, angle: r.angle, length: r.width }).collect())
+    Ok(sample
+        .rects
+        .iter()
+        .map(|r| Window { x: r.x, y: r.y, angle: r.angle, length: r.width, elongation: 1.0 })
+        .collect())
 }
 
 /// A sample through `crop`: perception's preprocessing and the targets drawn in the input.
@@ -134,6 +140,7 @@ pub fn training_sample(
             cos: maps.cos,
             sin: maps.sin,
             width: maps.opening,
+            angle_weight: maps.angle_weight,
             mask,
             depth,
             depth_valid,

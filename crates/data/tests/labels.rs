@@ -162,3 +162,30 @@ fn each_object_gets_its_window_and_the_maps_fill_it() {
     let expected: f64 = labels.iter().map(|l| PI * l.width_px * l.width_px / 8.0).sum();
     assert!((ones / expected - 1.0).abs() < 0.06, "{ones} px in windows, {expected:.0} expected");
 }
+
+#[test]
+fn the_angle_weight_is_zero_on_a_disc_and_full_on_a_bar() {
+    let (w, h) = (W, H);
+    let mask: Vec<u8> = (0..w * h)
+        .map(|i| {
+            let (x, y) = ((i % w) as f64, (i / w) as f64);
+            if (x - 80.0).hypot(y - 120.0) <= 30.0 {
+                1
+            } else if (x - 220.0).abs() <= 15.0 && (y - 120.0).abs() <= 60.0 {
+                2
+            } else {
+                0
+            }
+        })
+        .collect();
+    let labels = label_objects(&mask, w, h, 1);
+    let (disc, bar) = (&labels[0], &labels[1]);
+    assert!(disc.elongation() < 0.05, "disc elongation {}", disc.elongation());
+    assert!((bar.elongation() - 0.75).abs() < 0.02, "bar 30 × 120 px: elongation {}", bar.elongation());
+    let maps = grasp_maps(&labels.iter().map(|l| l.window()).collect::<Vec<_>>(), w, h, 150.0);
+    let at = |l: &ObjectLabel| maps.angle_weight[l.centre[1].round() as usize * w + l.centre[0].round() as usize];
+    assert!(at(disc) < 0.2, "disc centre weight {}", at(disc));
+    assert_eq!(at(bar), 1.0);
+    // Outside every window the angle terms keep their weight (they teach 0 there).
+    assert_eq!(maps.angle_weight[5 * w + 5], 1.0);
+}

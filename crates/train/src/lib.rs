@@ -29,7 +29,7 @@ use ugrasp_model::{
 };
 
 pub use adam::{Adam, AdamConfig};
-pub use loss::{background_loss, depth_loss, main_loss, stage_loss, BatchTensors, Lambdas, Loss};
+pub use loss::{background_loss, depth_loss, main_loss, stage_loss, AngleWeighting, BatchTensors, Lambdas, Loss};
 
 /// Which of the paper's two steps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

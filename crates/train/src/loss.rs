@@ -19,12 +19,28 @@ pub struct Lambdas {
     pub sin: f64,
     /// λ_w: opening.
     pub width: f64,
+    /// How the angle terms weight each pixel.
+    #[serde(default)]
+    pub angle: AngleWeighting,
 }
 
 impl Default for Lambdas {
     fn default() -> Self {
-        Self { depth: 1.0, q: 1.0, cos: 1.0, sin: 1.0, width: 1.0 }
+        Self { depth: 1.0, q: 1.0, cos: 1.0, sin: 1.0, width: 1.0, angle: AngleWeighting::Uniform }
     }
+}
+
+/// How the cos 2φ and sin 2φ terms weight each pixel.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AngleWeighting {
+    /// Every pixel alike (the paper).
+    #[default]
+    Uniform,
+    /// Inside a label window by how well its object's shape defines the angle
+    /// (`ugrasp_data::labels::angle_weight`): a disc's label angle is arbitrary, so it is not
+    /// taught.
+    Elongation,
 }
 
 /// A batch as tensors, B × C × n × n.
@@ -44,6 +60,8 @@ pub struct BatchTensors {
     pub sin: Tensor,
     /// Width target.
     pub width: Tensor,
+    /// Weight of the angle terms per pixel.
+    pub angle_weight: Tensor,
     /// Object mask target.
     pub mask: Tensor,
     /// Depth target.
@@ -74,6 +92,7 @@ impl BatchTensors {
             cos: stack(&|s| vec![&s.targets.cos[..]], 1)?,
             sin: stack(&|s| vec![&s.targets.sin[..]], 1)?,
             width: stack(&|s| vec![&s.targets.width[..]], 1)?,
+            angle_weight: stack(&|s| vec![&s.targets.angle_weight[..]], 1)?,
             mask: stack(&|s| vec![&s.targets.mask[..]], 1)?,
             depth_target: stack(&|s| vec![&s.targets.depth[..]], 1)?,
             depth_valid: stack(&|s| vec![&s.targets.depth_valid[..]], 1)?,
@@ -92,6 +111,11 @@ pub struct Loss {
 
 fn mse(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     (a - b)?.sqr()?.mean_all()
+}
+
+/// The mean of `weight` × squared error over every pixel.
+fn weighted_mse(a: &Tensor, b: &Tensor, weight: &Tensor) -> Result<Tensor> {
+    ((a - b)?.sqr()? * weight)?.mean_all()
 }
 
 /// L_depth over valid pixels: λ_d/n Σ d² + λ_d/n Σ (∇x d)² + (∇y d)², d = D − D*, the gradient
@@ -113,8 +137,12 @@ pub fn depth_loss(predicted: &Tensor, target: &Tensor, valid: &Tensor) -> Result
 /// The main network's loss: L_depth + L_grasp.
 pub fn main_loss(out: &Outputs, t: &BatchTensors, l: &Lambdas) -> Result<Loss> {
     let q = mse(&out.q, &t.q)?;
-    let cos = mse(&out.cos, &t.cos)?;
-    let sin = mse(&out.sin, &t.sin)?;
+    let (cos, sin) = match l.angle {
+        AngleWeighting::Uniform => (mse(&out.cos, &t.cos)?, mse(&out.sin, &t.sin)?),
+        AngleWeighting::Elongation => {
+            (weighted_mse(&out.cos, &t.cos, &t.angle_weight)?, weighted_mse(&out.sin, &t.sin, &t.angle_weight)?)
+        }
+    };
     let width = mse(&out.width, &t.width)?;
     let (depth, depth_grad) = depth_loss(&out.depth, &t.depth_target, &t.depth_valid)?;
     let total = ((&q * l.q)? + (&cos * l.cos)? + (&sin * l.sin)? + (&width * l.width)?)?;

@@ -10,7 +10,10 @@ use candle_nn::optim::Optimizer;
 use ugrasp_data::folder::{write_index, write_sample, DatasetIndex};
 use ugrasp_data::{Augment, Dataset, Sample};
 use ugrasp_model::{max_pool2, upsample2, Config, Variant};
-use ugrasp_train::{adam::candle_adam, depth_loss, train, Adam, AdamConfig, Stage, TrainOptions};
+use ugrasp_train::{
+    adam::candle_adam, depth_loss, main_loss, train, Adam, AdamConfig, AngleWeighting, BatchTensors, Lambdas, Stage,
+    TrainOptions,
+};
 
 #[test]
 fn adam_matches_candles_adamw_without_decay() {
@@ -66,6 +69,43 @@ fn the_depth_loss_counts_only_valid_pixels_and_their_gradients() {
     // x: (2−1)² + (4−2)² = 5; y: (0−1)² = 1 (the other two columns' lower pixels are invalid).
     assert!((value.to_scalar::<f32>().unwrap() - 21.0 / 5.0).abs() < 1e-6);
     assert!((grad.to_scalar::<f32>().unwrap() - 6.0 / 5.0).abs() < 1e-6);
+}
+
+#[test]
+fn elongation_weighting_leaves_a_discs_angle_untaught_and_keeps_a_bars() {
+    let dev = Device::Cpu;
+    let t = |v: &[f32]| Tensor::new(v, &dev).unwrap().reshape((1, 1, 1, 4)).unwrap();
+    let zeros = t(&[0.0; 4]);
+    // Four pixels: a disc's window (weight 0), half-defined (0.5), a bar's (1), the table (1).
+    let targets = BatchTensors {
+        rgb: zeros.clone(),
+        depth: zeros.clone(),
+        confidence: zeros.clone(),
+        q: zeros.clone(),
+        cos: t(&[1.0, 1.0, 1.0, 0.0]),
+        sin: zeros.clone(),
+        width: zeros.clone(),
+        mask: zeros.clone(),
+        depth_target: zeros.clone(),
+        depth_valid: zeros.clone(),
+        angle_weight: t(&[0.0, 0.5, 1.0, 1.0]),
+    };
+    // The network says cos 2φ = −1 on every object pixel: an error of 2, squared 4.
+    let out = ugrasp_model::Outputs {
+        q: zeros.clone(),
+        cos: t(&[-1.0, -1.0, -1.0, 0.0]),
+        sin: zeros.clone(),
+        width: zeros.clone(),
+        depth: zeros.clone(),
+        mask: None,
+    };
+    let cos_term = |angle| {
+        let l = main_loss(&out, &targets, &Lambdas { angle, ..Lambdas::default() }).unwrap();
+        l.terms.iter().find(|(n, _)| *n == "cos").unwrap().1
+    };
+    assert!((cos_term(AngleWeighting::Uniform) - 12.0 / 4.0).abs() < 1e-6);
+    // The disc's pixel counts nothing, the half-defined one half: (0 + 2 + 4) / 4.
+    assert!((cos_term(AngleWeighting::Elongation) - 6.0 / 4.0).abs() < 1e-6);
 }
 
 const W: usize = 64;

@@ -81,6 +81,9 @@ pub struct SynthConfig {
     pub candidates_per_object: usize,
     /// Most accepted rectangles kept per object (besides the label).
     pub rects_per_object: usize,
+    /// Grasps through each label's centre at this many angles evenly over 180°, kept where the
+    /// judge holds them: so a round object's truth covers every angle it can be taken at.
+    pub angles_through_centre: usize,
     /// Objects smaller than this in the image are not labelled (px).
     pub min_area_px: usize,
     /// Metres per step of the 16-bit depth PNGs.
@@ -98,6 +101,7 @@ impl Default for SynthConfig {
             side_target_height_m: 0.06,
             candidates_per_object: 12,
             rects_per_object: 4,
+            angles_through_centre: 12,
             min_area_px: 30,
             depth_unit_m: 0.0001,
         }
@@ -255,6 +259,19 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
             if try_grasp(mid[0], mid[1], angle, length).0 {
                 sampled[1] += 1;
                 kept += 1;
+                rects.push(GraspRect::from_grasp(mid[0], mid[1], angle, length));
+            }
+        }
+        // No draw from `rng` here: the same seed keeps making the same scenes.
+        for k in 0..config.angles_through_centre {
+            let angle =
+                -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * k as f64 / config.angles_through_centre as f64;
+            let Some(ends) = field.chord(label.centre, angle) else { continue };
+            let length = (ends[0][0] - ends[1][0]).hypot(ends[0][1] - ends[1][1]);
+            let mid = [(ends[0][0] + ends[1][0]) / 2.0, (ends[0][1] + ends[1][1]) / 2.0];
+            sampled[0] += 1;
+            if try_grasp(mid[0], mid[1], angle, length).0 {
+                sampled[1] += 1;
                 rects.push(GraspRect::from_grasp(mid[0], mid[1], angle, length));
             }
         }

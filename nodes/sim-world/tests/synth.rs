@@ -79,3 +79,44 @@ fn the_judge_holds_most_household_labels_seen_from_above() {
     // A failure says why.
     assert!(checks.iter().filter(|c| !c.holds).all(|c| !c.reason.is_empty()));
 }
+
+#[test]
+fn round_objects_get_truth_at_many_angles_through_their_centre_and_the_scenes_stay_the_same() {
+    use ugrasp_data::{angle_difference, label_objects};
+    let camera = ugrasp_robot::Camera::shipped().unwrap();
+    let swept = SynthConfig { families: vec![Family::Household], side_share: 0.0, ..SynthConfig::default() };
+    let unswept = SynthConfig { angles_through_centre: 0, ..swept.clone() };
+    let (mut round_objects, mut added) = (0, 0);
+    for i in 0..8 {
+        let (a, b) = (synthesize(&swept, &camera, 3, i), synthesize(&unswept, &camera, 3, i));
+        // The sweep draws no random number: the same scene, only more truth.
+        assert!(a.sample.color == b.sample.color && a.sample.mask == b.sample.mask, "sample {i} changed");
+        assert!(b.sample.rects.iter().all(|r| a.sample.rects.contains(r)), "sample {i}: earlier truth changed");
+        added += a.sample.rects.len() - b.sample.rects.len();
+        let s = &a.sample;
+        for l in label_objects(s.mask.as_ref().unwrap(), s.width, s.height, swept.min_area_px) {
+            let name = &s.objects[usize::from(l.index) - 1].name;
+            let held = a.checks.iter().any(|c| &c.object == name && c.holds);
+            if l.elongation() > 0.05 || !held {
+                continue;
+            }
+            round_objects += 1;
+            // Distinct angles among the rectangles centred on this object's label.
+            let mut angles: Vec<f64> = s
+                .rects
+                .iter()
+                .filter(|r| (r.x - l.centre[0]).hypot(r.y - l.centre[1]) < 3.0)
+                .map(|r| r.angle)
+                .collect();
+            angles.sort_by(f64::total_cmp);
+            angles.dedup_by(|x, y| angle_difference(*x, *y) < 5f64.to_radians());
+            assert!(
+                angles.len() >= 6,
+                "sample {i}, a round object held at its label: truth at {} angles",
+                angles.len()
+            );
+        }
+    }
+    assert!(round_objects > 0, "no round object held in 8 household scenes");
+    assert!(added >= 8 * 6, "the sweep added {added} rectangles over 8 scenes");
+}
