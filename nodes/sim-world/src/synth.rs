@@ -62,6 +62,11 @@ impl Family {
     }
 }
 
+/// A line through the label's centre at most this much longer than the label's is as short
+/// as it for the labelling rule: the rule's answer for a disc is every direction, and a
+/// pixelated disc's diameters differ by a pixel or two.
+pub const EQUALLY_SHORT: f64 = 0.05;
+
 /// How samples are drawn.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SynthConfig {
@@ -82,7 +87,8 @@ pub struct SynthConfig {
     /// Most accepted rectangles kept per object (besides the label).
     pub rects_per_object: usize,
     /// Grasps through each label's centre at this many angles evenly over 180°, kept where the
-    /// judge holds them: so a round object's truth covers every angle it can be taken at.
+    /// judge holds them or where they are as short as the label's line ([`EQUALLY_SHORT`]): so a
+    /// round object's truth covers every angle.
     pub angles_through_centre: usize,
     /// Objects smaller than this in the image are not labelled (px).
     pub min_area_px: usize,
@@ -270,8 +276,11 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
             let length = (ends[0][0] - ends[1][0]).hypot(ends[0][1] - ends[1][1]);
             let mid = [(ends[0][0] + ends[1][0]) / 2.0, (ends[0][1] + ends[1][1]) / 2.0];
             sampled[0] += 1;
-            if try_grasp(mid[0], mid[1], angle, length).0 {
-                sampled[1] += 1;
+            let held = try_grasp(mid[0], mid[1], angle, length).0;
+            sampled[1] += usize::from(held);
+            // As short as the label's line: the paper's rule would pick it as well (a disc's
+            // shortest line has every direction), so it is a label as much as the one drawn.
+            if held || length <= label.width_px * (1.0 + EQUALLY_SHORT) {
                 rects.push(GraspRect::from_grasp(mid[0], mid[1], angle, length));
             }
         }

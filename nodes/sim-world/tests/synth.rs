@@ -81,7 +81,7 @@ fn the_judge_holds_most_household_labels_seen_from_above() {
 }
 
 #[test]
-fn round_objects_get_truth_at_many_angles_through_their_centre_and_the_scenes_stay_the_same() {
+fn round_objects_get_truth_at_every_angle_through_their_centre_and_the_scenes_stay_the_same() {
     use ugrasp_data::{angle_difference, label_objects};
     let camera = ugrasp_robot::Camera::shipped().unwrap();
     let swept = SynthConfig { families: vec![Family::Household], side_share: 0.0, ..SynthConfig::default() };
@@ -95,9 +95,7 @@ fn round_objects_get_truth_at_many_angles_through_their_centre_and_the_scenes_st
         added += a.sample.rects.len() - b.sample.rects.len();
         let s = &a.sample;
         for l in label_objects(s.mask.as_ref().unwrap(), s.width, s.height, swept.min_area_px) {
-            let name = &s.objects[usize::from(l.index) - 1].name;
-            let held = a.checks.iter().any(|c| &c.object == name && c.holds);
-            if l.elongation() > 0.05 || !held {
+            if l.elongation() > 0.05 {
                 continue;
             }
             round_objects += 1;
@@ -117,6 +115,6 @@ fn round_objects_get_truth_at_many_angles_through_their_centre_and_the_scenes_st
             );
         }
     }
-    assert!(round_objects > 0, "no round object held in 8 household scenes");
+    assert!(round_objects > 0, "no round object in 8 household scenes");
     assert!(added >= 8 * 6, "the sweep added {added} rectangles over 8 scenes");
 }
