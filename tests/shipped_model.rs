@@ -7,7 +7,7 @@ use std::process::Command;
 /// The card's held-out figure: `ugrasp synth --n 40 --seed 77` scored by `ugrasp eval
 /// --samples all` (top-1 rectangle accuracy, image-wise), on the development VM (AVX-512).
 const HELD_OUT_SAMPLES: u64 = 40;
-const HELD_OUT_HITS: u64 = 22;
+const HELD_OUT_HITS: u64 = 29;
 /// Another CPU's kernels (AVX2, portable) round differently in the last bits, which can tip
 /// a sample whose top peak is a near tie: one sample either way is the same model.
 const HELD_OUT_SLACK: u64 = 1;
