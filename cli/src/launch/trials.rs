@@ -571,7 +571,7 @@ pub fn report(rows: &[TrialRow], rgg: &[(String, &'static str, Repeatability)], 
 
 /// Why a trial failed, from its reason (the world's judge and the grasp loop word each cause
 /// one way): the causes in the order the report lists them.
-pub const FAILURE_CAUSES: [(&str, &str); 8] = [
+pub const FAILURE_CAUSES: [(&str, &str); 9] = [
     ("slips: a contact is", "slipped (a contact outside the friction cone)"),
     ("on the way down", "the fingers hit something on the way down"),
     ("wide along the closing line", "wider than the opening"),
@@ -579,6 +579,7 @@ pub const FAILURE_CAUSES: [(&str, &str); 8] = [
     ("close on two objects", "closed on two objects"),
     ("could be planned", "no candidate could be planned"),
     ("no candidates", "no candidate could be planned"),
+    ("without a grasp outcome", "the arm refused or aborted the trajectory"),
     ("timed out", "timed out"),
 ];
 
@@ -685,6 +686,7 @@ mod tests {
             "a finger hit bottle_1 on the way down",
             "the fingers hit the table (3.0 mm deep) on the way down",
             "no candidate could be planned in 20 frames; last: #0 at (1, 2): unreachable",
+            "execution ended (rejected) without a grasp outcome: joint limit",
             "a cosmic ray",
         ];
         let causes: Vec<&str> = reasons.iter().map(|r| failure_cause(r)).collect();
@@ -695,6 +697,7 @@ mod tests {
                 "the fingers hit something on the way down",
                 "the fingers hit something on the way down",
                 "no candidate could be planned",
+                "the arm refused or aborted the trajectory",
                 "other"
             ]
         );
@@ -703,10 +706,10 @@ mod tests {
         rows.push(row(true, Some(0.9), None));
         let text = report(&rows, &[], "ugrasp eval", Path::new("trials.csv"));
         assert!(
-            text.contains("| model | pose | failed | slipped (a contact outside the friction cone) | the fingers hit something on the way down | no candidate could be planned | other |"),
+            text.contains("| model | pose | failed | slipped (a contact outside the friction cone) | the fingers hit something on the way down | no candidate could be planned | the arm refused or aborted the trajectory | other |"),
             "{text}"
         );
-        assert!(text.contains("| full | viewpoint | 5 | 1 | 2 | 1 | 1 |"), "{text}");
+        assert!(text.contains("| full | viewpoint | 6 | 1 | 2 | 1 | 1 | 1 |"), "{text}");
     }
 
     #[test]
