@@ -79,29 +79,48 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
     let small_depth = Image::from_depth_m(Header::new(bad_stamp, "cam"), 80, 60, &vec![0.5; 80 * 60]);
     let mut color = frame.color.clone();
     color.header.stamp = bad_stamp;
-    colors.put(&color).await.unwrap();
-    depths.put(&small_depth).await.unwrap();
-    let s = wait_status(&bus, "perception", T, |s| s.rejected >= 1).await;
+    // Camera frames are best effort on the wall clock (a congested queue drops them), so each
+    // bad pair is sent again, as a camera would, until perception has counted it.
+    let deadline = std::time::Instant::now() + T;
+    let s = loop {
+        colors.put(&color).await.unwrap();
+        depths.put(&small_depth).await.unwrap();
+        let s = status(&bus, "perception").await;
+        if s.rejected >= 1 || std::time::Instant::now() > deadline {
+            break s;
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    };
+    assert!(s.rejected >= 1, "the pair of different sizes was never refused: {s:?}");
     assert!(s.last_error.contains("color is 160×120 but depth is 80×60"), "{}", s.last_error);
     let empty_stamp = Time { sec: 44, nanosec: 0 };
     color.header.stamp = empty_stamp;
-    colors.put(&color).await.unwrap();
-    depths
-        .put(&Image::from_depth_m(Header::new(empty_stamp, "cam"), 160, 120, &vec![f32::NAN; 160 * 120]))
-        .await
-        .unwrap();
-    let s = wait_status(&bus, "perception", T, |s| s.rejected >= 2).await;
+    let empty = Image::from_depth_m(Header::new(empty_stamp, "cam"), 160, 120, &vec![f32::NAN; 160 * 120]);
+    let rejected_before = s.rejected;
+    let s = loop {
+        colors.put(&color).await.unwrap();
+        depths.put(&empty).await.unwrap();
+        let s = status(&bus, "perception").await;
+        if s.rejected > rejected_before || std::time::Instant::now() > deadline + T {
+            break s;
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    };
+    assert!(s.rejected > rejected_before, "the all-missing depth was never refused: {s:?}");
     assert!(s.last_error.contains("every depth pixel is missing"), "{}", s.last_error);
 
     let stamp = Time { sec: 45, nanosec: 0 };
     let frame = table(stamp);
-    colors.put(&frame.color).await.unwrap();
-    depths.put(&frame.depth).await.unwrap();
+    let deadline = std::time::Instant::now() + T;
     loop {
-        let c = tokio::time::timeout(T, out.recv()).await.expect("no candidates after bad frames").unwrap();
-        if c.msg.header.stamp == stamp {
-            break;
+        colors.put(&frame.color).await.unwrap();
+        depths.put(&frame.depth).await.unwrap();
+        if let Ok(Some(c)) = tokio::time::timeout(Duration::from_millis(500), out.recv()).await {
+            if c.msg.header.stamp == stamp {
+                break;
+            }
         }
+        assert!(std::time::Instant::now() < deadline, "no candidates for a good frame after the bad ones");
     }
     bus.session().close().await.unwrap();
 }
