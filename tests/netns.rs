@@ -136,30 +136,17 @@ fn a_graph_across_two_network_namespaces_talks_through_a_router() {
     );
 
     // From host B, the tools see both hosts' nodes, and the planner decodes the arm's joint states.
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        let out = hosts
-            .run_in(&hosts.b, &["nodes", "--json", "--namespace", ns.as_str(), "--connect", router_ep])
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&out.stdout).into_owned();
-        let statuses: Vec<serde_json::Value> = text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
-        let planner_rx = statuses
-            .iter()
-            .find(|s| s["node"] == "planner")
-            .and_then(|s| s["counters"].as_array()?.iter().find(|c| c["name"] == "joint_states")?["value"].as_u64())
-            .unwrap_or(0);
-        let arm_up = statuses.iter().any(|s| s["node"] == "arm" && s["kind"] == "arm-driver");
-        if arm_up && planner_rx >= 10 {
-            break;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "graph never formed across namespaces:\n{text}\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        std::thread::sleep(Duration::from_millis(300));
-    }
+    hosts.wait_for(
+        &hosts.b,
+        ns.as_str(),
+        router_ep,
+        "the graph forming across namespaces",
+        Duration::from_secs(30),
+        |s| {
+            s.iter().any(|s| s["node"] == "arm" && s["kind"] == "arm-driver")
+                && counter_of(s, "planner", "joint_states") >= 10
+        },
+    );
     let out = hosts
         .run_in(&hosts.b, &["echo", "joint_states", "-n", "1", "--namespace", ns.as_str(), "--connect", router_ep])
         .output()

@@ -6,11 +6,65 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use ugrasp_bus::Buffering;
+use ugrasp_bus::{Buffering, Bus, Publisher, Subscriber};
 use ugrasp_interfaces::{CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES};
-use ugrasp_msgs::{Header, Image, Time};
+use ugrasp_msgs::{CameraInfo, GraspCandidates, Header, Image, NodeStatus, Time};
 
 const T: Duration = Duration::from_secs(60);
+
+/// The camera's keys, as a test drives them. Camera frames are best effort on the wall clock (a
+/// congested queue drops them), so a frame is sent again, as a camera would, until perception
+/// has acted on it.
+struct CameraKeys {
+    infos: Publisher<CameraInfo>,
+    colors: Publisher<Image>,
+    depths: Publisher<Image>,
+}
+
+impl CameraKeys {
+    /// Sends `frame` until perception's candidates for it (its stamp) arrive on `out`.
+    async fn until_candidates(
+        &self,
+        out: &Subscriber<GraspCandidates>,
+        frame: &ugrasp_sim_world::Frame,
+    ) -> GraspCandidates {
+        let deadline = std::time::Instant::now() + T;
+        loop {
+            self.infos.put(&frame.info).await.unwrap();
+            self.colors.put(&frame.color).await.unwrap();
+            self.depths.put(&frame.depth).await.unwrap();
+            if let Ok(Some(c)) = tokio::time::timeout(Duration::from_millis(500), out.recv()).await {
+                if c.msg.header.stamp == frame.depth.header.stamp {
+                    return c.msg;
+                }
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "no candidates for the frame of {:?}",
+                frame.depth.header.stamp
+            );
+        }
+    }
+
+    /// Sends a colour and depth pair until perception has refused more than `before` frames.
+    async fn until_refused(&self, bus: &Bus, color: &Image, depth: &Image, before: u64) -> NodeStatus {
+        let deadline = std::time::Instant::now() + T;
+        loop {
+            self.colors.put(color).await.unwrap();
+            self.depths.put(depth).await.unwrap();
+            let s = status(bus, "perception").await;
+            if s.rejected > before {
+                return s;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the pair of {:?} was never refused: {s:?}",
+                depth.header.stamp
+            );
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+    }
+}
 
 #[tokio::test(flavor = "multi_thread")]
 async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
@@ -27,11 +81,11 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
     let bus = test_bus(port, &ns).await;
     wait_for_nodes(&bus, &["perception"], T).await;
     let out = bus.subscriber(GRASP_CANDIDATES, Buffering::Queue(8)).await.unwrap();
-    let (colors, depths, infos) = (
-        bus.publisher(COLOR_IMAGE).await.unwrap(),
-        bus.publisher(DEPTH_IMAGE).await.unwrap(),
-        bus.publisher(CAMERA_INFO).await.unwrap(),
-    );
+    let cam = CameraKeys {
+        infos: bus.publisher(CAMERA_INFO).await.unwrap(),
+        colors: bus.publisher(COLOR_IMAGE).await.unwrap(),
+        depths: bus.publisher(DEPTH_IMAGE).await.unwrap(),
+    };
     // An empty table 0.6 m below a small camera, with perfect depth.
     let camera = ugrasp_robot::Camera {
         width: 160,
@@ -53,14 +107,7 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
     // A good frame: candidates with the frame's stamp, inside the image, with metres.
     let stamp = Time { sec: 42, nanosec: 7 };
     let frame = table(stamp);
-    let got = loop {
-        infos.put(&frame.info).await.unwrap();
-        colors.put(&frame.color).await.unwrap();
-        depths.put(&frame.depth).await.unwrap();
-        if let Ok(Some(c)) = tokio::time::timeout(Duration::from_millis(500), out.recv()).await {
-            break c.msg;
-        }
-    };
+    let got = cam.until_candidates(&out, &frame).await;
     assert_eq!(got.header.stamp, stamp);
     assert_eq!(got.candidates.len(), 3);
     assert!(got.model.contains("random"), "{}", got.model);
@@ -79,49 +126,15 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
     let small_depth = Image::from_depth_m(Header::new(bad_stamp, "cam"), 80, 60, &vec![0.5; 80 * 60]);
     let mut color = frame.color.clone();
     color.header.stamp = bad_stamp;
-    // Camera frames are best effort on the wall clock (a congested queue drops them), so each
-    // bad pair is sent again, as a camera would, until perception has counted it.
-    let deadline = std::time::Instant::now() + T;
-    let s = loop {
-        colors.put(&color).await.unwrap();
-        depths.put(&small_depth).await.unwrap();
-        let s = status(&bus, "perception").await;
-        if s.rejected >= 1 || std::time::Instant::now() > deadline {
-            break s;
-        }
-        tokio::time::sleep(Duration::from_millis(200)).await;
-    };
-    assert!(s.rejected >= 1, "the pair of different sizes was never refused: {s:?}");
+    let s = cam.until_refused(&bus, &color, &small_depth, 0).await;
     assert!(s.last_error.contains("color is 160×120 but depth is 80×60"), "{}", s.last_error);
     let empty_stamp = Time { sec: 44, nanosec: 0 };
     color.header.stamp = empty_stamp;
     let empty = Image::from_depth_m(Header::new(empty_stamp, "cam"), 160, 120, &vec![f32::NAN; 160 * 120]);
-    let rejected_before = s.rejected;
-    let s = loop {
-        colors.put(&color).await.unwrap();
-        depths.put(&empty).await.unwrap();
-        let s = status(&bus, "perception").await;
-        if s.rejected > rejected_before || std::time::Instant::now() > deadline + T {
-            break s;
-        }
-        tokio::time::sleep(Duration::from_millis(200)).await;
-    };
-    assert!(s.rejected > rejected_before, "the all-missing depth was never refused: {s:?}");
+    let s = cam.until_refused(&bus, &color, &empty, s.rejected).await;
     assert!(s.last_error.contains("every depth pixel is missing"), "{}", s.last_error);
 
-    let stamp = Time { sec: 45, nanosec: 0 };
-    let frame = table(stamp);
-    let deadline = std::time::Instant::now() + T;
-    loop {
-        colors.put(&frame.color).await.unwrap();
-        depths.put(&frame.depth).await.unwrap();
-        if let Ok(Some(c)) = tokio::time::timeout(Duration::from_millis(500), out.recv()).await {
-            if c.msg.header.stamp == stamp {
-                break;
-            }
-        }
-        assert!(std::time::Instant::now() < deadline, "no candidates for a good frame after the bad ones");
-    }
+    cam.until_candidates(&out, &table(Time { sec: 45, nanosec: 0 })).await;
     bus.session().close().await.unwrap();
 }
 

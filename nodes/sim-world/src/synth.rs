@@ -250,6 +250,15 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
         rects.push(label.rect());
         // Grasps sampled over the object: a random pixel of it, a random angle, the chord there.
         let pixels: Vec<usize> = (0..w * h).filter(|&p| view.mask[p] == label.index).collect();
+        // The grasp along the object's chord through `at` at `angle`, centred on the chord, and
+        // whether the judge holds it.
+        let chord_grasp = |at: [f64; 2], angle: f64| {
+            let ends = field.chord(at, angle)?;
+            let length = (ends[0][0] - ends[1][0]).hypot(ends[0][1] - ends[1][1]);
+            let mid = [(ends[0][0] + ends[1][0]) / 2.0, (ends[0][1] + ends[1][1]) / 2.0];
+            let held = try_grasp(mid[0], mid[1], angle, length).0;
+            Some((GraspRect::from_grasp(mid[0], mid[1], angle, length), held))
+        };
         let mut kept = 0;
         for _ in 0..config.candidates_per_object {
             if kept >= config.rects_per_object {
@@ -258,30 +267,25 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
             let p = pixels[(rng.next_u64() % pixels.len() as u64) as usize];
             let (x, y) = ((p % w) as f64, (p / w) as f64);
             let angle = rng.range(-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2);
-            let Some(ends) = field.chord([x, y], angle) else { continue };
-            let length = (ends[0][0] - ends[1][0]).hypot(ends[0][1] - ends[1][1]);
-            let mid = [(ends[0][0] + ends[1][0]) / 2.0, (ends[0][1] + ends[1][1]) / 2.0];
+            let Some((rect, held)) = chord_grasp([x, y], angle) else { continue };
             sampled[0] += 1;
-            if try_grasp(mid[0], mid[1], angle, length).0 {
+            if held {
                 sampled[1] += 1;
                 kept += 1;
-                rects.push(GraspRect::from_grasp(mid[0], mid[1], angle, length));
+                rects.push(rect);
             }
         }
         // No draw from `rng` here: the same seed keeps making the same scenes.
         for k in 0..config.angles_through_centre {
             let angle =
                 -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * k as f64 / config.angles_through_centre as f64;
-            let Some(ends) = field.chord(label.centre, angle) else { continue };
-            let length = (ends[0][0] - ends[1][0]).hypot(ends[0][1] - ends[1][1]);
-            let mid = [(ends[0][0] + ends[1][0]) / 2.0, (ends[0][1] + ends[1][1]) / 2.0];
+            let Some((rect, held)) = chord_grasp(label.centre, angle) else { continue };
             sampled[0] += 1;
-            let held = try_grasp(mid[0], mid[1], angle, length).0;
             sampled[1] += usize::from(held);
             // As short as the label's line: the paper's rule would pick it as well (a disc's
             // shortest line has every direction), so it is a label as much as the one drawn.
-            if held || length <= label.width_px * (1.0 + EQUALLY_SHORT) {
-                rects.push(GraspRect::from_grasp(mid[0], mid[1], angle, length));
+            if held || rect.width <= label.width_px * (1.0 + EQUALLY_SHORT) {
+                rects.push(rect);
             }
         }
     }
