@@ -80,7 +80,8 @@ async fn candidates_become_a_trajectory_or_a_reasoned_refusal() {
     assert!((duration - status.plan_duration.as_secs_f64()).abs() < 1e-6);
     let open = tokio::time::timeout(T, grippers.recv()).await.unwrap().unwrap().msg;
     let close = tokio::time::timeout(T, grippers.recv()).await.unwrap().unwrap().msg;
-    assert!((open.position - 0.06).abs() < 1e-6 && close.position == 0.0);
+    // Open to the 4 cm width plus the 4 cm margin, then closed.
+    assert!((open.position - 0.08).abs() < 1e-6 && close.position == 0.0);
     assert!(close.header.stamp > open.header.stamp && open.header.stamp == traj.header.stamp);
 
     // While the plan executes, new candidates wait; once the arm reports its end, they are planned.

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use clap::{Args, ValueEnum};
 use ugrasp_data::{Augment, Dataset, SplitBy};
 use ugrasp_model::Config;
-use ugrasp_train::{train, AdamConfig, AngleWeighting, Event, Lambdas, Stage, TrainOptions};
+use ugrasp_train::{train, AdamConfig, AngleWeighting, Event, Lambdas, LrSchedule, Stage, TrainOptions};
 
 use super::bench::parse_variant;
 use super::data::progress_bar;
@@ -27,6 +27,15 @@ pub enum AngleWeightArg {
     Uniform,
     /// Inside a label window by its object's elongation: a disc's arbitrary label angle is not taught.
     Elongation,
+}
+
+/// How the learning rate moves over the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LrScheduleArg {
+    /// --lr throughout (the paper).
+    Constant,
+    /// Half a cosine from --lr at the first step to --lr-min at the last of --epochs.
+    Cosine,
 }
 
 /// How the split is drawn.
@@ -93,6 +102,12 @@ pub struct TrainArgs {
     /// Adam's learning rate.
     #[arg(long, default_value_t = 1e-3)]
     pub lr: f64,
+    /// How the learning rate moves from --lr over the run.
+    #[arg(long, value_enum, default_value = "constant")]
+    pub lr_schedule: LrScheduleArg,
+    /// The last step's learning rate of a cosine schedule.
+    #[arg(long, default_value_t = 1e-6)]
+    pub lr_min: f64,
     /// The run's seed and its split of the dataset.
     #[command(flatten)]
     pub split: SplitArgs,
@@ -155,6 +170,10 @@ impl TrainArgs {
             epochs: self.epochs,
             batch: self.batch,
             adam: AdamConfig { lr: self.lr, ..AdamConfig::default() },
+            lr_schedule: match self.lr_schedule {
+                LrScheduleArg::Constant => LrSchedule::Constant,
+                LrScheduleArg::Cosine => LrSchedule::Cosine { min: self.lr_min },
+            },
             lambdas: Lambdas {
                 depth: self.lambda_depth,
                 q: self.lambda_q,
@@ -230,12 +249,13 @@ impl TrainArgs {
                 }
                 let acc = l.val_accuracy.map_or("–".to_owned(), |a| format!("{:.1} %", 100.0 * a));
                 println!(
-                    "epoch {:>3}: train loss {:.5}, val loss {:.5}, val accuracy {acc}, {:.2} samples/s, {:.0} s{}",
+                    "epoch {:>3}: train loss {:.5}, val loss {:.5}, val accuracy {acc}, {:.2} samples/s, {:.0} s, lr {:.2e}{}",
                     l.epoch,
                     l.train_loss,
                     l.val_loss,
                     l.samples_per_s,
                     l.seconds,
+                    l.lr,
                     if l.skipped.is_empty() { String::new() } else { format!(", {} skipped", l.skipped.len()) }
                 );
                 for s in &l.skipped {

@@ -19,7 +19,7 @@ pub use convert::{point_msg, pose_msg, quaternion_msg, rotation_of, transform_ms
 pub use error::{Error, Result};
 /// The nalgebra that `k` is built on: every kinematic type of this crate is one of its types.
 pub use k::nalgebra;
-pub use plan::{plan_grasp, GraspPlan, GripperEvent, Phase, PlanConfig};
+pub use plan::{plan_grasp, GraspDepth, GraspPlan, GripperEvent, Phase, PlanConfig};
 pub use trajectory::{
     cartesian_line, check_points, distance_to_segment, time_path, to_joint_trajectory, MotionLimits, TimedPoint,
 };

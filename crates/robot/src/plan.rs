@@ -8,6 +8,19 @@ use crate::arm::Jaco;
 use crate::error::{Error, Result};
 use crate::trajectory::{cartesian_line, check_points, time_path, MotionLimits, TimedPoint};
 
+/// How deep past the seen surface point the fingertips go.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GraspDepth {
+    /// `grasp_depth_offset_m`, whatever the grasp.
+    Fixed,
+    /// Deep enough that the closing line lies half the grasp width below the seen point (the
+    /// centre of a round object: a ball held above its equator slips), at least
+    /// `grasp_depth_offset_m`; never so deep that the lower fingertip comes within
+    /// `table_clearance_m` of the table.
+    HalfWidth,
+}
+
 /// How grasps are planned.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -17,6 +30,14 @@ pub struct PlanConfig {
     /// How far past the seen surface point the fingertips go, along the approach (m): the
     /// camera sees the top of an object, the fingers must close below it.
     pub grasp_depth_offset_m: f64,
+    /// Whether the grasp's width sets how deep the fingertips go.
+    pub grasp_depth: GraspDepth,
+    /// The closing line lies this far back from the fingertips (the pads' centre) (m).
+    pub pad_depth_m: f64,
+    /// The table top's height in the base frame (m): the arm stands on it by default.
+    pub table_height_m: f64,
+    /// How far above the table the lower fingertip stays with `GraspDepth::HalfWidth` (m).
+    pub table_clearance_m: f64,
     /// Lift after closing, straight up in the base frame (m).
     pub lift_height_m: f64,
     /// Fraction of the joint velocity limits to use, in (0, 1].
@@ -31,7 +52,8 @@ pub struct PlanConfig {
     pub line_tolerance_m: f64,
     /// Time given to the fingers to close (s).
     pub close_time_s: f64,
-    /// Opening beyond the grasp width while approaching (m).
+    /// Opening beyond the grasp width while approaching (m); 4 cm, as a network's widths run
+    /// short and fingers sent to a round object's centre meet its widest part.
     pub open_margin_m: f64,
     /// Smallest and largest opening of the gripper (m).
     pub opening_range_m: [f64; 2],
@@ -44,6 +66,10 @@ impl Default for PlanConfig {
         Self {
             approach_distance_m: 0.10,
             grasp_depth_offset_m: 0.025,
+            grasp_depth: GraspDepth::HalfWidth,
+            pad_depth_m: 0.01,
+            table_height_m: 0.0,
+            table_clearance_m: 0.01,
             lift_height_m: 0.10,
             speed_scale: 0.5,
             acceleration: 1.0,
@@ -51,7 +77,7 @@ impl Default for PlanConfig {
             line_step_m: 0.01,
             line_tolerance_m: 0.005,
             close_time_s: 1.0,
-            open_margin_m: 0.02,
+            open_margin_m: 0.04,
             opening_range_m: [0.0, 0.13],
             grip_effort: 20.0,
         }
@@ -70,6 +96,9 @@ impl PlanConfig {
         }
         if !(self.approach_distance_m >= 0.0
             && self.grasp_depth_offset_m >= 0.0
+            && self.pad_depth_m >= 0.0
+            && self.table_clearance_m >= 0.0
+            && self.open_margin_m >= 0.0
             && self.lift_height_m >= 0.0
             && self.close_time_s >= 0.0)
         {
@@ -81,10 +110,32 @@ impl PlanConfig {
         Ok(())
     }
 
-    /// The fingertips' pose for a grasp at the seen surface point `seen` (z the approach): the
-    /// point pushed `grasp_depth_offset_m` on along the approach.
-    pub fn fingertips(&self, seen: &Isometry3<f64>) -> Isometry3<f64> {
-        seen * Translation3::new(0.0, 0.0, self.grasp_depth_offset_m)
+    /// The fingertips' pose for a grasp of width `width_m` at the seen surface point `seen`
+    /// (base frame, z the approach): the point pushed on along the approach by `depth`.
+    pub fn fingertips(&self, seen: &Isometry3<f64>, width_m: f64) -> Isometry3<f64> {
+        seen * Translation3::new(0.0, 0.0, self.depth(seen, width_m))
+    }
+
+    /// How far past `seen` the fingertips of a grasp `width_m` wide go (m).
+    pub fn depth(&self, seen: &Isometry3<f64>, width_m: f64) -> f64 {
+        let fixed = self.grasp_depth_offset_m;
+        match self.grasp_depth {
+            GraspDepth::Fixed => fixed,
+            GraspDepth::HalfWidth => {
+                let wanted = width_m.max(0.0) / 2.0 + self.pad_depth_m;
+                // Going down the approach lowers the fingertips by −z of its direction per metre;
+                // the lower one sits half the opening along the closing line below their middle.
+                let down = -(seen.rotation * Vector3::z()).z;
+                let tilt =
+                    (seen.rotation * Vector3::x()).z.abs() * self.clamp_opening(width_m + self.open_margin_m) / 2.0;
+                let room = if down > 1e-6 {
+                    (seen.translation.vector.z - tilt - self.table_height_m - self.table_clearance_m) / down
+                } else {
+                    f64::INFINITY
+                };
+                fixed.max(wanted).min(room).max(0.0)
+            }
+        }
     }
 
     /// A grasp width clamped to what the gripper opens to.
@@ -142,8 +193,8 @@ impl GraspPlan {
 }
 
 /// Plans the grasp of `grasp` (base frame, z approach, x closing; the seen surface point) with
-/// opening `width_m`, starting at rest at `current`. The fingertips go `grasp_depth_offset_m`
-/// past the surface point.
+/// opening `width_m`, starting at rest at `current`. The fingertips go past the surface point
+/// as `PlanConfig::depth` says.
 pub fn plan_grasp(
     arm: &Jaco,
     current: &[f64],
@@ -153,7 +204,7 @@ pub fn plan_grasp(
 ) -> Result<GraspPlan> {
     config.validate()?;
     arm.check_limits(current)?;
-    let grasp = &config.fingertips(grasp);
+    let grasp = &config.fingertips(grasp, width_m);
     let limits = MotionLimits::for_arm(arm, config.acceleration, config.speed_scale, config.dt);
     let pre_grasp = grasp * Translation3::new(0.0, 0.0, -config.approach_distance_m);
     let lifted = Translation3::from(Vector3::new(0.0, 0.0, config.lift_height_m)) * grasp;

@@ -5,7 +5,8 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use ugrasp_robot::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use ugrasp_robot::{
     align_with_normal, cartesian_line, distance_to_segment, grasp_in_base, grasp_in_camera, observation_at_pitch,
-    plan_grasp, Camera, CameraMount, Error, IkConfig, ImageGrasp, Jaco, Phase, PlanConfig, HOME, OBSERVATION,
+    plan_grasp, Camera, CameraMount, Error, GraspDepth, IkConfig, ImageGrasp, Jaco, Phase, PlanConfig, HOME,
+    OBSERVATION,
 };
 
 fn arm() -> Jaco {
@@ -113,10 +114,10 @@ fn a_grasp_plan_respects_every_limit_and_follows_algorithm_1() {
     assert_eq!(first.positions, HOME.to_vec());
     assert!(first.velocities.iter().chain(&last.velocities).all(|v| *v == 0.0));
     assert!(last.positions.iter().zip(HOME).all(|(a, b)| (a - b).abs() < 1e-9));
-    // The fingertips go 2.5 cm past the seen surface point, along the approach.
-    let expected = grasp * ugrasp_robot::nalgebra::Translation3::new(0.0, 0.0, config.grasp_depth_offset_m);
+    // The fingertips go half the 5 cm width plus the pads' 1 cm past the seen surface point,
+    // along the approach (the table leaves room: the point is 6 cm above it).
+    let expected = grasp * Translation3::new(0.0, 0.0, 0.035);
     assert!((plan.grasp.translation.vector - expected.translation.vector).norm() < 1e-12);
-    assert!((config.grasp_depth_offset_m - 0.025).abs() < 1e-12);
     let grasp = plan.grasp;
     // Pre-grasp 10 cm back along the approach, grasp reached when the fingers close, lifted 10 cm.
     let at = |t: f64| plan.points.iter().find(|p| p.t >= t - 1e-9).unwrap();
@@ -131,11 +132,61 @@ fn a_grasp_plan_respects_every_limit_and_follows_algorithm_1() {
     assert!((lifted.translation.vector - grasp.translation.vector - Vector3::new(0.0, 0.0, 0.10)).norm() < 2e-3);
     // The gripper opens to width + margin first, closes when the approach ends.
     assert_eq!(plan.gripper.len(), 2);
-    assert!((plan.gripper[0].opening_m - 0.07).abs() < 1e-12 && plan.gripper[0].t == 0.0);
+    assert!((plan.gripper[0].opening_m - 0.09).abs() < 1e-12 && plan.gripper[0].t == 0.0);
     assert_eq!((plan.gripper[1].opening_m, plan.gripper[1].t), (0.0, close));
     // Wider than the gripper: clamped.
     let wide = plan_grasp(&arm, &HOME, &grasp, 0.5, &config).unwrap();
     assert_eq!(wide.gripper[0].opening_m, 0.13);
+}
+
+#[test]
+fn the_fingertips_reach_a_round_objects_centre_and_stop_above_the_table() {
+    let half_width = PlanConfig::default();
+    assert_eq!(half_width.grasp_depth, GraspDepth::HalfWidth);
+    let fixed = PlanConfig { grasp_depth: GraspDepth::Fixed, ..PlanConfig::default() };
+    let depth = |c: &PlanConfig, seen: &Isometry3<f64>, w: f64| c.depth(seen, w);
+    let seen = top_down(0.45, -0.25, 0.09, 0.3);
+    // Fixed: 2.5 cm whatever the width.
+    for w in [0.01, 0.05, 0.09] {
+        assert!((depth(&fixed, &seen, w) - 0.025).abs() < 1e-12);
+    }
+    // A 9 cm ball seen at its top (9 cm up): the closing line, 1 cm behind the fingertips, at
+    // its centre 4.5 cm down; a narrow grasp keeps the 2.5 cm least.
+    assert!((depth(&half_width, &seen, 0.09) - 0.055).abs() < 1e-12);
+    assert!((depth(&half_width, &seen, 0.01) - 0.025).abs() < 1e-12);
+    let tips = half_width.fingertips(&seen, 0.09);
+    assert!((tips.translation.vector - (seen * Translation3::new(0.0, 0.0, 0.055)).translation.vector).norm() < 1e-12);
+    // A flat box 3 cm high, 8 cm across: the table stops the fingertips 1 cm above it, above
+    // even the fixed 2.5 cm.
+    let low = top_down(0.45, -0.25, 0.03, 0.0);
+    assert!((depth(&half_width, &low, 0.08) - 0.02).abs() < 1e-12);
+    // An approach tilted 40° about base y tilts the closing line: the lower fingertip, half the
+    // opening (width and margin) along it, is the one that stays 1 cm above the table.
+    let tilted = Isometry3::from_parts(
+        Translation3::new(0.45, -0.25, 0.07),
+        UnitQuaternion::from_euler_angles(0.0, 40f64.to_radians(), 0.0)
+            * UnitQuaternion::from_euler_angles(PI, 0.0, 0.0),
+    );
+    let w = 0.09;
+    let d = depth(&half_width, &tilted, w);
+    assert!(d < 0.055, "the table does not limit it: {d}");
+    let tips = tilted * Translation3::new(0.0, 0.0, d);
+    let x = tilted.rotation * Vector3::x();
+    let lower = (tips.translation.vector - x * (w + half_width.open_margin_m) / 2.0)
+        .z
+        .min((tips.translation.vector + x * (w + half_width.open_margin_m) / 2.0).z);
+    assert!((lower - half_width.table_clearance_m).abs() < 1e-12, "lower fingertip at {lower}");
+    // A horizontal approach never comes nearer the table: only the width decides.
+    let sideways = Isometry3::from_parts(
+        Translation3::new(0.45, -0.25, 0.02),
+        UnitQuaternion::from_euler_angles(0.0, FRAC_PI_2, 0.0),
+    );
+    assert!((depth(&half_width, &sideways, 0.06) - 0.04).abs() < 1e-12);
+    // Below the clearance already: not past the seen point at all.
+    let sunk = top_down(0.45, -0.25, 0.005, 0.0);
+    assert_eq!(depth(&half_width, &sunk, 0.06), 0.0);
+    let bad = PlanConfig { table_clearance_m: -0.01, ..PlanConfig::default() };
+    assert!(bad.validate().is_err());
 }
 
 #[test]

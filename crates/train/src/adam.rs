@@ -106,6 +106,34 @@ impl Adam {
     }
 }
 
+/// How the learning rate moves over a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LrSchedule {
+    /// Adam's rate throughout (the paper).
+    #[default]
+    Constant,
+    /// Half a cosine from Adam's rate at the first step to `min` at the run's last.
+    Cosine {
+        /// The rate at the last step.
+        min: f64,
+    },
+}
+
+impl LrSchedule {
+    /// The rate of step `step` (from 0) of `steps`, starting from `lr`.
+    pub fn at(self, lr: f64, step: u64, steps: u64) -> f64 {
+        match self {
+            Self::Constant => lr,
+            Self::Cosine { min } => {
+                // Step 0 is at `lr` and the last step at `min`: the curve spans steps − 1 intervals.
+                let t = if steps <= 1 { 1.0 } else { step.min(steps - 1) as f64 / (steps - 1) as f64 };
+                min + 0.5 * (lr - min) * (1.0 + (std::f64::consts::PI * t).cos())
+            }
+        }
+    }
+}
+
 // Kept for comparison in the tests: candle's AdamW with no decay is the same update.
 #[doc(hidden)]
 pub fn candle_adam(vars: Vec<Var>, c: AdamConfig) -> Result<AdamW> {

@@ -28,7 +28,7 @@ use ugrasp_model::{
     grasps, Config, CropResize, Gradients, Grasp, Maps, Nhwc, Outputs, PostParams, Tape, UgNet, Value, Variant,
 };
 
-pub use adam::{Adam, AdamConfig};
+pub use adam::{Adam, AdamConfig, LrSchedule};
 pub use loss::{background_loss, depth_loss, main_loss, stage_loss, AngleWeighting, BatchTensors, Lambdas, Loss};
 
 /// Which of the paper's two steps.
@@ -54,6 +54,9 @@ pub struct TrainOptions {
     pub batch: usize,
     /// Adam's settings.
     pub adam: AdamConfig,
+    /// How the learning rate moves from `adam.lr` over the run's steps.
+    #[serde(default)]
+    pub lr_schedule: LrSchedule,
     /// Loss weights.
     pub lambdas: Lambdas,
     /// Seed of the initial weights, the split, the order and the augmentation.
@@ -85,6 +88,7 @@ impl TrainOptions {
             epochs: 20,
             batch: 4,
             adam: AdamConfig::default(),
+            lr_schedule: LrSchedule::Constant,
             lambdas: Lambdas::default(),
             seed: 1,
             train_fraction: 0.8,
@@ -115,6 +119,9 @@ pub struct EpochLog {
     pub samples_per_s: f64,
     /// Wall time of the epoch (s).
     pub seconds: f64,
+    /// Learning rate of the epoch's last step.
+    #[serde(default)]
+    pub lr: f64,
     /// Samples skipped (bad files), with their reasons.
     pub skipped: Vec<String>,
 }
@@ -455,6 +462,9 @@ pub fn train(
         ..LoaderConfig::default()
     };
     let batches_per_epoch = parts.train.len().div_ceil(options.batch);
+    // The schedule counts the optimizer's steps, which a checkpoint keeps: a resumed run takes
+    // the rates it would have taken (a grown --epochs stretches the rest of the curve).
+    let run_steps = (options.epochs * batches_per_epoch) as u64;
     let first_epoch = info.epochs_done + 1;
     for epoch in first_epoch..=options.epochs {
         let started = Instant::now();
@@ -466,6 +476,7 @@ pub fn train(
             if batch.samples.is_empty() {
                 continue;
             }
+            adam.config.lr = options.lr_schedule.at(options.adam.lr, adam.steps, run_steps);
             let loss = step(&mut net, &varmap, &mut adam, &batch.samples, options, device)?;
             let value = loss.total.to_scalar::<f32>().map_err(candle("loss"))?;
             sum += f64::from(value) * batch.samples.len() as f64;
@@ -508,6 +519,7 @@ pub fn train(
             val_accuracy,
             samples_per_s: count as f64 / train_seconds.max(1e-9),
             seconds: started.elapsed().as_secs_f64(),
+            lr: adam.config.lr,
             skipped,
         };
         progress(Event::Epoch(&log));
@@ -561,7 +573,7 @@ fn write_csv(path: &Path, log: &[EpochLog]) -> Result<(), TrainError> {
         text.push(',');
         text.push_str(n);
     }
-    text.push_str(",val_loss,val_accuracy,samples_per_s,seconds,skipped\n");
+    text.push_str(",val_loss,val_accuracy,samples_per_s,seconds,lr,skipped\n");
     for l in log {
         text.push_str(&format!("{},{:.6}", l.epoch, l.train_loss));
         for (_, v) in &l.terms {
@@ -569,10 +581,11 @@ fn write_csv(path: &Path, log: &[EpochLog]) -> Result<(), TrainError> {
         }
         let acc = l.val_accuracy.map_or(String::new(), |a| format!("{a:.4}"));
         text.push_str(&format!(
-            ",{:.6},{acc},{:.2},{:.1},{}\n",
+            ",{:.6},{acc},{:.2},{:.1},{:e},{}\n",
             l.val_loss,
             l.samples_per_s,
             l.seconds,
+            l.lr,
             l.skipped.len()
         ));
     }

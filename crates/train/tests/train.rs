@@ -11,8 +11,8 @@ use ugrasp_data::folder::{write_index, write_sample, DatasetIndex};
 use ugrasp_data::{Augment, Dataset, Sample};
 use ugrasp_model::{max_pool2, upsample2, Config, Variant};
 use ugrasp_train::{
-    adam::candle_adam, depth_loss, main_loss, train, Adam, AdamConfig, AngleWeighting, BatchTensors, Lambdas, Stage,
-    TrainOptions,
+    adam::candle_adam, depth_loss, main_loss, train, Adam, AdamConfig, AngleWeighting, BatchTensors, Event, Lambdas,
+    LrSchedule, Stage, TrainOptions,
 };
 
 #[test]
@@ -279,4 +279,44 @@ fn a_run_can_start_from_a_models_weights() {
     let other = TrainOptions { init: Some(model), ..small(Variant::Full, 1) };
     let err = train(dataset, &other, &dir.path().join("c"), false, &Device::Cpu, &mut |_| {}).unwrap_err();
     assert!(err.to_string().contains("model.safetensors") && err.to_string().contains("Baseline"), "{err}");
+}
+
+#[test]
+fn a_cosine_schedule_falls_from_lr_to_its_minimum() {
+    let s = LrSchedule::Cosine { min: 1e-6 };
+    assert_eq!(s.at(1e-3, 0, 100), 1e-3);
+    assert!((s.at(1e-3, 99, 100) - 1e-6).abs() < 1e-15);
+    assert!((s.at(1e-3, 1000, 100) - 1e-6).abs() < 1e-15, "past the end it stays at the minimum");
+    let mid = s.at(1e-3, 50, 101);
+    assert!((mid - (1e-3 + 1e-6) / 2.0).abs() < 1e-12, "half way {mid}");
+    let rates: Vec<f64> = (0..100).map(|k| s.at(1e-3, k, 100)).collect();
+    assert!(rates.windows(2).all(|w| w[1] < w[0]), "not falling");
+    assert_eq!(LrSchedule::Constant.at(1e-3, 57, 100), 1e-3);
+}
+
+#[test]
+fn an_interrupted_cosine_run_resumes_on_the_same_rates_and_loss() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, dataset) = bars_dataset(dir.path(), 4);
+    let options = TrainOptions { lr_schedule: LrSchedule::Cosine { min: 1e-5 }, ..small(Variant::Baseline, 4) };
+    let whole = train(dataset.clone(), &options, &dir.path().join("whole"), false, &Device::Cpu, &mut |_| {}).unwrap();
+    let rates: Vec<f64> = whole.iter().map(|l| l.lr).collect();
+    assert!(rates.windows(2).all(|w| w[1] < w[0]) && rates[0] < 3e-3, "rates {rates:?}");
+    assert!((rates[3] - 1e-5).abs() < 1e-12, "last epoch ends at the minimum: {rates:?}");
+    // Killed in the third epoch (after the second's checkpoint), then resumed with the same options.
+    let part = dir.path().join("part");
+    let killed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        train(dataset.clone(), &options, &part, false, &Device::Cpu, &mut |e| {
+            if matches!(e, Event::Batch(p) if p.epoch == 3) {
+                panic!("killed");
+            }
+        })
+    }));
+    assert!(killed.is_err());
+    let resumed = train(dataset, &options, &part, true, &Device::Cpu, &mut |_| {}).unwrap();
+    assert_eq!(resumed.len(), 4);
+    for (a, b) in whole.iter().zip(&resumed) {
+        assert_eq!(a.lr, b.lr, "epoch {}", a.epoch);
+        assert!((a.train_loss - b.train_loss).abs() <= 1e-6 * a.train_loss.abs().max(1e-9), "epoch {}", a.epoch);
+    }
 }

@@ -20,7 +20,7 @@ use ugrasp_interfaces::{
 };
 use ugrasp_msgs::{NormalQuery, Pixel};
 use ugrasp_robot::nalgebra::UnitQuaternion;
-use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, Orientation, PlanConfig, DOF};
+use ugrasp_robot::{Camera, CameraMount, GraspDepth, IkConfig, Jaco, Orientation, PlanConfig, DOF};
 
 pub use gate::{PlanGate, Skip};
 pub use planning::{camera_from_info, FrameInputs, JointHistory, PlanInputs, PlanOutcome, PlanRequest, Planner};
@@ -37,8 +37,14 @@ const FOREIGN_TRAJECTORY_WAIT: Duration = Duration::from_secs(30);
 pub struct Params {
     /// Pre-grasp distance back along the approach axis (m).
     pub approach_distance_m: f64,
-    /// How far past the seen surface point the fingertips go (m).
+    /// How far past the seen surface point the fingertips go, at least (m).
     pub grasp_depth_offset_m: f64,
+    /// `half-width` (the closing line at a round object's centre, the table permitting) or `fixed`.
+    pub grasp_depth: GraspDepth,
+    /// The table top's height in the base frame (m).
+    pub table_height_m: f64,
+    /// Opening beyond the grasp width while approaching (m).
+    pub open_margin_m: f64,
     /// Lift after closing (m).
     pub lift_height_m: f64,
     /// Fraction of the joint velocity limits used, in (0, 1].
@@ -63,6 +69,9 @@ impl Default for Params {
         Self {
             approach_distance_m: plan.approach_distance_m,
             grasp_depth_offset_m: plan.grasp_depth_offset_m,
+            grasp_depth: plan.grasp_depth,
+            table_height_m: plan.table_height_m,
+            open_margin_m: plan.open_margin_m,
             lift_height_m: plan.lift_height_m,
             speed_scale: plan.speed_scale,
             acceleration: plan.acceleration,
@@ -81,6 +90,9 @@ impl Params {
         PlanConfig {
             approach_distance_m: self.approach_distance_m,
             grasp_depth_offset_m: self.grasp_depth_offset_m,
+            grasp_depth: self.grasp_depth,
+            table_height_m: self.table_height_m,
+            open_margin_m: self.open_margin_m,
             lift_height_m: self.lift_height_m,
             speed_scale: self.speed_scale,
             acceleration: self.acceleration,

@@ -222,7 +222,7 @@ pub fn judge(
 }
 
 /// Judges an image grasp the way the loop would execute it: the pose the planner makes of it
-/// (viewpoint orientation, the fingertips `grasp_depth_offset_m` past the seen point), the
+/// (viewpoint orientation, the fingertips as deep past the seen point as the planner sends them), the
 /// straight approach from the pre-grasp in 5 mm steps, and the planner's opening (the width
 /// plus its margin, clamped to the gripper). `base_t_camera` is the camera's optical frame.
 pub fn judge_image_grasp(
@@ -239,7 +239,7 @@ pub fn judge_image_grasp(
             return Judgement { held: None, failure: Some(Failure::Missed), reason: format!("no grasp pose: {e}") }
         }
     };
-    let at = plan.fingertips(&(base_t_camera * camera_grasp));
+    let at = plan.fingertips(&(base_t_camera * camera_grasp), grasp.width_m);
     let opening = plan.clamp_opening(grasp.width_m + plan.open_margin_m);
     let steps = ((plan.approach_distance_m / 0.005).ceil() as usize).max(1);
     let approach: Vec<(Isometry3<f64>, f64)> = (0..steps)
