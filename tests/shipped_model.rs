@@ -7,7 +7,9 @@ use std::process::Command;
 /// The card's held-out figure: `ugrasp synth --n 40 --seed 77` scored by `ugrasp eval
 /// --samples all` (top-1 rectangle accuracy, image-wise), on the development VM (AVX-512).
 const HELD_OUT_SAMPLES: u64 = 40;
-const HELD_OUT_HITS: u64 = 29;
+const HELD_OUT_HITS: u64 = 32;
+/// The same with `--width-over-q false`.
+const HELD_OUT_HITS_PLAIN: u64 = 29;
 /// Another CPU's kernels (AVX2, portable) round differently in the last bits, which can tip
 /// a sample whose top peak is a near tie: one sample either way is the same model.
 const HELD_OUT_SLACK: u64 = 1;
@@ -42,22 +44,13 @@ fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
     run(&["synth", "--n", &n, "--seed", "77", "--out", data.to_str().unwrap()]);
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/full.safetensors");
     let (csv, figures) = (dir.path().join("eval.csv"), dir.path().join("figures"));
-    let report = run(&[
-        "eval",
-        "--data",
-        data.to_str().unwrap(),
-        "--model",
-        model,
-        "--samples",
-        "all",
-        "--json",
-        "--csv",
-        csv.to_str().unwrap(),
-        "--figures",
-        figures.to_str().unwrap(),
-        "--figures-max",
-        "5",
-    ]);
+    // `ugrasp eval` of the model on the held-out scenes, as JSON, with more flags.
+    let eval = |more: &[&str]| {
+        let mut args = vec!["eval", "--data", data.to_str().unwrap(), "--model", model, "--samples", "all", "--json"];
+        args.extend_from_slice(more);
+        run(&args)
+    };
+    let report = eval(&["--csv", csv.to_str().unwrap(), "--figures", figures.to_str().unwrap(), "--figures-max", "5"]);
     let report: serde_json::Value = serde_json::from_str(&report).unwrap();
     let row = &report["rows"][0];
     assert_eq!(row["variant"], "full");
@@ -81,4 +74,19 @@ fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
     let picture = ugrasp_data::codec::read_rgb8(&pictures[0]).unwrap();
     let sample = ugrasp_data::codec::read_rgb8(&data.join("000000_color.png")).unwrap();
     assert_eq!((picture.width, picture.height), (2 * sample.width, sample.height));
+    // Without perception's width_over_q, the card's other figure.
+    let plain = eval(&["--width-over-q", "false"]);
+    let plain: serde_json::Value = serde_json::from_str(&plain).unwrap();
+    let plain_hits = plain["rows"][0]["hits"].as_u64().unwrap();
+    assert!(
+        plain_hits.abs_diff(HELD_OUT_HITS_PLAIN) <= HELD_OUT_SLACK,
+        "without width_over_q: {plain_hits}, the card says {HELD_OUT_HITS_PLAIN}"
+    );
+    // A filter that is not a σ is refused, naming the flag.
+    let out = Command::new(env!("CARGO_BIN_EXE_ugrasp"))
+        .args(["eval", "--data", data.to_str().unwrap(), "--model", model, "--samples", "all", "--q-sigma", "NaN"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--q-sigma"), "{err}");
 }

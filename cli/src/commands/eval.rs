@@ -61,6 +61,18 @@ pub struct EvalArgs {
     /// Zero Q where the sensor has no depth (perception's `zero_q_on_holes`).
     #[arg(long, default_value_t = ugrasp_model::PostParams::default().zero_q_on_holes, action = clap::ArgAction::Set)]
     pub zero_q_on_holes: bool,
+    /// Divide each peak's width by its Q (perception's `width_over_q`).
+    #[arg(long, default_value_t = ugrasp_model::PostParams::default().width_over_q, action = clap::ArgAction::Set)]
+    pub width_over_q: bool,
+    /// Gaussian σ on Q before the peaks are taken (input px).
+    #[arg(long, default_value_t = ugrasp_model::PostParams::default().q_sigma)]
+    pub q_sigma: f32,
+    /// Gaussian σ on cos 2φ and sin 2φ (input px).
+    #[arg(long, default_value_t = ugrasp_model::PostParams::default().angle_sigma)]
+    pub angle_sigma: f32,
+    /// Gaussian σ on the width (input px).
+    #[arg(long, default_value_t = ugrasp_model::PostParams::default().width_sigma)]
+    pub width_sigma: f32,
     /// Score at most this many samples.
     #[arg(long)]
     pub max: Option<usize>,
@@ -245,12 +257,27 @@ impl EvalArgs {
             indices.truncate(m);
         }
         anyhow::ensure!(!indices.is_empty(), "{}: no samples to score", data.display());
+        for (flag, sigma) in
+            [("--q-sigma", self.q_sigma), ("--angle-sigma", self.angle_sigma), ("--width-sigma", self.width_sigma)]
+        {
+            anyhow::ensure!(
+                sigma.is_finite() && sigma >= 0.0,
+                "{flag}: {sigma} is not a σ (a finite number ≥ 0, 0 for none)"
+            );
+        }
         let mut rows = Vec::new();
         let mut csv = self.csv.as_ref().map(|_| Vec::new());
         for path in &self.model {
             let net = ugrasp_model::load(path, &device)?;
             let bar = (!self.json).then(|| progress_bar(indices.len(), &path.display().to_string()));
-            let post = ugrasp_model::PostParams { zero_q_on_holes: self.zero_q_on_holes, ..Default::default() };
+            let post = ugrasp_model::PostParams {
+                zero_q_on_holes: self.zero_q_on_holes,
+                width_over_q: self.width_over_q,
+                q_sigma: self.q_sigma,
+                angle_sigma: self.angle_sigma,
+                width_sigma: self.width_sigma,
+                ..Default::default()
+            };
             let mut progress = |done: usize| {
                 if let Some(b) = &bar {
                     b.set_position(done as u64);

@@ -25,6 +25,11 @@ pub struct PostParams {
     /// hole takes the network's depth estimate (the paper's auxiliary depth head, its
     /// Algorithm 1); chosen by measurement (`models/README.md`).
     pub zero_q_on_holes: bool,
+    /// Divide the width at a peak by the peak's Q (clamped to [0.1, 1]). Trained by MSE with
+    /// width 0 outside the label windows, the width head predicts about Q × the width where
+    /// the network is unsure a pixel is in one (the mean of w and 0), and Q is that
+    /// uncertainty: dividing undoes it. On by default, chosen by measurement (`models/README.md`).
+    pub width_over_q: bool,
 }
 
 impl Default for PostParams {
@@ -38,6 +43,7 @@ impl Default for PostParams {
             top_k: 5,
             width_scale_px: 150.0,
             zero_q_on_holes: false,
+            width_over_q: true,
         }
     }
 }
@@ -204,7 +210,8 @@ pub fn grasps(
             let raw = raw_depth[pv * frame_width + pu];
             let (depth_m, depth_estimated) =
                 if crate::preprocess::is_missing(raw) { (prepared.depth_m(maps.depth[i]), true) } else { (raw, false) };
-            let width_px = width[i] * params.width_scale_px / scale;
+            let shrink = if params.width_over_q { maps.q[i].clamp(0.1, 1.0) } else { 1.0 };
+            let width_px = width[i] / shrink * params.width_scale_px / scale;
             Grasp {
                 x,
                 y,

@@ -154,7 +154,7 @@ fn a_known_peak_becomes_a_grasp_with_metres_and_a_missing_depth_is_estimated() {
             m.sin[y * n + x] = 0.8f32.sin();
         }
     }
-    let params = PostParams { min_distance: 4, ..PostParams::default() };
+    let params = PostParams { min_distance: 4, width_over_q: false, ..PostParams::default() };
     let g = grasps(&m, &prepared, &depth, w, 600.0, &params);
     assert_eq!(g.len(), 1, "{g:?}");
     let g = g[0];
@@ -181,6 +181,36 @@ fn a_known_peak_becomes_a_grasp_with_metres_and_a_missing_depth_is_estimated() {
     } else {
         assert!(!at_missing.depth_estimated);
     }
+}
+
+#[test]
+fn width_over_q_undoes_the_width_heads_shrinking_where_q_is_low() {
+    let (w, h) = (64, 48);
+    let (rgb, depth) = (vec![50u8; w * h * 3], vec![0.5f32; w * h]);
+    let n = 32;
+    let prepared = prepare(&Frame { width: w, height: h, rgb: &rgb, depth: &depth }, n).unwrap();
+    let width_at = |peak_q: f32, width_over_q: bool| {
+        let mut m = maps(n);
+        for y in 0..n {
+            for x in 0..n {
+                let r2 = (x as f32 - 20.0).powi(2) + (y as f32 - 12.0).powi(2);
+                m.q[y * n + x] = peak_q * (-r2 / 8.0).exp();
+            }
+        }
+        let params =
+            PostParams { min_distance: 4, threshold: 0.0, q_sigma: 0.0, width_over_q, ..PostParams::default() };
+        let g = grasps(&m, &prepared, &depth, w, 600.0, &params);
+        assert_eq!((g[0].x, g[0].y), (20, 12));
+        g[0].width_px
+    };
+    let plain = width_at(0.45, false);
+    assert!((plain - 45.0).abs() < 0.1, "{plain}");
+    // Q 0.45 at the peak: the width doubles and a bit.
+    assert!((width_at(0.45, true) - 45.0 / 0.45).abs() < 0.1);
+    // Q above 1 does not narrow it; Q near 0 widens it at most tenfold.
+    assert!((width_at(1.5, true) - 45.0).abs() < 0.1);
+    assert!((width_at(0.02, true) - 450.0).abs() < 0.5);
+    assert!(PostParams::default().width_over_q);
 }
 
 #[test]

@@ -16,7 +16,8 @@ pub enum GraspDepth {
     Fixed,
     /// Deep enough that the closing line lies half the grasp width below the seen point (the
     /// centre of a round object: a ball held above its equator slips), at least
-    /// `grasp_depth_offset_m`; never so deep that the lower fingertip comes within
+    /// `grasp_depth_offset_m`, at most `finger_length_m − palm_clearance_m` (the palm stays
+    /// above the seen point); never so deep that the lower fingertip comes within
     /// `table_clearance_m` of the table.
     HalfWidth,
 }
@@ -34,6 +35,10 @@ pub struct PlanConfig {
     pub grasp_depth: GraspDepth,
     /// The closing line lies this far back from the fingertips (the pads' centre) (m).
     pub pad_depth_m: f64,
+    /// Finger length from the palm to the tips (m): the Jaco's, 5.5 cm.
+    pub finger_length_m: f64,
+    /// How far the palm stays above the seen point with `GraspDepth::HalfWidth` (m).
+    pub palm_clearance_m: f64,
     /// The table top's height in the base frame (m): the arm stands on it by default.
     pub table_height_m: f64,
     /// How far above the table the lower fingertip stays with `GraspDepth::HalfWidth` (m).
@@ -68,6 +73,8 @@ impl Default for PlanConfig {
             grasp_depth_offset_m: 0.025,
             grasp_depth: GraspDepth::HalfWidth,
             pad_depth_m: 0.01,
+            finger_length_m: 0.055,
+            palm_clearance_m: 0.01,
             table_height_m: 0.0,
             table_clearance_m: 0.01,
             lift_height_m: 0.10,
@@ -98,6 +105,8 @@ impl PlanConfig {
             && self.grasp_depth_offset_m >= 0.0
             && self.pad_depth_m >= 0.0
             && self.table_clearance_m >= 0.0
+            && self.finger_length_m >= 0.0
+            && self.palm_clearance_m >= 0.0
             && self.open_margin_m >= 0.0
             && self.lift_height_m >= 0.0
             && self.close_time_s >= 0.0)
@@ -122,7 +131,8 @@ impl PlanConfig {
         match self.grasp_depth {
             GraspDepth::Fixed => fixed,
             GraspDepth::HalfWidth => {
-                let wanted = width_m.max(0.0) / 2.0 + self.pad_depth_m;
+                let wanted =
+                    (width_m.max(0.0) / 2.0 + self.pad_depth_m).min(self.finger_length_m - self.palm_clearance_m);
                 // Going down the approach lowers the fingertips by −z of its direction per metre;
                 // the lower one sits half the opening along the closing line below their middle.
                 let down = -(seen.rotation * Vector3::z()).z;

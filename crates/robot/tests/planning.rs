@@ -150,12 +150,14 @@ fn the_fingertips_reach_a_round_objects_centre_and_stop_above_the_table() {
     for w in [0.01, 0.05, 0.09] {
         assert!((depth(&fixed, &seen, w) - 0.025).abs() < 1e-12);
     }
-    // A 9 cm ball seen at its top (9 cm up): the closing line, 1 cm behind the fingertips, at
-    // its centre 4.5 cm down; a narrow grasp keeps the 2.5 cm least.
-    assert!((depth(&half_width, &seen, 0.09) - 0.055).abs() < 1e-12);
+    // A 6 cm ball seen at its top: the closing line, 1 cm behind the fingertips, at its centre
+    // 3 cm down; a narrow grasp keeps the 2.5 cm least; a 9 cm ball would take the fingertips
+    // 5.5 cm down, the palm onto its top: they stop 1 cm short of the 5.5 cm fingers.
+    assert!((depth(&half_width, &seen, 0.06) - 0.04).abs() < 1e-12);
     assert!((depth(&half_width, &seen, 0.01) - 0.025).abs() < 1e-12);
-    let tips = half_width.fingertips(&seen, 0.09);
-    assert!((tips.translation.vector - (seen * Translation3::new(0.0, 0.0, 0.055)).translation.vector).norm() < 1e-12);
+    assert!((depth(&half_width, &seen, 0.09) - 0.045).abs() < 1e-12);
+    let tips = half_width.fingertips(&seen, 0.06);
+    assert!((tips.translation.vector - (seen * Translation3::new(0.0, 0.0, 0.04)).translation.vector).norm() < 1e-12);
     // A flat box 3 cm high, 8 cm across: the table stops the fingertips 1 cm above it, above
     // even the fixed 2.5 cm.
     let low = top_down(0.45, -0.25, 0.03, 0.0);
@@ -169,7 +171,7 @@ fn the_fingertips_reach_a_round_objects_centre_and_stop_above_the_table() {
     );
     let w = 0.09;
     let d = depth(&half_width, &tilted, w);
-    assert!(d < 0.055, "the table does not limit it: {d}");
+    assert!(d < 0.045, "the table does not limit it: {d}");
     let tips = tilted * Translation3::new(0.0, 0.0, d);
     let x = tilted.rotation * Vector3::x();
     let lower = (tips.translation.vector - x * (w + half_width.open_margin_m) / 2.0)

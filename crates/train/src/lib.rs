@@ -581,7 +581,7 @@ fn write_csv(path: &Path, log: &[EpochLog]) -> Result<(), TrainError> {
         }
         let acc = l.val_accuracy.map_or(String::new(), |a| format!("{a:.4}"));
         text.push_str(&format!(
-            ",{:.6},{acc},{:.2},{:.1},{:e},{}\n",
+            ",{:.6},{acc},{:.2},{:.1},{:.3e},{}\n",
             l.val_loss,
             l.samples_per_s,
             l.seconds,

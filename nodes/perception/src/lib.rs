@@ -62,6 +62,8 @@ pub struct Params {
     pub publish_maps: bool,
     /// Zero Q where the sensor has no depth; off, grasps on holes use the network's depth.
     pub zero_q_on_holes: bool,
+    /// Divide each candidate's width by its Q (the width head's shortfall where it is unsure).
+    pub width_over_q: bool,
     /// Where the network runs: `auto` (the first GPU of a CUDA build, else the CPU), `cpu`,
     /// `cuda` or `cuda:N`.
     pub device: String,
@@ -83,6 +85,7 @@ impl Default for Params {
             min_distance: post.min_distance,
             publish_maps: false,
             zero_q_on_holes: post.zero_q_on_holes,
+            width_over_q: post.width_over_q,
             device: "auto".into(),
             extra_latency_ms: 0,
         }
@@ -150,6 +153,7 @@ impl Params {
             threshold: self.threshold,
             min_distance: self.min_distance,
             zero_q_on_holes: self.zero_q_on_holes,
+            width_over_q: self.width_over_q,
             ..PostParams::default()
         }
     }

@@ -155,7 +155,7 @@ pub fn judge(
                     format!("the fingers hit the table ({:.1} mm deep) on the way down", depth_m * 1e3),
                 )
             }
-            Some(Collision::Object(i)) => {
+            Some(Collision::Object(i, part)) => {
                 let name = scene.objects[i].name.clone();
                 let width = width_along(scene, i, &line_origin.coords, &closing);
                 if let Some(width_m) = width.filter(|w| *w > opening_m) {
@@ -168,10 +168,7 @@ pub fn judge(
                         ),
                     );
                 }
-                return fail(
-                    Failure::HitObject { object: name.clone() },
-                    format!("a finger hit {name} on the way down"),
-                );
+                return fail(Failure::HitObject { object: name.clone() }, format!("{part} hit {name} on the way down"));
             }
         }
     }
@@ -253,14 +250,16 @@ pub fn judge_image_grasp(
 
 enum Collision {
     Table(f64),
-    Object(usize),
+    /// The object, and which part met it ("a finger" or "the palm").
+    Object(usize, &'static str),
 }
 
 /// The first thing the fingers or palm at `pose` penetrate, if any.
 fn collision(scene: &Scene, gripper: &Gripper, pose: &Isometry3<f64>, opening_m: f64) -> Option<Collision> {
     // Contact closer than this does not count: the fingers may brush a surface.
     const SLACK_M: f64 = 0.001;
-    for (centre, half) in gripper.boxes(opening_m) {
+    for (k, (centre, half)) in gripper.boxes(opening_m).into_iter().enumerate() {
+        let part = if k < 2 { "a finger" } else { "the palm" };
         let world = Isometry3::from_parts((pose * Point3::from(centre)).coords.into(), pose.rotation);
         let lowest =
             world.translation.vector.z - Shape::Box { half }.support(&(world.rotation.inverse() * -Vector3::z()));
@@ -287,7 +286,7 @@ fn collision(scene: &Scene, gripper: &Gripper, pose: &Isometry3<f64>, opening_m:
                     let f = |n: usize, s: usize, h: f64| -h + 2.0 * h * n as f64 / s as f64;
                     let p = world * Point3::new(f(i, steps.x, inner.x), f(j, steps.y, inner.y), f(k, steps.z, inner.z));
                     if let Some(&o) = near.iter().find(|&&o| scene.objects[o].contains(&p.coords)) {
-                        return Some(Collision::Object(o));
+                        return Some(Collision::Object(o, part));
                     }
                 }
             }

@@ -360,9 +360,10 @@ pub struct SynthReport {
 
 /// The reason's kind, for counting: its words with the object names and numbers taken out.
 fn failure_kind(reason: &str) -> String {
-    const KINDS: [(&str, &str); 7] = [
+    const KINDS: [(&str, &str); 8] = [
         ("table", "hit the table"),
-        ("finger hit", "hit an object on the way down"),
+        ("palm hit", "the palm hit an object on the way down"),
+        ("finger hit", "a finger hit an object on the way down"),
         ("wide", "too wide for the opening"),
         ("slips", "outside the friction cone"),
         ("two objects", "closes on two objects"),

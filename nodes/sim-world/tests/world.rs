@@ -157,6 +157,19 @@ fn fingers_landing_on_an_object_and_off_centre_contacts_fail() {
 }
 
 #[test]
+fn fingers_sent_deeper_than_they_are_long_put_the_palm_on_the_object() {
+    // A 6 cm ball, top at 6 cm; the fingertips at the table, 6 cm past its top: the 5.5 cm
+    // fingers clear it (opened 8 cm) but the palm comes down on it, and the reason says so.
+    let scene = scene_of(vec![object("sphere_1", Shape::Sphere { radius: 0.03 }, 0.0, -0.5)]);
+    let j = verdict(&scene, grasp_at(0.0, -0.5, 0.0), 0.08);
+    assert!(matches!(j.failure, Some(Failure::HitObject { .. })), "{:?}: {}", j.failure, j.reason);
+    assert_eq!(j.reason, "the palm hit sphere_1 on the way down");
+    // 4 cm past the top (the planner's half-width depth for it) the palm stays 1.5 cm above,
+    // the closing line 1 cm behind the tips goes through the centre, and it holds.
+    assert_eq!(verdict(&scene, grasp_at(0.0, -0.5, 0.02), 0.08).held, Some(0));
+}
+
+#[test]
 fn an_attempt_is_judged_at_the_close_and_ends_at_the_lift_with_the_object_in_hand() {
     let mut scene = scene_of(vec![object("box_1", Shape::Box { half: Vector3::new(0.025, 0.04, 0.05) }, 0.0, -0.5)]);
     let start = scene.objects[0].pose;
