@@ -45,11 +45,13 @@ fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/full.safetensors");
     let (csv, figures) = (dir.path().join("eval.csv"), dir.path().join("figures"));
     // `ugrasp eval` of the model on the held-out scenes, as JSON, with more flags.
-    let eval = |more: &[&str]| {
-        let mut args = vec!["eval", "--data", data.to_str().unwrap(), "--model", model, "--samples", "all", "--json"];
+    fn eval_args<'a>(data: &'a str, model: &'a str, more: &[&'a str]) -> Vec<&'a str> {
+        let mut args = vec!["eval", "--data", data, "--model", model, "--samples", "all", "--json"];
         args.extend_from_slice(more);
-        run(&args)
-    };
+        args
+    }
+    let data_dir = data.to_str().unwrap();
+    let eval = |more: &[&str]| run(&eval_args(data_dir, model, more));
     let report = eval(&["--csv", csv.to_str().unwrap(), "--figures", figures.to_str().unwrap(), "--figures-max", "5"]);
     let report: serde_json::Value = serde_json::from_str(&report).unwrap();
     let row = &report["rows"][0];
@@ -84,7 +86,7 @@ fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
     );
     // A filter that is not a σ is refused, naming the flag.
     let out = Command::new(env!("CARGO_BIN_EXE_ugrasp"))
-        .args(["eval", "--data", data.to_str().unwrap(), "--model", model, "--samples", "all", "--q-sigma", "NaN"])
+        .args(eval_args(data_dir, model, &["--q-sigma", "NaN"]))
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);

@@ -136,8 +136,7 @@ impl PlanConfig {
                 // Going down the approach lowers the fingertips by −z of its direction per metre;
                 // the lower one sits half the opening along the closing line below their middle.
                 let down = -(seen.rotation * Vector3::z()).z;
-                let tilt =
-                    (seen.rotation * Vector3::x()).z.abs() * self.clamp_opening(width_m + self.open_margin_m) / 2.0;
+                let tilt = (seen.rotation * Vector3::x()).z.abs() * self.opening(width_m) / 2.0;
                 let room = if down > 1e-6 {
                     (seen.translation.vector.z - tilt - self.table_height_m - self.table_clearance_m) / down
                 } else {
@@ -148,9 +147,10 @@ impl PlanConfig {
         }
     }
 
-    /// A grasp width clamped to what the gripper opens to.
-    pub fn clamp_opening(&self, width_m: f64) -> f64 {
-        width_m.clamp(self.opening_range_m[0], self.opening_range_m[1])
+    /// The opening for a grasp `width_m` wide: the width and the margin, clamped to what the
+    /// gripper opens to.
+    pub fn opening(&self, width_m: f64) -> f64 {
+        (width_m + self.open_margin_m).clamp(self.opening_range_m[0], self.opening_range_m[1])
     }
 }
 
@@ -237,7 +237,7 @@ pub fn plan_grasp(
     let Timeline { points, phases, .. } = timeline;
     check_points(arm, &points, &limits)?;
 
-    let opening = config.clamp_opening(width_m + config.open_margin_m);
+    let opening = config.opening(width_m);
     let gripper = vec![
         GripperEvent { t: 0.0, opening_m: opening, effort: 0.0 },
         GripperEvent { t: close_at, opening_m: config.opening_range_m[0], effort: config.grip_effort },

@@ -144,24 +144,23 @@ fn the_fingertips_reach_a_round_objects_centre_and_stop_above_the_table() {
     let half_width = PlanConfig::default();
     assert_eq!(half_width.grasp_depth, GraspDepth::HalfWidth);
     let fixed = PlanConfig { grasp_depth: GraspDepth::Fixed, ..PlanConfig::default() };
-    let depth = |c: &PlanConfig, seen: &Isometry3<f64>, w: f64| c.depth(seen, w);
     let seen = top_down(0.45, -0.25, 0.09, 0.3);
     // Fixed: 2.5 cm whatever the width.
     for w in [0.01, 0.05, 0.09] {
-        assert!((depth(&fixed, &seen, w) - 0.025).abs() < 1e-12);
+        assert!((fixed.depth(&seen, w) - 0.025).abs() < 1e-12);
     }
     // A 6 cm ball seen at its top: the closing line, 1 cm behind the fingertips, at its centre
     // 3 cm down; a narrow grasp keeps the 2.5 cm least; a 9 cm ball would take the fingertips
     // 5.5 cm down, the palm onto its top: they stop 1 cm short of the 5.5 cm fingers.
-    assert!((depth(&half_width, &seen, 0.06) - 0.04).abs() < 1e-12);
-    assert!((depth(&half_width, &seen, 0.01) - 0.025).abs() < 1e-12);
-    assert!((depth(&half_width, &seen, 0.09) - 0.045).abs() < 1e-12);
+    assert!((half_width.depth(&seen, 0.06) - 0.04).abs() < 1e-12);
+    assert!((half_width.depth(&seen, 0.01) - 0.025).abs() < 1e-12);
+    assert!((half_width.depth(&seen, 0.09) - 0.045).abs() < 1e-12);
     let tips = half_width.fingertips(&seen, 0.06);
     assert!((tips.translation.vector - (seen * Translation3::new(0.0, 0.0, 0.04)).translation.vector).norm() < 1e-12);
     // A flat box 3 cm high, 8 cm across: the table stops the fingertips 1 cm above it, above
     // even the fixed 2.5 cm.
     let low = top_down(0.45, -0.25, 0.03, 0.0);
-    assert!((depth(&half_width, &low, 0.08) - 0.02).abs() < 1e-12);
+    assert!((half_width.depth(&low, 0.08) - 0.02).abs() < 1e-12);
     // An approach tilted 40° about base y tilts the closing line: the lower fingertip, half the
     // opening (width and margin) along it, is the one that stays 1 cm above the table.
     let tilted = Isometry3::from_parts(
@@ -170,7 +169,7 @@ fn the_fingertips_reach_a_round_objects_centre_and_stop_above_the_table() {
             * UnitQuaternion::from_euler_angles(PI, 0.0, 0.0),
     );
     let w = 0.09;
-    let d = depth(&half_width, &tilted, w);
+    let d = half_width.depth(&tilted, w);
     assert!(d < 0.045, "the table does not limit it: {d}");
     let tips = tilted * Translation3::new(0.0, 0.0, d);
     let x = tilted.rotation * Vector3::x();
@@ -183,10 +182,10 @@ fn the_fingertips_reach_a_round_objects_centre_and_stop_above_the_table() {
         Translation3::new(0.45, -0.25, 0.02),
         UnitQuaternion::from_euler_angles(0.0, FRAC_PI_2, 0.0),
     );
-    assert!((depth(&half_width, &sideways, 0.06) - 0.04).abs() < 1e-12);
+    assert!((half_width.depth(&sideways, 0.06) - 0.04).abs() < 1e-12);
     // Below the clearance already: not past the seen point at all.
     let sunk = top_down(0.45, -0.25, 0.005, 0.0);
-    assert_eq!(depth(&half_width, &sunk, 0.06), 0.0);
+    assert_eq!(half_width.depth(&sunk, 0.06), 0.0);
     let bad = PlanConfig { table_clearance_m: -0.01, ..PlanConfig::default() };
     assert!(bad.validate().is_err());
 }

@@ -39,7 +39,8 @@ pub struct Params {
     pub approach_distance_m: f64,
     /// How far past the seen surface point the fingertips go, at least (m).
     pub grasp_depth_offset_m: f64,
-    /// `half-width` (the closing line at a round object's centre, the table permitting) or `fixed`.
+    /// `half-width` (the closing line at a round object's centre, the palm and the table
+    /// permitting) or `fixed`.
     pub grasp_depth: GraspDepth,
     /// The table top's height in the base frame (m).
     pub table_height_m: f64,

@@ -52,16 +52,17 @@ impl Gripper {
         self.friction.atan()
     }
 
-    /// The fingers' and palm's boxes (centre pose in the gripper frame, half extents) at an opening.
-    pub fn boxes(&self, opening_m: f64) -> [(Vector3<f64>, Vector3<f64>); 3] {
+    /// The fingers' and palm's boxes at an opening: the part ("a finger", "the palm", as a
+    /// reason names it), its centre in the gripper frame and its half extents.
+    pub fn boxes(&self, opening_m: f64) -> [(&'static str, Vector3<f64>, Vector3<f64>); 3] {
         let (t, l) = (self.finger_thickness_m, self.finger_length_m);
         let finger = Vector3::new(t / 2.0, self.finger_width_m / 2.0, l / 2.0);
         let palm = Vector3::from(self.palm_half_m);
         let x = opening_m / 2.0 + t / 2.0;
         [
-            (Vector3::new(x, 0.0, -l / 2.0), finger),
-            (Vector3::new(-x, 0.0, -l / 2.0), finger),
-            (Vector3::new(0.0, 0.0, -l - palm.z), palm),
+            ("a finger", Vector3::new(x, 0.0, -l / 2.0), finger),
+            ("a finger", Vector3::new(-x, 0.0, -l / 2.0), finger),
+            ("the palm", Vector3::new(0.0, 0.0, -l - palm.z), palm),
         ]
     }
 }
@@ -237,7 +238,7 @@ pub fn judge_image_grasp(
         }
     };
     let at = plan.fingertips(&(base_t_camera * camera_grasp), grasp.width_m);
-    let opening = plan.clamp_opening(grasp.width_m + plan.open_margin_m);
+    let opening = plan.opening(grasp.width_m);
     let steps = ((plan.approach_distance_m / 0.005).ceil() as usize).max(1);
     let approach: Vec<(Isometry3<f64>, f64)> = (0..steps)
         .map(|k| {
@@ -258,8 +259,7 @@ enum Collision {
 fn collision(scene: &Scene, gripper: &Gripper, pose: &Isometry3<f64>, opening_m: f64) -> Option<Collision> {
     // Contact closer than this does not count: the fingers may brush a surface.
     const SLACK_M: f64 = 0.001;
-    for (k, (centre, half)) in gripper.boxes(opening_m).into_iter().enumerate() {
-        let part = if k < 2 { "a finger" } else { "the palm" };
+    for (part, centre, half) in gripper.boxes(opening_m) {
         let world = Isometry3::from_parts((pose * Point3::from(centre)).coords.into(), pose.rotation);
         let lowest =
             world.translation.vector.z - Shape::Box { half }.support(&(world.rotation.inverse() * -Vector3::z()));
