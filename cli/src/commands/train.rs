@@ -6,7 +6,7 @@ use std::sync::Arc;
 use clap::{Args, ValueEnum};
 use ugrasp_data::{Augment, Dataset, SplitBy};
 use ugrasp_model::Config;
-use ugrasp_train::{train, AdamConfig, AngleWeighting, Event, Lambdas, LrSchedule, Stage, TrainOptions};
+use ugrasp_train::{train, AdamConfig, AngleWeighting, Event, Lambdas, LrSchedule, Stage, TrainOptions, WidthRegion};
 
 use super::bench::parse_variant;
 use super::data::progress_bar;
@@ -27,6 +27,15 @@ pub enum AngleWeightArg {
     Uniform,
     /// Inside a label window by its object's elongation: a disc's arbitrary label angle is not taught.
     Elongation,
+}
+
+/// Where the width term is taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum WidthLossArg {
+    /// Every pixel, width 0 outside the windows (the paper).
+    Everywhere,
+    /// Only inside the label windows: the width head learns the opening, not Q × the opening.
+    Windows,
 }
 
 /// How the learning rate moves over the run.
@@ -129,6 +138,9 @@ pub struct TrainArgs {
     /// How the cos 2φ and sin 2φ terms weight each pixel.
     #[arg(long, value_enum, default_value = "uniform")]
     pub angle_weight: AngleWeightArg,
+    /// Where the width term is taken.
+    #[arg(long, value_enum, default_value = "everywhere")]
+    pub width_loss: WidthLossArg,
     /// No rotation or zoom augmentation.
     #[arg(long)]
     pub no_augment: bool,
@@ -183,6 +195,10 @@ impl TrainArgs {
                 angle: match self.angle_weight {
                     AngleWeightArg::Uniform => AngleWeighting::Uniform,
                     AngleWeightArg::Elongation => AngleWeighting::Elongation,
+                },
+                width_region: match self.width_loss {
+                    WidthLossArg::Everywhere => WidthRegion::Everywhere,
+                    WidthLossArg::Windows => WidthRegion::Windows,
                 },
             },
             seed: self.split.seed,

@@ -58,8 +58,8 @@ enum Stage {
     /// Waiting for the arm to rest at the observation pose (moving it there when it rests
     /// elsewhere).
     Move { still_since: Option<Time>, moving_to: Option<u64> },
-    /// The first successful plan on a frame taken after the cycle began.
-    Plan { perceived: HashMap<u64, GraspCandidates>, failed_plans: u32, early: Vec<ExecutionStatus> },
+    /// The first successful plan on a frame of this cycle.
+    Plan { failed_plans: u32 },
     /// Our plan's trajectory and the outcome the world sends at the lift.
     Execute {
         frame_ns: u64,
@@ -78,6 +78,8 @@ pub struct Cycle {
     observation: [f64; DOF],
     max_failed_plans: u32,
     started: Time,
+    /// Plans on frames from here on are this cycle's.
+    frames_from: Time,
     deadline: Time,
     until: Time,
     stage: Stage,
@@ -85,6 +87,11 @@ pub struct Cycle {
     pub stages: [Option<f64>; 6],
     /// The candidate the planner chose, once a plan is made.
     pub chosen: Option<GraspCandidate>,
+    /// Perception's frames until the plan, by stamp.
+    perceived: HashMap<u64, GraspCandidates>,
+    /// Execution statuses heard before the plan: the arm may hear of the plan's trajectory
+    /// before we hear of the plan.
+    early: Vec<ExecutionStatus>,
 }
 
 impl Cycle {
@@ -95,12 +102,23 @@ impl Cycle {
             observation: config.observation,
             max_failed_plans: config.max_failed_plans,
             started: now,
+            frames_from: now,
             deadline,
             until: deadline,
             stage: Stage::Move { still_since: None, moving_to: None },
             stages: [None; 6],
             chosen: None,
+            perceived: HashMap::new(),
+            early: Vec::new(),
         }
+    }
+
+    /// Takes plans on frames from `from` on as this cycle's (by default those from its start).
+    /// A run's first cycle takes every frame: the planner acts as soon as the graph is up,
+    /// which may be before the loop has joined it, and that grasp is the run's first.
+    pub fn with_frames_from(mut self, from: Time) -> Self {
+        self.frames_from = from;
+        self
     }
 
     /// When to give up waiting: deliver [`Event::Timeout`] then.
@@ -149,7 +167,7 @@ impl Cycle {
                     let far = q.iter().zip(self.observation).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
                     if far <= 0.02 {
                         self.stages[0] = Some(seconds_between(self.started, now));
-                        self.stage = Stage::Plan { perceived: HashMap::new(), failed_plans: 0, early: Vec::new() };
+                        self.stage = Stage::Plan { failed_plans: 0 };
                         return Action::Wait;
                     }
                     // Still for longer than a grasp's close: nothing is running.
@@ -164,20 +182,34 @@ impl Cycle {
                     *moving_to = Some(trajectory.header.stamp.as_nanos());
                     Action::Move(trajectory)
                 }
+                Event::Candidates(c) => {
+                    self.perceived.insert(c.header.stamp.as_nanos(), c);
+                    Action::Wait
+                }
+                Event::Execution(e) if moving_to.is_none() => {
+                    self.early.push(e);
+                    Action::Wait
+                }
+                // The planner planned where the arm rested before we saw it rest (it plans only
+                // on a resting arm): its trajectory runs whatever we do, so it is this attempt.
+                Event::Plan(p) if p.success && p.header.stamp >= self.frames_from => {
+                    self.stages[0] = Some(seconds_between(self.started, now));
+                    self.stage = Stage::Plan { failed_plans: 0 };
+                    self.step(Event::Plan(p), now, arm)
+                }
                 _ => Action::Wait,
             },
-            Stage::Plan { perceived, failed_plans, early } => match event {
+            Stage::Plan { failed_plans } => match event {
                 Event::Timeout => done_err("timed out waiting for a plan"),
                 Event::Candidates(c) => {
-                    perceived.insert(c.header.stamp.as_nanos(), c);
+                    self.perceived.insert(c.header.stamp.as_nanos(), c);
                     Action::Wait
                 }
-                // The arm may hear of the plan's trajectory before we hear of the plan.
                 Event::Execution(e) => {
-                    early.push(e);
+                    self.early.push(e);
                     Action::Wait
                 }
-                Event::Plan(p) if p.header.stamp >= self.started => {
+                Event::Plan(p) if p.header.stamp >= self.frames_from => {
                     if !p.success {
                         *failed_plans += 1;
                         if *failed_plans >= self.max_failed_plans {
@@ -191,12 +223,13 @@ impl Cycle {
                     let frame = p.header.stamp;
                     let moved = self.stages[0].unwrap_or(0.0);
                     self.stages[1] = Some((seconds_between(self.started, frame) - moved).max(0.0));
-                    let candidates = perceived.get(&frame.as_nanos());
+                    let candidates = self.perceived.get(&frame.as_nanos());
                     self.stages[2] = candidates.map(|c| c.planning_time.as_secs_f64());
                     self.chosen = candidates
                         .and_then(|c| usize::try_from(p.chosen).ok().and_then(|i| c.candidates.get(i)).cloned());
                     self.stages[3] = Some(p.planning_time.as_secs_f64());
-                    let early = std::mem::take(early);
+                    let early = std::mem::take(&mut self.early);
+                    self.perceived.clear();
                     self.stage = Stage::Execute {
                         frame_ns: frame.as_nanos(),
                         goal: None,
@@ -338,6 +371,28 @@ mod tests {
         // Accepted counts from when the loop took it in (with the plan, at 1.95 s), to the end at 6.9 s.
         assert!(near(c.stages[4], 4.95), "{:?}", c.stages);
         assert!(near(c.stages[5], 5.9));
+    }
+
+    #[test]
+    fn a_runs_first_cycle_follows_the_grasp_the_graph_began_before_the_loop_joined() {
+        let arm = Jaco::new(IkConfig::default()).unwrap();
+        // Cycles after the first leave a plan on an earlier frame to the cycle before.
+        let mut later_cycle = Cycle::new(&config(), t(1000));
+        later_cycle.on(joints(1010, OBSERVATION), t(1010), &arm);
+        assert_eq!(later_cycle.on(plan(900, true), t(1020), &arm), Action::Wait);
+        assert!(matches!(later_cycle.stage, Stage::Plan { .. }), "still waiting for its own plan");
+        // The first takes it, heard before the arm's rest at the observation pose was: the
+        // trajectory already accepted, then the plan, then the outcome and the end.
+        let mut c = Cycle::new(&config(), t(1000)).with_frames_from(Time::default());
+        c.on(execution(950, ExecutionStatus::ACCEPTED, 960), t(1000), &arm);
+        assert_eq!(c.on(plan(900, true), t(1005), &arm), Action::Wait);
+        assert!(matches!(c.stage, Stage::Execute { goal: Some(_), .. }), "{:?}", c.stage);
+        assert!(near(c.stages[0], 0.005), "{:?}", c.stages);
+        c.on(outcome(3000, true), t(3000), &arm);
+        match c.on(execution(950, ExecutionStatus::SUCCEEDED, 3500), t(3500), &arm) {
+            Action::Done(Ok(o)) => assert!(o.success),
+            other => panic!("expected the outcome, got {other:?}"),
+        }
     }
 
     #[test]

@@ -64,6 +64,9 @@ pub async fn run_cycles(
     let mut reports = Vec::new();
     'attempts: for attempt in 1..=config.attempts {
         let mut cycle = Cycle::new(config, clock.now());
+        if attempt == 1 {
+            cycle = cycle.with_frames_from(Time::default());
+        }
         let result = loop {
             let Some(event) = events.next(clock, cycle.wait_until(), stop).await else { break 'attempts };
             match cycle.on(event, clock.now(), &arm) {

@@ -15,7 +15,9 @@ pub struct PostParams {
     pub width_sigma: f32,
     /// Smallest distance between two peaks (input px).
     pub min_distance: usize,
-    /// Peaks must exceed this quality.
+    /// Peaks must exceed this quality. 0.05 by default: the trained network's Q on a small
+    /// object seen from the observation pose can stay near 0.1, and at 0.2 the loop then saw
+    /// nothing to grasp for 20 frames (`models/README.md`).
     pub threshold: f32,
     /// Most grasps returned.
     pub top_k: usize,
@@ -39,7 +41,7 @@ impl Default for PostParams {
             angle_sigma: 2.0,
             width_sigma: 1.0,
             min_distance: 20,
-            threshold: 0.2,
+            threshold: 0.05,
             top_k: 5,
             width_scale_px: 150.0,
             zero_q_on_holes: false,

@@ -29,7 +29,9 @@ use ugrasp_model::{
 };
 
 pub use adam::{Adam, AdamConfig, LrSchedule};
-pub use loss::{background_loss, depth_loss, main_loss, stage_loss, AngleWeighting, BatchTensors, Lambdas, Loss};
+pub use loss::{
+    background_loss, depth_loss, main_loss, stage_loss, AngleWeighting, BatchTensors, Lambdas, Loss, WidthRegion,
+};
 
 /// Which of the paper's two steps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -504,7 +506,7 @@ pub fn train(
             &val,
             options.stage,
             &options.lambdas,
-            &PostParams::default(),
+            &PostParams { width_over_q: options.lambdas.width_region.width_over_q(), ..PostParams::default() },
             device,
             &mut |_| {},
             &mut |_| {},

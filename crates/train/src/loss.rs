@@ -22,11 +22,22 @@ pub struct Lambdas {
     /// How the angle terms weight each pixel.
     #[serde(default)]
     pub angle: AngleWeighting,
+    /// Where the width term is taken.
+    #[serde(default)]
+    pub width_region: WidthRegion,
 }
 
 impl Default for Lambdas {
     fn default() -> Self {
-        Self { depth: 1.0, q: 1.0, cos: 1.0, sin: 1.0, width: 1.0, angle: AngleWeighting::Uniform }
+        Self {
+            depth: 1.0,
+            q: 1.0,
+            cos: 1.0,
+            sin: 1.0,
+            width: 1.0,
+            angle: AngleWeighting::Uniform,
+            width_region: WidthRegion::Everywhere,
+        }
     }
 }
 
@@ -41,6 +52,26 @@ pub enum AngleWeighting {
     /// (`ugrasp_data::labels::angle_weight`): a disc's label angle is arbitrary, so it is not
     /// taught.
     Elongation,
+}
+
+/// Where the width term is taken.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WidthRegion {
+    /// Every pixel, width 0 outside the windows (the paper): where the network is unsure
+    /// whether a pixel is a grasp, the width it learns shrinks with its Q (perception's
+    /// `width_over_q` undoes that).
+    #[default]
+    Everywhere,
+    /// Only inside the label windows: the width head learns the opening alone, not Q × it.
+    Windows,
+}
+
+impl WidthRegion {
+    /// Whether perception should divide this network's widths by Q (`PostParams::width_over_q`).
+    pub fn width_over_q(self) -> bool {
+        self == Self::Everywhere
+    }
 }
 
 /// A batch as tensors, B × C × n × n.
@@ -143,7 +174,11 @@ pub fn main_loss(out: &Outputs, t: &BatchTensors, l: &Lambdas) -> Result<Loss> {
             (weighted_mse(&out.cos, &t.cos, &t.angle_weight)?, weighted_mse(&out.sin, &t.sin, &t.angle_weight)?)
         }
     };
-    let width = mse(&out.width, &t.width)?;
+    let width = match l.width_region {
+        WidthRegion::Everywhere => mse(&out.width, &t.width)?,
+        // The Q target is 1 inside a window and 0 outside.
+        WidthRegion::Windows => weighted_mse(&out.width, &t.width, &t.q)?,
+    };
     let (depth, depth_grad) = depth_loss(&out.depth, &t.depth_target, &t.depth_valid)?;
     let total = ((&q * l.q)? + (&cos * l.cos)? + (&sin * l.sin)? + (&width * l.width)?)?;
     let total = (total + ((&depth + &depth_grad)? * l.depth)?)?;

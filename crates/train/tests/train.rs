@@ -12,7 +12,7 @@ use ugrasp_data::{Augment, Dataset, Sample};
 use ugrasp_model::{max_pool2, upsample2, Config, Variant};
 use ugrasp_train::{
     adam::candle_adam, depth_loss, main_loss, train, Adam, AdamConfig, AngleWeighting, BatchTensors, Event, Lambdas,
-    LrSchedule, Stage, TrainOptions,
+    LrSchedule, Stage, TrainOptions, WidthRegion,
 };
 
 #[test]
@@ -71,41 +71,70 @@ fn the_depth_loss_counts_only_valid_pixels_and_their_gradients() {
     assert!((grad.to_scalar::<f32>().unwrap() - 6.0 / 5.0).abs() < 1e-6);
 }
 
-#[test]
-fn elongation_weighting_leaves_a_discs_angle_untaught_and_keeps_a_bars() {
-    let dev = Device::Cpu;
-    let t = |v: &[f32]| Tensor::new(v, &dev).unwrap().reshape((1, 1, 1, 4)).unwrap();
-    let zeros = t(&[0.0; 4]);
-    // Four pixels: a disc's window (weight 0), half-defined (0.5), a bar's (1), the table (1).
-    let targets = BatchTensors {
+/// Four pixels in a row: one channel's values.
+fn row(v: [f32; 4]) -> Tensor {
+    Tensor::new(&v[..], &Device::Cpu).unwrap().reshape((1, 1, 1, 4)).unwrap()
+}
+
+/// Targets of four pixels: `q`, `cos`, `width` and `angle_weight` as given, the rest 0.
+fn four_pixel_targets(q: [f32; 4], cos: [f32; 4], width: [f32; 4], angle_weight: [f32; 4]) -> BatchTensors {
+    let zeros = row([0.0; 4]);
+    BatchTensors {
         rgb: zeros.clone(),
         depth: zeros.clone(),
         confidence: zeros.clone(),
-        q: zeros.clone(),
-        cos: t(&[1.0, 1.0, 1.0, 0.0]),
+        q: row(q),
+        cos: row(cos),
         sin: zeros.clone(),
-        width: zeros.clone(),
+        width: row(width),
         mask: zeros.clone(),
         depth_target: zeros.clone(),
-        depth_valid: zeros.clone(),
-        angle_weight: t(&[0.0, 0.5, 1.0, 1.0]),
-    };
-    // The network says cos 2φ = −1 on every object pixel: an error of 2, squared 4.
-    let out = ugrasp_model::Outputs {
+        depth_valid: zeros,
+        angle_weight: row(angle_weight),
+    }
+}
+
+/// Outputs of four pixels: `cos` and `width` as given, the rest 0.
+fn four_pixel_outputs(cos: [f32; 4], width: [f32; 4]) -> ugrasp_model::Outputs {
+    let zeros = row([0.0; 4]);
+    ugrasp_model::Outputs {
         q: zeros.clone(),
-        cos: t(&[-1.0, -1.0, -1.0, 0.0]),
+        cos: row(cos),
         sin: zeros.clone(),
-        width: zeros.clone(),
-        depth: zeros.clone(),
+        width: row(width),
+        depth: zeros,
         mask: None,
-    };
-    let cos_term = |angle| {
-        let l = main_loss(&out, &targets, &Lambdas { angle, ..Lambdas::default() }).unwrap();
-        l.terms.iter().find(|(n, _)| *n == "cos").unwrap().1
-    };
+    }
+}
+
+/// The unweighted value of the main loss's term `name`.
+fn term(out: &ugrasp_model::Outputs, targets: &BatchTensors, lambdas: &Lambdas, name: &str) -> f32 {
+    main_loss(out, targets, lambdas).unwrap().terms.iter().find(|(n, _)| *n == name).unwrap().1
+}
+
+#[test]
+fn elongation_weighting_leaves_a_discs_angle_untaught_and_keeps_a_bars() {
+    // Four pixels: a disc's window (weight 0), half-defined (0.5), a bar's (1), the table (1).
+    let targets = four_pixel_targets([0.0; 4], [1.0, 1.0, 1.0, 0.0], [0.0; 4], [0.0, 0.5, 1.0, 1.0]);
+    // The network says cos 2φ = −1 on every object pixel: an error of 2, squared 4.
+    let out = four_pixel_outputs([-1.0, -1.0, -1.0, 0.0], [0.0; 4]);
+    let cos_term = |angle| term(&out, &targets, &Lambdas { angle, ..Lambdas::default() }, "cos");
     assert!((cos_term(AngleWeighting::Uniform) - 12.0 / 4.0).abs() < 1e-6);
     // The disc's pixel counts nothing, the half-defined one half: (0 + 2 + 4) / 4.
     assert!((cos_term(AngleWeighting::Elongation) - 6.0 / 4.0).abs() < 1e-6);
+}
+
+#[test]
+fn a_width_loss_in_the_windows_leaves_the_table_untaught() {
+    // Two pixels in windows (width 0.5), two on the table (width 0).
+    let targets = four_pixel_targets([1.0, 1.0, 0.0, 0.0], [0.0; 4], [0.5, 0.5, 0.0, 0.0], [1.0; 4]);
+    // The network says 0.25 everywhere: an error of 0.25 on each pixel, squared 1/16.
+    let out = four_pixel_outputs([0.0; 4], [0.25; 4]);
+    let width_term = |width_region| term(&out, &targets, &Lambdas { width_region, ..Lambdas::default() }, "width");
+    assert!((width_term(WidthRegion::Everywhere) - 4.0 / 16.0 / 4.0).abs() < 1e-7);
+    assert!((width_term(WidthRegion::Windows) - 2.0 / 16.0 / 4.0).abs() < 1e-7);
+    // Such a network's widths are not divided by Q.
+    assert!(WidthRegion::Everywhere.width_over_q() && !WidthRegion::Windows.width_over_q());
 }
 
 const W: usize = 64;
