@@ -56,7 +56,7 @@ pub enum Action {
 #[derive(Debug)]
 enum Stage {
     /// Waiting for the arm to rest at the observation pose (moving it there when it rests
-    /// elsewhere).
+    /// elsewhere), or for a plan the planner made on a resting arm before we saw it rest.
     Move { still_since: Option<Time>, moving_to: Option<u64> },
     /// The first successful plan on a frame of this cycle.
     Plan { failed_plans: u32 },
