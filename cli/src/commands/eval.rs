@@ -23,6 +23,27 @@ pub enum Samples {
     All,
 }
 
+/// Which views of each frame the network sees (`ugrasp_model::Views`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ViewsArg {
+    /// The frame as it is (the paper).
+    One,
+    /// The frame and its three flips: 4 runs.
+    Flips,
+    /// The eight symmetries of the square: 8 runs.
+    Dihedral,
+}
+
+impl From<ViewsArg> for ugrasp_model::Views {
+    fn from(v: ViewsArg) -> Self {
+        match v {
+            ViewsArg::One => Self::One,
+            ViewsArg::Flips => Self::Flips,
+            ViewsArg::Dihedral => Self::Dihedral,
+        }
+    }
+}
+
 /// Score trained models: on a dataset with the rectangle metric (`--data`), or, without
 /// `--data`, in closed-loop grasp trials in the simulated world.
 #[derive(Debug, Args)]
@@ -64,6 +85,9 @@ pub struct EvalArgs {
     /// Divide each peak's width by its Q (perception's `width_over_q`).
     #[arg(long, default_value_t = ugrasp_model::PostParams::default().width_over_q, action = clap::ArgAction::Set)]
     pub width_over_q: bool,
+    /// The views of each frame whose maps are averaged (perception's `views`).
+    #[arg(long, value_enum, default_value = "one")]
+    pub views: ViewsArg,
     /// Gaussian σ on Q before the peaks are taken (input px).
     #[arg(long, default_value_t = ugrasp_model::PostParams::default().q_sigma)]
     pub q_sigma: f32,
@@ -273,6 +297,7 @@ impl EvalArgs {
             let post = ugrasp_model::PostParams {
                 zero_q_on_holes: self.zero_q_on_holes,
                 width_over_q: self.width_over_q,
+                views: self.views.into(),
                 q_sigma: self.q_sigma,
                 angle_sigma: self.angle_sigma,
                 width_sigma: self.width_sigma,

@@ -36,6 +36,16 @@ pub enum ModelCommand {
         #[arg(long, default_value = "f16")]
         dtype: String,
     },
+    /// Average the weights of models of one configuration (e.g. a run's last epochs,
+    /// `epoch-N.safetensors`: stochastic weight averaging), written as 32-bit floats.
+    Average {
+        /// The models, comma-separated.
+        #[arg(long, value_delimiter = ',', required = true)]
+        from: Vec<PathBuf>,
+        /// Where to write the mean (`NAME.safetensors`; `NAME.json` beside it).
+        #[arg(long)]
+        to: PathBuf,
+    },
 }
 
 impl ModelArgs {
@@ -44,6 +54,7 @@ impl ModelArgs {
         let json = match self.what {
             ModelCommand::Info { json } => json,
             ModelCommand::Pack { from, to, dtype } => return pack(&from, &to, &dtype),
+            ModelCommand::Average { from, to } => return average(&from, &to),
         };
         let mut rows = Vec::new();
         for variant in Variant::ALL {
@@ -80,6 +91,49 @@ impl ModelArgs {
 
 /// Converts a trained model's tensors to `dtype` and saves them with its configuration; prints
 /// the size and the largest change to any weight.
+fn average(from: &[PathBuf], to: &Path) -> anyhow::Result<()> {
+    let mut config: Option<(Config, &Path)> = None;
+    let mut sum: std::collections::HashMap<String, candle_core::Tensor> = std::collections::HashMap::new();
+    for path in from {
+        // Loading checks every tensor against the network of its configuration.
+        let net = ugrasp_model::load(path, &Device::Cpu)?;
+        match &config {
+            None => config = Some((net.config.clone(), path)),
+            Some((first, first_path)) => anyhow::ensure!(
+                *first == net.config,
+                "{}: its configuration {:?} is not {}'s {:?}; only models of one configuration average",
+                path.display(),
+                net.config,
+                first_path.display(),
+                first
+            ),
+        }
+        for (name, t) in candle_core::safetensors::load(path, &Device::Cpu)? {
+            let t = t.to_dtype(DType::F32)?;
+            let total = match sum.remove(&name) {
+                Some(s) => (s + t)?,
+                None => t,
+            };
+            sum.insert(name, total);
+        }
+    }
+    let (config, _) = config.expect("clap requires --from");
+    let k = 1.0 / from.len() as f64;
+    let mean = sum.into_iter().map(|(n, t)| Ok((n, (t * k)?))).collect::<candle_core::Result<_>>()?;
+    if let Some(dir) = to.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    ugrasp_model::save(to, &config, &mean)?;
+    ugrasp_model::load(to, &Device::Cpu)?;
+    println!(
+        "the mean of {} models → {}, {} beside it",
+        from.len(),
+        to.display(),
+        ugrasp_model::config_path(to).display()
+    );
+    Ok(())
+}
+
 fn pack(from: &Path, to: &Path, dtype: &str) -> anyhow::Result<()> {
     let dtype = match dtype {
         "f16" => DType::F16,
@@ -112,4 +166,49 @@ fn pack(from: &Path, to: &Path, dtype: &str) -> anyhow::Result<()> {
         ugrasp_model::config_path(to).display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small(variant: Variant, seed: u64, path: &Path) -> std::collections::HashMap<String, candle_core::Tensor> {
+        let config = Config { variant, base_channels: 2, input_size: 16, width_scale_px: 150.0 };
+        let tensors = ugrasp_model::random_weights(&config, seed, &Device::Cpu).unwrap();
+        ugrasp_model::save(path, &config, &tensors).unwrap();
+        tensors
+    }
+
+    #[test]
+    fn the_average_of_two_models_is_their_mean_and_other_configurations_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b, c, mean) = (
+            dir.path().join("a.safetensors"),
+            dir.path().join("b.safetensors"),
+            dir.path().join("c.safetensors"),
+            dir.path().join("mean.safetensors"),
+        );
+        let ta = small(Variant::Full, 1, &a);
+        let tb = small(Variant::Full, 2, &b);
+        average(&[a.clone(), b.clone()], &mean).unwrap();
+        let got = candle_core::safetensors::load(&mean, &Device::Cpu).unwrap();
+        assert_eq!(got.len(), ta.len());
+        for (name, t) in &got {
+            let want = ((&ta[name] + &tb[name]).unwrap() * 0.5).unwrap();
+            let diff = (t - want).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(diff < 1e-6, "{name} differs from the mean by {diff}");
+        }
+        assert!(ta.iter().any(|(n, t)| (t - &got[n])
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+            > 1e-3));
+        small(Variant::Baseline, 3, &c);
+        let err = average(&[a, c], &dir.path().join("no.safetensors")).unwrap_err().to_string();
+        assert!(err.contains("c.safetensors") && err.contains("configuration"), "{err}");
+    }
 }

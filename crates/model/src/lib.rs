@@ -8,6 +8,7 @@ mod postprocess;
 mod preprocess;
 mod tape;
 mod ugnet;
+mod views;
 mod weights;
 
 pub use device::{device_name, open_device, DeviceChoice, DeviceError};
@@ -21,13 +22,14 @@ pub use preprocess::{
 };
 pub use tape::{Gradients, Tape, Value};
 pub use ugnet::{Background, ConfidenceNet, Config, Fusion, Heads, Outputs, UNet, UgNet, Variant};
+pub use views::{run, Views};
 pub use weights::{
     build, config_path, expected_shapes, find_file, load, random_weights, save, WeightsError, DEFAULT_MODEL,
 };
 
-/// Runs the network on prepared input and returns its maps (batch of one): on the CPU through
-/// the channels-last fast path, elsewhere through candle's layers.
-pub fn run(net: &UgNet, prepared: &Prepared, device: &candle_core::Device) -> candle_core::Result<Maps> {
+/// Runs the network once on prepared input and returns its maps (batch of one): on the CPU
+/// through the channels-last fast path, elsewhere through candle's layers.
+fn run_once(net: &UgNet, prepared: &Prepared, device: &candle_core::Device) -> candle_core::Result<Maps> {
     use candle_core::Tensor;
     let n = prepared.size;
     if device.is_cpu() {

@@ -32,6 +32,9 @@ pub struct PostParams {
     /// the network is unsure a pixel is in one (the mean of w and 0), and Q is that
     /// uncertainty: dividing undoes it. On by default, chosen by measurement (`models/README.md`).
     pub width_over_q: bool,
+    /// The views of the frame whose maps are averaged before the peaks (test-time
+    /// augmentation; one, the paper's, by default).
+    pub views: crate::views::Views,
 }
 
 impl Default for PostParams {
@@ -46,6 +49,7 @@ impl Default for PostParams {
             width_scale_px: 150.0,
             zero_q_on_holes: false,
             width_over_q: true,
+            views: crate::views::Views::One,
         }
     }
 }

@@ -206,6 +206,11 @@ impl RunFiles {
     pub fn model(&self) -> PathBuf {
         self.dir.join("model.safetensors")
     }
+    /// The weights at the end of epoch `n` (from 1; `epoch-N.json` beside them), kept for
+    /// averaging the last epochs (`ugrasp model average`).
+    pub fn epoch(&self, n: usize) -> PathBuf {
+        self.dir.join(format!("epoch-{n}.safetensors"))
+    }
     /// The weights of the epoch with the best validation so far (`best.json` beside them).
     pub fn best(&self) -> PathBuf {
         self.dir.join("best.safetensors")
@@ -530,6 +535,8 @@ pub fn train(
         info.adam_steps = adam.steps;
         save_checkpoint(&files, &weights, &adam, &info)?;
         ugrasp_model::save(&files.model(), config, &weights).map_err(|e| file_err(&files.model(), e))?;
+        let each = files.epoch(epoch);
+        ugrasp_model::save(&each, config, &weights).map_err(|e| file_err(&each, e))?;
         // The best epoch so far by validation (accuracy, else loss) is kept beside the last.
         let log = info.log.last().expect("just pushed");
         let score = log.val_accuracy.unwrap_or(-log.val_loss);
@@ -700,7 +707,7 @@ pub fn evaluate(
         };
         let bt = BatchTensors::new(std::slice::from_ref(&t), device).map_err(candle("evaluation batch"))?;
         // One run of the network for both figures.
-        let maps = ugrasp_model::run(net, &t.input, device).map_err(candle("evaluation run"))?;
+        let maps = ugrasp_model::run(net, &t.input, device, post.views).map_err(candle("evaluation run"))?;
         let out = outputs_of(&maps, device).map_err(candle("evaluation outputs"))?;
         let loss = stage_loss(stage, &out, &bt, lambdas).map_err(candle("evaluation loss"))?;
         loss_sum += f64::from(loss.total.to_scalar::<f32>().map_err(candle("evaluation loss"))?);

@@ -211,6 +211,17 @@ fn a_small_network_overfits_a_handful_of_samples() {
     ugrasp_model::load(&run.join("model.safetensors"), &Device::Cpu).unwrap();
     // The best epoch by validation is kept too (validation is empty here: all tie, the first stays).
     ugrasp_model::load(&run.join("best.safetensors"), &Device::Cpu).unwrap();
+    // Each epoch's weights are kept (for averaging): the last is the model, the first is not.
+    let weights = |name: &str| candle_core::safetensors::load(run.join(name), &Device::Cpu).unwrap();
+    let (model, last, first) =
+        (weights("model.safetensors"), weights("epoch-100.safetensors"), weights("epoch-1.safetensors"));
+    let max_diff = |a: &std::collections::HashMap<String, Tensor>, b: &std::collections::HashMap<String, Tensor>| {
+        a.iter()
+            .map(|(n, t)| (t - &b[n]).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap())
+            .fold(0f32, f32::max)
+    };
+    assert_eq!(max_diff(&model, &last), 0.0);
+    assert!(max_diff(&model, &first) > 1e-3);
     let csv = std::fs::read_to_string(run.join("log.csv")).unwrap();
     assert_eq!(csv.lines().count(), 101);
     assert!(csv.starts_with("epoch,train_loss,q,cos,sin,width,depth,depth_grad,val_loss"));

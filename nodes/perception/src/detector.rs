@@ -110,7 +110,8 @@ impl Detector {
         let prepared = prepare(&frame, self.net.config.input_size).map_err(|e| e.to_string())?;
         let preprocess = started.elapsed();
         let t = Instant::now();
-        let maps = ugrasp_model::run(&self.net, &prepared, &self.device).map_err(|e| format!("network: {e}"))?;
+        let maps = ugrasp_model::run(&self.net, &prepared, &self.device, self.post.views)
+            .map_err(|e| format!("network: {e}"))?;
         let network = t.elapsed();
         let t = Instant::now();
         let grasps = grasps(&maps, &prepared, &depth_m, frame.width, fx as f32, &self.post);

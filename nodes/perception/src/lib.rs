@@ -19,7 +19,7 @@ use ugrasp_bus::{Buffering, NodeContext, NodeParams};
 use ugrasp_interfaces::{
     CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, MASK_IMAGE, OBJECT_MASK, QUALITY_IMAGE,
 };
-use ugrasp_model::{Config, PostParams, Variant};
+use ugrasp_model::{Config, PostParams, Variant, Views};
 use ugrasp_msgs::{GraspCandidates, Time};
 
 pub use core::{check_pair, Found, Input, Next, Pair, Pairing, Source};
@@ -64,6 +64,9 @@ pub struct Params {
     pub zero_q_on_holes: bool,
     /// Divide each candidate's width by its Q (the width head's shortfall where it is unsure).
     pub width_over_q: bool,
+    /// The views of each frame whose maps are averaged: `one` (the paper), `flips` (4 runs)
+    /// or `dihedral` (8 runs).
+    pub views: Views,
     /// Where the network runs: `auto` (the first GPU of a CUDA build, else the CPU), `cpu`,
     /// `cuda` or `cuda:N`.
     pub device: String,
@@ -86,6 +89,7 @@ impl Default for Params {
             publish_maps: false,
             zero_q_on_holes: post.zero_q_on_holes,
             width_over_q: post.width_over_q,
+            views: post.views,
             device: "auto".into(),
             extra_latency_ms: 0,
         }
@@ -154,6 +158,7 @@ impl Params {
             min_distance: self.min_distance,
             zero_q_on_holes: self.zero_q_on_holes,
             width_over_q: self.width_over_q,
+            views: self.views,
             ..PostParams::default()
         }
     }

@@ -26,6 +26,9 @@ pub struct PerceptionBench {
     /// Where the network runs: auto, cpu, cuda, cuda:N (a GPU needs `--features cuda`).
     #[arg(long, default_value = "auto")]
     pub device: String,
+    /// The views of each frame whose maps are averaged (perception's `views`).
+    #[arg(long, value_enum, default_value = "one")]
+    pub views: crate::commands::eval::ViewsArg,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
@@ -59,6 +62,7 @@ struct PerceptionReport {
     device: String,
     threads: usize,
     input: String,
+    views: usize,
     frame: String,
     sgemm_peak_gflops: f64,
     columns: &'static str,
@@ -104,6 +108,7 @@ impl PerceptionBench {
             ugrasp_sim_world::observation_frame(&ugrasp_robot::Camera::shipped()?, 1, Time { sec: 1, nanosec: 0 })?;
         let variants: Vec<ugrasp_model::Variant> =
             self.variant.map_or(ugrasp_model::Variant::ALL.to_vec(), |v| vec![v]);
+        let views: ugrasp_model::Views = self.views.into();
         let mut rows = Vec::new();
         for variant in variants {
             let config = ugrasp_model::Config { input_size: self.size, ..ugrasp_model::Config::paper(variant) };
@@ -112,8 +117,10 @@ impl PerceptionBench {
                 candle_nn::VarBuilder::zeros(candle_core::DType::F32, &candle_core::Device::Cpu),
             )?
             .flops(self.size, self.size)
-                / 1e9;
-            let detector = Detector::new(&Weights::Random { config, seed: 1 }, Default::default(), device.clone())?;
+                / 1e9
+                * views.count() as f64;
+            let post = ugrasp_model::PostParams { views, ..Default::default() };
+            let detector = Detector::new(&Weights::Random { config, seed: 1 }, post, device.clone())?;
             for _ in 0..self.warmup {
                 detector.detect(&frame.color, &frame.depth, &frame.info).map_err(anyhow::Error::msg)?;
             }
@@ -148,6 +155,7 @@ impl PerceptionBench {
             device: ugrasp_model::device_name(&device),
             threads: candle_core::utils::get_num_threads(),
             input: format!("{0}×{0}", self.size),
+            views: views.count(),
             frame: format!("{}×{} sim-world frame (scene 1, observation pose)", frame.color.width, frame.color.height),
             sgemm_peak_gflops: peak,
             columns: "[median, p90] in ms",
@@ -158,8 +166,8 @@ impl PerceptionBench {
             return Ok(());
         }
         println!(
-            "perception at {} on {}, network on {} ({} threads, {}); sgemm peak {:.0} GFLOP/s",
-            report.input, report.frame, report.device, report.threads, report.machine.cpu, peak
+            "perception at {} ({} view(s) a frame) on {}, network on {} ({} threads, {}); sgemm peak {:.0} GFLOP/s",
+            report.input, report.views, report.frame, report.device, report.threads, report.machine.cpu, peak
         );
         println!(
             "{:<11} {:>6} {:>15} {:>17} {:>15} {:>17} {:>6} {:>9} {:>8} {:>7}",

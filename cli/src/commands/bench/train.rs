@@ -108,7 +108,7 @@ impl TrainBench {
             let t = Instant::now();
             for _ in 0..self.n {
                 for s in &samples {
-                    std::hint::black_box(ugrasp_model::run(&net, &s.input, &device)?);
+                    std::hint::black_box(ugrasp_model::run(&net, &s.input, &device, ugrasp_model::Views::One)?);
                 }
             }
             let forward_s = t.elapsed().as_secs_f64() / (self.n * self.batch) as f64;
