@@ -83,7 +83,15 @@ impl View {
         for c in 0..3 {
             rgb.extend(plane(&p.rgb[c * nn..(c + 1) * nn]));
         }
-        Prepared { rgb, depth: plane(&p.depth), raw_depth: plane(&p.raw_depth), valid: plane(&p.valid), ..p.clone() }
+        Prepared {
+            size: p.size,
+            rgb,
+            depth: plane(&p.depth),
+            raw_depth: plane(&p.raw_depth),
+            valid: plane(&p.valid),
+            depth_range: p.depth_range,
+            crop: p.crop,
+        }
     }
 }
 
