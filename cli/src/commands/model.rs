@@ -89,8 +89,8 @@ impl ModelArgs {
     }
 }
 
-/// Converts a trained model's tensors to `dtype` and saves them with its configuration; prints
-/// the size and the largest change to any weight.
+/// Writes the mean of models of one configuration (each checked against its network) as 32-bit
+/// floats with that configuration.
 fn average(from: &[PathBuf], to: &Path) -> anyhow::Result<()> {
     let mut config: Option<(Config, &Path)> = None;
     let mut sum: std::collections::HashMap<String, candle_core::Tensor> = std::collections::HashMap::new();
@@ -134,6 +134,8 @@ fn average(from: &[PathBuf], to: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Converts a trained model's tensors to `dtype` and saves them with its configuration; prints
+/// the size and the largest change to any weight.
 fn pack(from: &Path, to: &Path, dtype: &str) -> anyhow::Result<()> {
     let dtype = match dtype {
         "f16" => DType::F16,

@@ -131,11 +131,9 @@ pub fn run(net: &UgNet, prepared: &Prepared, device: &candle_core::Device, views
     }
     let mut maps = sum.expect("every Views lists the frame itself");
     let k = 1.0 / views.count() as f32;
-    for map in [&mut maps.q, &mut maps.cos, &mut maps.sin, &mut maps.width, &mut maps.depth] {
+    let all = [&mut maps.q, &mut maps.cos, &mut maps.sin, &mut maps.width, &mut maps.depth];
+    for map in all.into_iter().chain(maps.mask.as_mut()) {
         map.iter_mut().for_each(|v| *v *= k);
-    }
-    if let Some(m) = maps.mask.as_mut() {
-        m.iter_mut().for_each(|v| *v *= k);
     }
     Ok(maps)
 }
