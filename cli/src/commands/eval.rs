@@ -79,22 +79,22 @@ pub struct EvalArgs {
     /// The training run's split (with `--samples val`).
     #[command(flatten)]
     pub split: SplitArgs,
-    /// Zero Q where the sensor has no depth (perception's `zero_q_on_holes`).
+    /// Zero Q where the sensor has no depth (perception's `zero_q_on_holes`; closed-loop trials too).
     #[arg(long, default_value_t = ugrasp_model::PostParams::default().zero_q_on_holes, action = clap::ArgAction::Set)]
     pub zero_q_on_holes: bool,
-    /// Divide each peak's width by its Q (perception's `width_over_q`).
+    /// Divide each peak's width by its Q (perception's `width_over_q`; closed-loop trials too).
     #[arg(long, default_value_t = ugrasp_model::PostParams::default().width_over_q, action = clap::ArgAction::Set)]
     pub width_over_q: bool,
-    /// The views of each frame whose maps are averaged (perception's `views`).
+    /// The views of each frame whose maps are averaged (perception's `views`; closed-loop trials too).
     #[arg(long, value_enum, default_value = "one")]
     pub views: ViewsArg,
-    /// Gaussian σ on Q before the peaks are taken (input px).
+    /// Gaussian σ on Q before the peaks are taken (input px; scoring on a dataset only).
     #[arg(long, default_value_t = ugrasp_model::PostParams::default().q_sigma)]
     pub q_sigma: f32,
-    /// Gaussian σ on cos 2φ and sin 2φ (input px).
+    /// Gaussian σ on cos 2φ and sin 2φ (input px; scoring on a dataset only).
     #[arg(long, default_value_t = ugrasp_model::PostParams::default().angle_sigma)]
     pub angle_sigma: f32,
-    /// Gaussian σ on the width (input px).
+    /// Gaussian σ on the width (input px; scoring on a dataset only).
     #[arg(long, default_value_t = ugrasp_model::PostParams::default().width_sigma)]
     pub width_sigma: f32,
     /// Score at most this many samples.
@@ -169,7 +169,7 @@ impl EvalArgs {
     async fn closed_loop(self) -> anyhow::Result<()> {
         use crate::launch::trials::{
             grasp_generations, model_name, outputs, repeatability, report, run_trials, success_chart, write_rows,
-            TrialPlan, TEST_SETS,
+            TestSet, TrialPlan, TEST_SETS,
         };
         let (sets, trials, orientations) = if self.quick {
             (vec!["household".to_owned(), "adversarial".to_owned()], 4, vec!["viewpoint".to_owned()])
@@ -191,6 +191,18 @@ impl EvalArgs {
                 "--orientation: `{o}` is not viewpoint or surface-normal"
             );
         }
+        // Perception has no σ parameters: refuse them rather than run trials that ignore them.
+        let post = ugrasp_model::PostParams::default();
+        for (flag, value, default) in [
+            ("--q-sigma", self.q_sigma, post.q_sigma),
+            ("--angle-sigma", self.angle_sigma, post.angle_sigma),
+            ("--width-sigma", self.width_sigma, post.width_sigma),
+        ] {
+            anyhow::ensure!(
+                value == default,
+                "{flag} scores on a dataset only (--data): perception has no such parameter"
+            );
+        }
         for m in self.model.iter().filter(|m| m.as_os_str() != ugrasp_perception::ORACLE) {
             anyhow::ensure!(
                 ugrasp_model::find_file(m).is_some(),
@@ -201,6 +213,21 @@ impl EvalArgs {
         std::fs::create_dir_all(&self.out).with_context(|| format!("{}: cannot create", self.out.display()))?;
         let (csv, md) = outputs(&self.out);
         let shutdown = ugrasp_bus::Shutdown::on_signals()?;
+        // Perception's post-processing from the flags it shares with offline scoring.
+        let mut perception = toml::Table::new();
+        perception.insert("zero_q_on_holes".into(), self.zero_q_on_holes.into());
+        perception.insert("width_over_q".into(), self.width_over_q.into());
+        perception.insert("views".into(), toml::Value::try_from(ugrasp_model::Views::from(self.views))?);
+        let plan = |model: &PathBuf, orientation: &str, set: &TestSet| TrialPlan {
+            weights: model.display().to_string(),
+            perception: perception.clone(),
+            orientation: orientation.to_owned(),
+            set: *set,
+            trials,
+            // Scenes 1000·seed onwards: not any dataset's (`ugrasp synth` hashes its seeds).
+            seed: 1000 * self.split.seed,
+            trial_timeout_s: 120.0,
+        };
         let runs = self.model.len() * orientations.len() * sets.len();
         let started = std::time::Instant::now();
         let mut rows = Vec::new();
@@ -209,15 +236,7 @@ impl EvalArgs {
             for orientation in &orientations {
                 for set in &sets {
                     done += 1;
-                    let plan = TrialPlan {
-                        weights: model.display().to_string(),
-                        orientation: orientation.clone(),
-                        set: *set,
-                        trials,
-                        // Scenes 1000·seed onwards: not any dataset's (`ugrasp synth` hashes its seeds).
-                        seed: 1000 * self.split.seed,
-                        trial_timeout_s: 120.0,
-                    };
+                    let plan = plan(model, orientation, set);
                     let left = if done > 1 {
                         let per = started.elapsed().as_secs_f64() / (done - 1) as f64;
                         format!(", about {:.0} min left", per * (runs - done + 1) as f64 / 60.0)
@@ -242,7 +261,7 @@ impl EvalArgs {
             for set in &sets {
                 println!("[eval] RGG: {} on one {} scene, {generations} generations", model.display(), set.name);
                 let name = model_name(&model.display().to_string());
-                let g = grasp_generations(&model.display().to_string(), set, 1000 * self.split.seed, generations)?;
+                let g = grasp_generations(&plan(model, "viewpoint", set), generations)?;
                 if let Some((px, w, h)) = &g.picture {
                     let file = self.out.join(format!("q-{name}-{}.png", set.name));
                     write_rgb8(&file, *w, *h, px).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;

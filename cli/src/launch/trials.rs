@@ -52,6 +52,8 @@ pub const TEST_SETS: [TestSet; 5] = [
 pub struct TrialPlan {
     /// The network (`models/NAME.safetensors`): perception's `weights`.
     pub weights: String,
+    /// Perception's other parameters (its post-processing); the rest keep perception's defaults.
+    pub perception: toml::Table,
     /// The planner's pose option: `viewpoint` or `surface-normal`.
     pub orientation: String,
     /// The set.
@@ -212,11 +214,14 @@ pub struct Generations {
 
 /// `n` grasp generations on one static observation of scene `seed` of `set` from the
 /// observation pose, each under a fresh draw of the sensor's noise, through perception's own
-/// detector running `weights`.
-pub fn grasp_generations(weights: &str, set: &TestSet, seed: u64, n: usize) -> anyhow::Result<Generations> {
+/// detector running `weights` with the plan's other perception parameters.
+pub fn grasp_generations(plan: &TrialPlan, n: usize) -> anyhow::Result<Generations> {
     use ugrasp_msgs::{CameraInfo, Header, Image, Time};
     use ugrasp_sim_world::{render, DepthSensor, ObjectKind, Scene, SceneConfig};
-    let params = ugrasp_perception::Params { weights: weights.to_owned(), ..Default::default() };
+    let (set, seed) = (&plan.set, plan.seed);
+    let params: ugrasp_perception::Params = toml::Value::Table(perception_params(plan))
+        .try_into()
+        .map_err(|e| anyhow::anyhow!("the evaluation's perception parameters: {e}"))?;
     let detector = ugrasp_perception::Detector::new(&params.weights(), params.post(), candle_core::Device::Cpu)?;
     let kinds = set.kinds.iter().filter_map(|k| ObjectKind::from_name(k)).collect();
     let scene = Scene::random(&SceneConfig { objects: [1, 1], kinds, ..SceneConfig::default() }, seed);
@@ -417,6 +422,13 @@ pub fn free_port() -> anyhow::Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
 }
 
+/// Perception's parameters in a plan's runs: its `weights` and the plan's others.
+fn perception_params(plan: &TrialPlan) -> toml::Table {
+    let mut params = plan.perception.clone();
+    params.insert("weights".into(), plan.weights.clone().into());
+    params
+}
+
 /// The graph of one run: router, world (one object per scene, simulated time held for each
 /// plan, as fast as the nodes go), arm, perception, normals, planner.
 fn graph(plan: &TrialPlan, observation: &[f64; ugrasp_robot::DOF], port: u16) -> Vec<NodeSpec> {
@@ -436,7 +448,7 @@ fn graph(plan: &TrialPlan, observation: &[f64; ugrasp_robot::DOF], port: u16) ->
             )),
         ),
         node("arm", NodeKind::ArmDriver, table(&format!("start = {:?}", observation.to_vec()))),
-        node("perception", NodeKind::Perception, table(&format!("weights = {:?}", plan.weights))),
+        node("perception", NodeKind::Perception, perception_params(plan)),
         node("normals", NodeKind::NormalEst, toml::Table::new()),
         node("planner", NodeKind::Planner, table(&format!("orientation = {:?}", plan.orientation))),
     ]
@@ -645,6 +657,29 @@ mod tests {
             perception_s: pt,
             reason: String::new(),
         }
+    }
+
+    #[test]
+    fn the_perception_node_gets_the_plans_post_processing() {
+        let mut perception = toml::Table::new();
+        perception.insert("width_over_q".into(), false.into());
+        perception.insert("views".into(), "dihedral".into());
+        let plan = TrialPlan {
+            weights: "models/full.safetensors".into(),
+            perception,
+            orientation: "viewpoint".into(),
+            set: TEST_SETS[0],
+            trials: 1,
+            seed: 1,
+            trial_timeout_s: 1.0,
+        };
+        let nodes = graph(&plan, &[0.0; ugrasp_robot::DOF], 7447);
+        let node = nodes.iter().find(|n| n.kind == NodeKind::Perception).expect("a perception node");
+        let params: ugrasp_perception::Params = toml::Value::Table(node.params.clone()).try_into().unwrap();
+        assert_eq!(params.weights, "models/full.safetensors");
+        assert!(!params.width_over_q, "the default is on: the plan's off must reach the node");
+        assert_eq!(params.views, ugrasp_model::Views::Dihedral);
+        assert_eq!(params.threshold, ugrasp_perception::Params::default().threshold);
     }
 
     #[test]
