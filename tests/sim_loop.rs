@@ -385,3 +385,13 @@ async fn perception_and_the_planner_killed_mid_trajectory_are_restarted_and_the_
     // saw it start: its gate learns it from the arm's moving joints).
     kill_mid_trajectory("kill-perception-planner", &["perception", "planner"]).await;
 }
+
+#[test]
+fn the_closed_loop_evaluation_refuses_the_flags_perception_has_no_parameter_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = ugrasp().args(["eval", "--model", "oracle", "--q-sigma", "3", "--out"]).arg(dir.path()).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "the trials ran with a σ perception ignores: {text}");
+    assert!(text.contains("--q-sigma scores on a dataset only"), "{text}");
+    assert!(!dir.path().join("trials.csv").exists(), "trials ran before the refusal");
+}
