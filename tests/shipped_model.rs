@@ -8,6 +8,9 @@ use std::process::Command;
 /// --samples all` (top-1 rectangle accuracy, image-wise), on the development VM (AVX-512).
 const HELD_OUT_SAMPLES: u64 = 40;
 const HELD_OUT_HITS: u64 = 32;
+/// Of the same top grasps, those that hold when the world's grasp judge tries them on the
+/// sample's scene (the card's "grasp trials" figure).
+const HELD_OUT_JUDGED: u64 = 8;
 /// The same with `--width-over-q false`.
 const HELD_OUT_HITS_PLAIN: u64 = 29;
 /// Another CPU's kernels (AVX2, portable) round differently in the last bits, which can tip
@@ -63,13 +66,23 @@ fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
         hits.abs_diff(HELD_OUT_HITS) <= HELD_OUT_SLACK,
         "held-out accuracy differs from the card ({HELD_OUT_HITS}/{HELD_OUT_SAMPLES}): {row}"
     );
+    // Every top grasp was tried on its scene (a `ugrasp synth` set), as many held as the card says.
+    assert_eq!(row["judged"], HELD_OUT_SAMPLES, "{row}");
+    let held = row["judged_held"].as_u64().unwrap();
+    assert!(held.abs_diff(HELD_OUT_JUDGED) <= HELD_OUT_SLACK, "{held} held, the card says {HELD_OUT_JUDGED}: {row}");
     // The per-sample table says the same as the summary, one row per scored sample.
     let table = std::fs::read_to_string(&csv).unwrap();
     let mut lines = table.lines();
-    assert_eq!(lines.next().unwrap(), "model,sample,truth_rects,hit,u,v,angle_deg,width_px,quality,best_iou");
+    assert_eq!(
+        lines.next().unwrap(),
+        "model,sample,truth_rects,hit,u,v,angle_deg,width_px,quality,best_iou,judged_held,judged_reason"
+    );
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len() as u64, HELD_OUT_SAMPLES);
     assert_eq!(rows.iter().filter(|r| r.split(',').nth(3) == Some("true")).count() as u64, hits);
+    assert_eq!(rows.iter().filter(|r| r.split(',').nth(10) == Some("true")).count() as u64, held);
+    // Each verdict says why (a grasp that holds names its contacts, a failure its cause).
+    assert!(rows.iter().all(|r| r.split(',').nth(11).is_some_and(|why| why.len() > 10)), "{rows:?}");
     // Five pictures, each the image and its Q map side by side.
     let pictures: Vec<_> = std::fs::read_dir(figures.join("full")).unwrap().map(|e| e.unwrap().path()).collect();
     assert_eq!(pictures.len(), 5, "{pictures:?}");
@@ -84,6 +97,29 @@ fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
         plain_hits.abs_diff(HELD_OUT_HITS_PLAIN) <= HELD_OUT_SLACK,
         "without width_over_q: {plain_hits}, the card says {HELD_OUT_HITS_PLAIN}"
     );
+    // A sample whose objects are not the ones its seed makes is not tried on the wrong scene.
+    let info_file = data.join("000000_info.json");
+    let mut info: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&info_file).unwrap()).unwrap();
+    info["objects"][0]["name"] = "renamed".into();
+    std::fs::write(&info_file, info.to_string()).unwrap();
+    let renamed: serde_json::Value = serde_json::from_str(&eval(&["--max", "4"])).unwrap();
+    assert_eq!((&renamed["rows"][0]["judged"], &renamed["rows"][0]["scored"]), (&3.into(), &4.into()), "{renamed}");
+    // A dataset whose index does not say how its scenes were made is scored without trials,
+    // and the report says why.
+    let index_file = data.join("dataset.json");
+    let mut index: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&index_file).unwrap()).unwrap();
+    index.as_object_mut().unwrap().remove("generator");
+    std::fs::write(&index_file, index.to_string()).unwrap();
+    let bare: serde_json::Value = serde_json::from_str(&eval(&["--max", "4"])).unwrap();
+    assert_eq!((&bare["rows"][0]["judged"], &bare["rows"][0]["scored"]), (&0.into(), &4.into()), "{bare}");
+    let why = bare["grasp_trials"].as_str().unwrap();
+    assert!(why.starts_with("none") && why.contains("ugrasp synth"), "{why}");
+    // A model that is not there fails the run before any other is scored, naming it.
+    let both = format!("{model},{}", dir.path().join("nothing.safetensors").display());
+    let out = Command::new(env!("CARGO_BIN_EXE_ugrasp")).args(eval_args(data_dir, &both, &[])).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--model") && err.contains("nothing"), "{err}");
+    assert!(out.stdout.is_empty(), "scored before failing: {}", String::from_utf8_lossy(&out.stdout));
     // A filter that is not a σ is refused, naming the flag.
     let out = Command::new(env!("CARGO_BIN_EXE_ugrasp"))
         .args(eval_args(data_dir, model, &["--q-sigma", "NaN"]))

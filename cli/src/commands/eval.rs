@@ -1,5 +1,7 @@
 //! `ugrasp eval`: the paper's dataset metric — top-1 rectangle accuracy (IoU > 0.25, angle
-//! within 30°, exact polygon intersection) — for trained models on any dataset the loaders read.
+//! within 30°, exact polygon intersection) — for trained models on any dataset the loaders read,
+//! and on a `ugrasp synth` dataset also the top grasp tried by the world's grasp judge
+//! (Jacquard's simulated grasp trial).
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -8,6 +10,9 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use serde::Serialize;
 use ugrasp_data::{codec::write_rgb8, overlay, training::split, Dataset};
+use ugrasp_robot::ImageGrasp;
+use ugrasp_sim_world::synth::SynthSource;
+use ugrasp_sim_world::{Failure, Judgement};
 use ugrasp_train::{evaluate, Lambdas, Scored, Stage};
 
 use super::data::progress_bar;
@@ -126,6 +131,12 @@ struct Row {
     scored: usize,
     hits: usize,
     accuracy: Option<f64>,
+    /// Top grasps tried by the judge (`ugrasp synth` datasets only).
+    judged: usize,
+    /// Of those, the ones that held.
+    judged_held: usize,
+    /// `judged_held / judged`.
+    judged_accuracy: Option<f64>,
     loss: f64,
     skipped: Vec<String>,
 }
@@ -143,10 +154,14 @@ struct CsvRow {
     width_px: Option<f32>,
     quality: Option<f32>,
     best_iou: Option<f64>,
+    /// Whether the top grasp held when the judge tried it (`ugrasp synth` datasets only).
+    judged_held: Option<bool>,
+    /// The judge's reason.
+    judged_reason: Option<String>,
 }
 
 impl CsvRow {
-    fn new(model: &str, s: &Scored<'_>) -> Self {
+    fn new(model: &str, s: &Scored<'_>, judged: Option<&Judgement>) -> Self {
         let g = s.top.map(|t| t.grasp);
         let best_iou = s.top.map(|t| s.truth.iter().map(|r| t.rect.iou(r)).fold(0.0, f64::max));
         Self {
@@ -160,8 +175,34 @@ impl CsvRow {
             width_px: g.map(|g| g.width_px),
             quality: g.map(|g| g.quality),
             best_iou,
+            judged_held: judged.map(|j| j.held.is_some()),
+            judged_reason: judged.map(|j| j.reason.clone()),
         }
     }
+}
+
+/// The sample's top grasp tried by the judge on the scene it was made from, as the loop would
+/// execute it (perception's depth at the centre, its opening); no grasp found is a miss. `None`
+/// where the scene cannot be made again (a sample the generator does not name so, or one whose
+/// objects are not those the generator makes today).
+fn trial(source: &SynthSource, s: &Scored<'_>) -> Option<Judgement> {
+    let view = source.view(&s.sample.name)?;
+    let made = view.scene.objects.iter().map(|o| (o.name.as_str(), o.kind.name()));
+    if !made.eq(s.sample.objects.iter().map(|o| (o.name.as_str(), o.kind.as_str()))) {
+        return None;
+    }
+    let Some(top) = &s.top else {
+        return Some(Judgement { held: None, failure: Some(Failure::Missed), reason: "no grasp found".into() });
+    };
+    let g = &top.grasp;
+    let grasp = ImageGrasp {
+        u: f64::from(g.u),
+        v: f64::from(g.v),
+        depth_m: f64::from(g.depth_m),
+        angle: f64::from(g.angle),
+        width_m: f64::from(g.width_m),
+    };
+    Some(view.judge(&source.camera, &grasp))
 }
 
 impl EvalArgs {
@@ -308,10 +349,24 @@ impl EvalArgs {
                 "{flag}: {sigma} is not a σ (a finite number ≥ 0, 0 for none)"
             );
         }
+        // The top grasps are tried by the judge where the scenes can be made again.
+        let source = match ugrasp_data::folder::FolderDataset::open(&data) {
+            Ok(d) => SynthSource::from_index(d.index()),
+            Err(_) => Err(format!("{}: not a ugrasp dataset", data.display())),
+        };
+        if let (Err(why), false) = (&source, self.json) {
+            eprintln!("[eval] no grasp trials: {why}");
+        }
         let mut rows = Vec::new();
         let mut csv = self.csv.as_ref().map(|_| Vec::new());
-        for path in &self.model {
-            let net = ugrasp_model::load(path, &device)?;
+        // Every model loads before the first is scored: a wrong path fails at once, not after
+        // the others' minutes.
+        let nets = self
+            .model
+            .iter()
+            .map(|path| ugrasp_model::load(path, &device).with_context(|| format!("--model {}", path.display())))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        for (path, net) in self.model.iter().zip(&nets) {
             let bar = (!self.json).then(|| progress_bar(indices.len(), &path.display().to_string()));
             let post = ugrasp_model::PostParams {
                 zero_q_on_holes: self.zero_q_on_holes,
@@ -336,10 +391,16 @@ impl EvalArgs {
                 None => None,
             };
             let (mut drawn, mut figure_errors) = (0usize, Vec::new());
+            let (mut judged, mut judged_held) = (0usize, 0usize);
             let mut on_scored = |s: Scored<'_>| {
+                let judgement = source.as_ref().ok().and_then(|src| trial(src, &s));
+                if let Some(j) = &judgement {
+                    judged += 1;
+                    judged_held += usize::from(j.held.is_some());
+                }
                 if let Some(csv) = csv.as_mut() {
                     let model = path.display().to_string();
-                    csv.push(CsvRow::new(&model, &s));
+                    csv.push(CsvRow::new(&model, &s, judgement.as_ref()));
                 }
                 let Some(dir) = &figures else { return };
                 if drawn >= self.figures_max {
@@ -354,7 +415,7 @@ impl EvalArgs {
                 }
             };
             let e = evaluate(
-                &net,
+                net,
                 dataset.as_ref(),
                 &indices,
                 Stage::Main,
@@ -374,6 +435,9 @@ impl EvalArgs {
                 scored: e.scored,
                 hits: e.hits,
                 accuracy: e.accuracy(),
+                judged,
+                judged_held,
+                judged_accuracy: (judged > 0).then(|| judged_held as f64 / judged as f64),
                 loss: e.loss,
                 skipped: e.skipped.into_iter().chain(figure_errors).collect(),
             });
@@ -390,18 +454,36 @@ impl EvalArgs {
                 "samples": format!("{:?}", self.samples).to_lowercase(),
                 "metric": "top-1 rectangle: IoU > 0.25 and angle within 30°",
                 "zero_q_on_holes": self.zero_q_on_holes,
+                "grasp_trials": match &source {
+                    Ok(_) => "the top grasp tried by the world's grasp judge on the sample's scene".to_owned(),
+                    Err(why) => format!("none: {why}"),
+                },
                 "rows": rows,
             });
             println!("{}", serde_json::to_string_pretty(&report)?);
             return Ok(());
         }
         println!("{} ({} samples, {:?}): top-1 rectangle accuracy", data.display(), indices.len(), self.samples);
-        println!("{:<40} {:<11} {:>8} {:>10} {:>9}", "model", "variant", "scored", "accuracy", "loss");
+        println!("{:<40} {:<11} {:>8} {:>10} {:>9} {:>9}", "model", "variant", "scored", "accuracy", "judged", "loss");
+        let percent = |a: Option<f64>| a.map_or("–".to_owned(), |a| format!("{:.1} %", 100.0 * a));
         for r in &rows {
-            let acc = r.accuracy.map_or("–".to_owned(), |a| format!("{:.1} %", 100.0 * a));
-            println!("{:<40} {:<11} {:>8} {:>10} {:>9.5}", r.model, r.variant, r.scored, acc, r.loss);
+            println!(
+                "{:<40} {:<11} {:>8} {:>10} {:>9} {:>9.5}",
+                r.model,
+                r.variant,
+                r.scored,
+                percent(r.accuracy),
+                percent(r.judged_accuracy),
+                r.loss
+            );
             for s in &r.skipped {
                 println!("  skipped: {s}");
+            }
+            if source.is_ok() && r.judged < r.scored {
+                println!(
+                    "  grasp trials on {} of {} samples: the others' scenes are not what the generator makes today",
+                    r.judged, r.scored
+                );
             }
         }
         Ok(())

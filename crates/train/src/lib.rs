@@ -421,7 +421,9 @@ pub fn train(
             .map_err(|e| TrainError::Options(e.to_string()))?;
         if let Some(path) = &options.init {
             let net = ugrasp_model::load(path, device).map_err(|e| file_err(path, e))?;
-            if net.config != *config {
+            // The network is fully convolutional: its weights fit any input size, so a run may
+            // start from a model trained at another one.
+            if (Config { input_size: config.input_size, ..net.config }) != *config {
                 return Err(file_err(path, format!("is a {:?}, not the {:?} being trained", net.config, config)));
             }
             // `load` checked every name and shape against the network.

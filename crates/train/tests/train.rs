@@ -315,6 +315,16 @@ fn a_run_can_start_from_a_models_weights() {
         let diff = (t - &b[name]).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
         assert!(diff < 1e-6, "`{name}` moved by {diff}");
     }
+    // The same network at another input size starts from them too (fully convolutional).
+    let larger = Config { input_size: 48, ..first.model };
+    let options = TrainOptions { model: larger, ..options };
+    train(dataset.clone(), &options, &dir.path().join("d"), false, &Device::Cpu, &mut |_| {}).unwrap();
+    let d = candle_core::safetensors::load(dir.path().join("d/model.safetensors"), &Device::Cpu).unwrap();
+    let moved = a
+        .iter()
+        .map(|(name, t)| (t - &d[name]).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap())
+        .fold(0.0f32, f32::max);
+    assert!(moved < 1e-6, "at 48² the weights moved by {moved}");
     // Weights of another network are refused, naming the file.
     let other = TrainOptions { init: Some(model), ..small(Variant::Full, 1) };
     let err = train(dataset, &other, &dir.path().join("c"), false, &Device::Cpu, &mut |_| {}).unwrap_err();

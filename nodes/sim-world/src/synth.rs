@@ -12,10 +12,10 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 use ugrasp_data::folder::{write_index, write_sample, DatasetIndex};
 use ugrasp_data::{label_objects_with_fields, GraspRect, ObjectInfo, Sample};
-use ugrasp_robot::nalgebra::Vector3;
+use ugrasp_robot::nalgebra::{Isometry3, Vector3};
 use ugrasp_robot::{Camera, ImageGrasp, PlanConfig, SplitMix};
 
-use crate::judge::{judge_image_grasp, Gripper};
+use crate::judge::{judge_image_grasp, Gripper, Judgement};
 use crate::render::{look_at, render_lit, DepthSensor, Lighting};
 use crate::scene::{ObjectKind, Scene, SceneConfig};
 
@@ -177,54 +177,127 @@ pub fn sample_name(i: usize) -> String {
     format!("{i:06}")
 }
 
+/// The scene and viewpoint of one sample, as [`synthesize`] draws them from `(seed, i)`: what
+/// a grasp on the sample's image is tried on.
+#[derive(Debug, Clone)]
+pub struct SynthView {
+    /// The family drawn.
+    pub family: Family,
+    /// The objects on the table.
+    pub scene: Scene,
+    /// The camera's pose in the base frame.
+    pub base_t_camera: Isometry3<f64>,
+    /// Elevation of the view (deg; 90 is top-down).
+    pub elevation_deg: f64,
+    /// The light it was rendered under.
+    pub lighting: Lighting,
+    /// The seed of the depth sensor's noise.
+    pub noise_seed: u64,
+}
+
+impl SynthView {
+    /// Sample `i` of the dataset of `seed`: the scene and view behind its files.
+    pub fn of(config: &SynthConfig, seed: u64, i: usize) -> Self {
+        Self::draw(config, seed, i).0
+    }
+
+    /// The view, and the generator as it stands after drawing it (the sample's grasps draw on).
+    fn draw(config: &SynthConfig, seed: u64, i: usize) -> (Self, SplitMix) {
+        let mut rng = SplitMix(seed.rotate_left(17) ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5917_7E57);
+        let family = config.families[(rng.next_u64() % config.families.len() as u64) as usize];
+        let scene_config = SceneConfig { objects: config.objects, kinds: family.kinds(), ..SceneConfig::default() };
+        let scene = Scene::random(&scene_config, rng.next_u64());
+
+        // The view: top-down over the table's centre, or from the side at an elevation.
+        let centre = Vector3::new(
+            scene_config.centre_xy[0] + rng.range(-0.03, 0.03),
+            scene_config.centre_xy[1] + rng.range(-0.03, 0.03),
+            scene_config.table_height_m,
+        );
+        let distance = rng.range(config.distance_m[0], config.distance_m[1]);
+        let yaw = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
+        let side = rng.uniform() < config.side_share;
+        let elevation_deg = if side {
+            config.side_elevations_deg[(rng.next_u64() % config.side_elevations_deg.len() as u64) as usize]
+        } else {
+            90.0
+        };
+        let horizontal = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+        let (target, eye, x_hint) = if side {
+            let target = centre + Vector3::z() * config.side_target_height_m;
+            let e = elevation_deg.to_radians();
+            let eye = target - horizontal * (distance * e.cos()) + Vector3::z() * (distance * e.sin());
+            // Image x to the right of the viewing direction, so the table is at the bottom.
+            (target, eye, horizontal.cross(&Vector3::z()))
+        } else {
+            (centre, centre + Vector3::z() * distance, horizontal)
+        };
+        let base_t_camera = look_at(&eye, &target, &x_hint);
+        let lighting = Lighting {
+            direction: Vector3::new(rng.range(-0.6, 0.6), rng.range(-0.6, 0.6), 1.0).normalize(),
+            ambient: rng.range(0.25, 0.45),
+            diffuse: rng.range(0.5, 0.8),
+        };
+        let noise_seed = rng.next_u64();
+        (Self { family, scene, base_t_camera, elevation_deg, lighting, noise_seed }, rng)
+    }
+
+    /// The world's grasp judge on `grasp`, executed the way the loop would (the planner's
+    /// default pose, grasp depth, approach and opening; the default gripper).
+    pub fn judge(&self, camera: &Camera, grasp: &ImageGrasp) -> Judgement {
+        judge_image_grasp(&self.scene, &Gripper::default(), camera, &self.base_t_camera, grasp, &PlanConfig::default())
+    }
+}
+
+/// What regenerates the scenes of a dataset `ugrasp synth` made: its settings, camera and seed,
+/// as its `dataset.json` records them.
+#[derive(Debug, Clone)]
+pub struct SynthSource {
+    /// The generator's settings.
+    pub config: SynthConfig,
+    /// The camera it rendered with.
+    pub camera: Camera,
+    /// The dataset's seed.
+    pub seed: u64,
+}
+
+impl SynthSource {
+    /// From a dataset's index; the reason names what is missing (a dataset not made by
+    /// `ugrasp synth`).
+    pub fn from_index(index: &DatasetIndex) -> Result<Self, String> {
+        let generator = &index.generator;
+        if generator.get("generator").and_then(|g| g.as_str()) != Some("ugrasp synth") {
+            return Err("dataset.json: generator: not made by `ugrasp synth`".into());
+        }
+        let seed = index.seed.ok_or("dataset.json: seed: missing")?;
+        let field = |name: &str| generator.get(name).cloned().ok_or(format!("dataset.json: generator.{name}: missing"));
+        let config =
+            serde_json::from_value(field("config")?).map_err(|e| format!("dataset.json: generator.config: {e}"))?;
+        let camera =
+            serde_json::from_value(field("camera")?).map_err(|e| format!("dataset.json: generator.camera: {e}"))?;
+        Ok(Self { config, camera, seed })
+    }
+
+    /// The scene and view behind the sample named `name`, if the generator names one so.
+    pub fn view(&self, name: &str) -> Option<SynthView> {
+        let i: usize = name.parse().ok()?;
+        (sample_name(i) == name).then(|| SynthView::of(&self.config, self.seed, i))
+    }
+}
+
 /// Generates sample `i` of the dataset of `seed`: the same arguments always give the same sample.
 pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) -> Synthesized {
-    let mut rng = SplitMix(seed.rotate_left(17) ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5917_7E57);
-    let family = config.families[(rng.next_u64() % config.families.len() as u64) as usize];
-    let scene_config = SceneConfig { objects: config.objects, kinds: family.kinds(), ..SceneConfig::default() };
-    let scene = Scene::random(&scene_config, rng.next_u64());
-
-    // The view: top-down over the table's centre, or from the side at an elevation.
-    let centre = Vector3::new(
-        scene_config.centre_xy[0] + rng.range(-0.03, 0.03),
-        scene_config.centre_xy[1] + rng.range(-0.03, 0.03),
-        scene_config.table_height_m,
-    );
-    let distance = rng.range(config.distance_m[0], config.distance_m[1]);
-    let yaw = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
-    let side = rng.uniform() < config.side_share;
-    let elevation_deg = if side {
-        config.side_elevations_deg[(rng.next_u64() % config.side_elevations_deg.len() as u64) as usize]
-    } else {
-        90.0
-    };
-    let horizontal = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
-    let (target, eye, x_hint) = if side {
-        let target = centre + Vector3::z() * config.side_target_height_m;
-        let e = elevation_deg.to_radians();
-        let eye = target - horizontal * (distance * e.cos()) + Vector3::z() * (distance * e.sin());
-        // Image x to the right of the viewing direction, so the table is at the bottom.
-        (target, eye, horizontal.cross(&Vector3::z()))
-    } else {
-        (centre, centre + Vector3::z() * distance, horizontal)
-    };
-    let base_t_camera = look_at(&eye, &target, &x_hint);
-    let lighting = Lighting {
-        direction: Vector3::new(rng.range(-0.6, 0.6), rng.range(-0.6, 0.6), 1.0).normalize(),
-        ambient: rng.range(0.25, 0.45),
-        diffuse: rng.range(0.5, 0.8),
-    };
-    let noise_seed = rng.next_u64();
+    let (view_of, mut rng) = SynthView::draw(config, seed, i);
+    let SynthView { family, ref scene, ref base_t_camera, elevation_deg, ref lighting, noise_seed } = view_of;
 
     let t0 = Instant::now();
-    let view = render_lit(&scene, camera, &base_t_camera, &lighting, 1);
+    let view = render_lit(scene, camera, base_t_camera, lighting, 1);
     let depth = DepthSensor::default().measure(&view, noise_seed);
     let t1 = Instant::now();
     let (w, h) = (view.width, view.height);
     let labels = label_objects_with_fields(&view.mask, w, h, config.min_area_px);
     let t2 = Instant::now();
 
-    let (gripper, plan) = (Gripper::default(), PlanConfig::default());
     let ideal: Vec<f32> =
         view.depth.iter().map(|&d| if f64::from(d) >= camera.min_depth_m { d } else { 0.0 }).collect();
     let depth_at = |x: f64, y: f64| {
@@ -237,7 +310,7 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
             return (false, "no depth at the grasp centre".to_owned());
         }
         let g = ImageGrasp { u: x, v: y, depth_m: z, angle, width_m: width_px * z / camera.fx };
-        let j = judge_image_grasp(&scene, &gripper, camera, &base_t_camera, &g, &plan);
+        let j = view_of.judge(camera, &g);
         (j.held.is_some(), j.reason)
     };
     let mut rects = Vec::new();

@@ -118,3 +118,55 @@ fn round_objects_get_truth_at_every_angle_through_their_centre_and_the_scenes_st
     assert!(round_objects > 0, "no round object in 8 household scenes");
     assert!(added >= 8 * 6, "the sweep added {added} rectangles over 8 scenes");
 }
+
+#[test]
+fn a_datasets_index_makes_its_scenes_again_for_the_judge() {
+    use ugrasp_data::folder::FolderDataset;
+    use ugrasp_data::label_objects;
+    use ugrasp_robot::ImageGrasp;
+    use ugrasp_sim_world::render_lit;
+    use ugrasp_sim_world::synth::SynthSource;
+    let camera = ugrasp_robot::Camera::shipped().unwrap();
+    let config = SynthConfig { side_share: 0.5, ..SynthConfig::default() };
+    let dir = tempfile::tempdir().unwrap();
+    generate(&config, &camera, 3, 21, dir.path(), 2, &|_| {}).unwrap();
+    let folder = FolderDataset::open(dir.path()).unwrap();
+    let source = SynthSource::from_index(folder.index()).unwrap();
+    assert_eq!((source.seed, &source.config), (21, &config));
+    let dataset = ugrasp_data::open(dir.path()).unwrap();
+    let mut label_verdicts = 0;
+    for i in 0..3 {
+        let sample = dataset.load(i).unwrap();
+        let view = source.view(&sample.name).unwrap();
+        // The scene and view behind the files: rendered again, the same mask.
+        let again = render_lit(&view.scene, &camera, &view.base_t_camera, &view.lighting, 1);
+        assert!(Some(&again.mask) == sample.mask.as_ref(), "sample {}: another scene", sample.name);
+        // The judge says of each label grasp what the generator wrote (its ideal depth).
+        let info = folder.info(&sample.name).unwrap().unwrap();
+        let checks = info.extra["label_checks"].as_array().unwrap();
+        let ideal = sample.ideal_depth.as_ref().unwrap();
+        for (label, check) in
+            label_objects(sample.mask.as_ref().unwrap(), sample.width, sample.height, 30).iter().zip(checks)
+        {
+            let (u, v) = (label.centre[0].round() as usize, label.centre[1].round() as usize);
+            let z = f64::from(ideal[v * sample.width + u]);
+            let g = ImageGrasp {
+                u: label.centre[0],
+                v: label.centre[1],
+                depth_m: z,
+                angle: label.angle,
+                width_m: label.width_px * z / camera.fx,
+            };
+            let j = view.judge(&camera, &g);
+            assert_eq!(j.held.is_some(), check["holds"].as_bool().unwrap(), "{}: {}", sample.name, j.reason);
+            assert_eq!(j.reason, check["reason"].as_str().unwrap());
+            label_verdicts += 1;
+        }
+    }
+    assert!(label_verdicts >= 3, "{label_verdicts} labels");
+    // A name the generator does not give has no scene; an index without the generator none.
+    assert!(source.view("extra").is_none() && source.view("1").is_none());
+    let other = ugrasp_data::folder::DatasetIndex::new(3, 1e-4);
+    let err = SynthSource::from_index(&other).unwrap_err();
+    assert!(err.contains("dataset.json") && err.contains("ugrasp synth"), "{err}");
+}
