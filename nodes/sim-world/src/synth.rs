@@ -287,8 +287,8 @@ impl SynthSource {
 
 /// Generates sample `i` of the dataset of `seed`: the same arguments always give the same sample.
 pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) -> Synthesized {
-    let (view_of, mut rng) = SynthView::draw(config, seed, i);
-    let SynthView { family, ref scene, ref base_t_camera, elevation_deg, ref lighting, noise_seed } = view_of;
+    let (drawn, mut rng) = SynthView::draw(config, seed, i);
+    let SynthView { family, ref scene, ref base_t_camera, elevation_deg, ref lighting, noise_seed } = drawn;
 
     let t0 = Instant::now();
     let view = render_lit(scene, camera, base_t_camera, lighting, 1);
@@ -310,7 +310,7 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
             return (false, "no depth at the grasp centre".to_owned());
         }
         let g = ImageGrasp { u: x, v: y, depth_m: z, angle, width_m: width_px * z / camera.fx };
-        let j = view_of.judge(camera, &g);
+        let j = drawn.judge(camera, &g);
         (j.held.is_some(), j.reason)
     };
     let mut rects = Vec::new();
