@@ -70,6 +70,16 @@ fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
     assert_eq!(row["judged"], HELD_OUT_SAMPLES, "{row}");
     let held = row["judged_held"].as_u64().unwrap();
     assert!(held.abs_diff(HELD_OUT_JUDGED) <= HELD_OUT_SLACK, "{held} held, the card says {HELD_OUT_JUDGED}: {row}");
+    // By family and view, the same samples, hits and trials; the labels are the generator's.
+    let by = row["by_family"].as_array().unwrap();
+    let sum = |k: &str| by.iter().map(|f| f[k].as_u64().unwrap()).sum::<u64>();
+    assert_eq!((sum("samples"), sum("hits"), sum("judged_held")), (HELD_OUT_SAMPLES, hits, held), "{row}");
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("dataset.json")).unwrap()).unwrap();
+    let families = index["generator"]["report"]["families"].as_object().unwrap();
+    let report = |k: &str| families.values().map(|f| f[k].as_u64().unwrap()).sum::<u64>();
+    assert_eq!((sum("labels"), sum("labels_hold")), (report("labels"), report("labels_hold")), "{row}");
+    assert!(by.iter().all(|f| f["view"] == "top-down" || f["view"] == "side"), "{row}");
     // The per-sample table says the same as the summary, one row per scored sample.
     let table = std::fs::read_to_string(&csv).unwrap();
     let mut lines = table.lines();

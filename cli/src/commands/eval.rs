@@ -3,15 +3,17 @@
 //! and on a `ugrasp synth` dataset also the top grasp tried by the world's grasp judge
 //! (Jacquard's simulated grasp trial).
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use serde::Serialize;
+use ugrasp_data::folder::FolderDataset;
 use ugrasp_data::{codec::write_rgb8, overlay, training::split, Dataset};
 use ugrasp_robot::ImageGrasp;
-use ugrasp_sim_world::synth::SynthSource;
+use ugrasp_sim_world::synth::{SynthSource, SynthView};
 use ugrasp_sim_world::{Failure, Judgement};
 use ugrasp_train::{evaluate, Lambdas, Scored, Stage};
 
@@ -137,8 +139,32 @@ struct Row {
     judged_held: usize,
     /// `judged_held / judged`.
     judged_accuracy: Option<f64>,
+    /// The judged samples by family and view.
+    by_family: Vec<FamilyRow>,
     loss: f64,
     skipped: Vec<String>,
+}
+
+/// The judged samples of one family and view: rectangles, trials, and the judge on the
+/// samples' own labels (the generator's checks).
+#[derive(Debug, Default, Serialize)]
+struct FamilyRow {
+    family: &'static str,
+    view: &'static str,
+    samples: usize,
+    hits: usize,
+    judged_held: usize,
+    labels: usize,
+    labels_hold: usize,
+}
+
+/// The generator's verdicts on a sample's own labels: how many, and how many hold (none where
+/// its info file has no checks).
+fn label_checks(folder: &FolderDataset, name: &str) -> (usize, usize) {
+    let Ok(Some(info)) = folder.info(name) else { return (0, 0) };
+    let checks = info.extra.get("label_checks").and_then(|c| c.as_array()).map(Vec::as_slice).unwrap_or_default();
+    let hold = checks.iter().filter(|c| c.get("holds").and_then(|h| h.as_bool()) == Some(true)).count();
+    (checks.len(), hold)
 }
 
 /// One scored sample, a CSV row.
@@ -182,17 +208,18 @@ impl CsvRow {
 }
 
 /// The sample's top grasp tried by the judge on the scene it was made from, as the loop would
-/// execute it (perception's depth at the centre, its opening); no grasp found is a miss. `None`
+/// execute it (perception's depth at the centre, its opening), and that scene; no grasp found is a miss. `None`
 /// where the scene cannot be made again (a sample the generator does not name so, or one whose
 /// objects are not those the generator makes today).
-fn trial(source: &SynthSource, s: &Scored<'_>) -> Option<Judgement> {
+fn trial(source: &SynthSource, s: &Scored<'_>) -> Option<(Judgement, SynthView)> {
     let view = source.view(&s.sample.name)?;
     let made = view.scene.objects.iter().map(|o| (o.name.as_str(), o.kind.name()));
     if !made.eq(s.sample.objects.iter().map(|o| (o.name.as_str(), o.kind.as_str()))) {
         return None;
     }
     let Some(top) = &s.top else {
-        return Some(Judgement { held: None, failure: Some(Failure::Missed), reason: "no grasp found".into() });
+        let missed = Judgement { held: None, failure: Some(Failure::Missed), reason: "no grasp found".into() };
+        return Some((missed, view));
     };
     let g = &top.grasp;
     let grasp = ImageGrasp {
@@ -202,7 +229,7 @@ fn trial(source: &SynthSource, s: &Scored<'_>) -> Option<Judgement> {
         angle: f64::from(g.angle),
         width_m: f64::from(g.width_m),
     };
-    Some(view.judge(&source.camera, &grasp))
+    Some((view.judge(&source.camera, &grasp), view))
 }
 
 impl EvalArgs {
@@ -350,9 +377,10 @@ impl EvalArgs {
             );
         }
         // The top grasps are tried by the judge where the scenes can be made again.
-        let source = match ugrasp_data::folder::FolderDataset::open(&data) {
-            Ok(d) => SynthSource::from_index(d.index()),
-            Err(_) => Err(format!("{}: not a ugrasp dataset", data.display())),
+        let folder = FolderDataset::open(&data).ok();
+        let source = match &folder {
+            Some(d) => SynthSource::from_index(d.index()),
+            None => Err(format!("{}: not a ugrasp dataset", data.display())),
         };
         if let (Err(why), false) = (&source, self.json) {
             eprintln!("[eval] no grasp trials: {why}");
@@ -391,12 +419,23 @@ impl EvalArgs {
                 None => None,
             };
             let (mut drawn, mut figure_errors) = (0usize, Vec::new());
-            let (mut judged, mut judged_held) = (0usize, 0usize);
+            let mut by_family: BTreeMap<(&'static str, &'static str), FamilyRow> = BTreeMap::new();
             let mut on_scored = |s: Scored<'_>| {
-                let judgement = source.as_ref().ok().and_then(|src| trial(src, &s));
-                if let Some(j) = &judgement {
-                    judged += 1;
-                    judged_held += usize::from(j.held.is_some());
+                let tried = source.as_ref().ok().and_then(|src| trial(src, &s));
+                let judgement = tried.as_ref().map(|(j, _)| j.clone());
+                if let (Some((j, view)), Some(folder)) = (&tried, &folder) {
+                    let key = (view.family.name(), if view.elevation_deg == 90.0 { "top-down" } else { "side" });
+                    let row = by_family.entry(key).or_insert_with(|| FamilyRow {
+                        family: key.0,
+                        view: key.1,
+                        ..FamilyRow::default()
+                    });
+                    let (labels, labels_hold) = label_checks(folder, &s.sample.name);
+                    row.samples += 1;
+                    row.hits += usize::from(s.top.is_some_and(|t| t.hit));
+                    row.judged_held += usize::from(j.held.is_some());
+                    row.labels += labels;
+                    row.labels_hold += labels_hold;
                 }
                 if let Some(csv) = csv.as_mut() {
                     let model = path.display().to_string();
@@ -428,6 +467,8 @@ impl EvalArgs {
             if let Some(b) = bar {
                 b.finish_and_clear();
             }
+            let judged = by_family.values().map(|r| r.samples).sum::<usize>();
+            let judged_held = by_family.values().map(|r| r.judged_held).sum::<usize>();
             rows.push(Row {
                 model: path.display().to_string(),
                 variant: net.config.variant.name(),
@@ -438,6 +479,7 @@ impl EvalArgs {
                 judged,
                 judged_held,
                 judged_accuracy: (judged > 0).then(|| judged_held as f64 / judged as f64),
+                by_family: by_family.into_values().collect(),
                 loss: e.loss,
                 skipped: e.skipped.into_iter().chain(figure_errors).collect(),
             });
@@ -478,6 +520,17 @@ impl EvalArgs {
             );
             for s in &r.skipped {
                 println!("  skipped: {s}");
+            }
+            for f in &r.by_family {
+                let share = |k: usize, n: usize| format!("{k}/{n} ({:.0} %)", 100.0 * k as f64 / n.max(1) as f64);
+                println!(
+                    "  {:<12} {:<9} rectangles {:<16} trials {:<16} labels that hold {}",
+                    f.family,
+                    f.view,
+                    share(f.hits, f.samples),
+                    share(f.judged_held, f.samples),
+                    share(f.labels_hold, f.labels)
+                );
             }
             if source.is_ok() && r.judged < r.scored {
                 println!(
