@@ -146,7 +146,9 @@ fn a_datasets_index_makes_its_scenes_again_for_the_judge() {
         let checks = info.extra["label_checks"].as_array().unwrap();
         let ideal = sample.ideal_depth.as_ref().unwrap();
         for (label, check) in
-            label_objects(sample.mask.as_ref().unwrap(), sample.width, sample.height, 30).iter().zip(checks)
+            label_objects(sample.mask.as_ref().unwrap(), sample.width, sample.height, config.min_area_px)
+                .iter()
+                .zip(checks)
         {
             let (u, v) = (label.centre[0].round() as usize, label.centre[1].round() as usize);
             let z = f64::from(ideal[v * sample.width + u]);
