@@ -13,7 +13,7 @@ use serde::Serialize;
 use ugrasp_data::folder::FolderDataset;
 use ugrasp_data::{codec::write_rgb8, overlay, training::split, Dataset};
 use ugrasp_robot::ImageGrasp;
-use ugrasp_sim_world::synth::{SynthSource, SynthView};
+use ugrasp_sim_world::synth::{LabelCheck, SynthSource, SynthView};
 use ugrasp_sim_world::{Failure, Judgement};
 use ugrasp_train::{evaluate, Lambdas, Scored, Stage};
 
@@ -162,9 +162,8 @@ struct FamilyRow {
 /// its info file has no checks).
 fn label_checks(folder: &FolderDataset, name: &str) -> (usize, usize) {
     let Ok(Some(info)) = folder.info(name) else { return (0, 0) };
-    let checks = info.extra.get("label_checks").and_then(|c| c.as_array()).map(Vec::as_slice).unwrap_or_default();
-    let hold = checks.iter().filter(|c| c.get("holds").and_then(|h| h.as_bool()) == Some(true)).count();
-    (checks.len(), hold)
+    let checks = LabelCheck::recorded(&info.extra);
+    (checks.len(), checks.iter().filter(|c| c.holds).count())
 }
 
 /// One scored sample, a CSV row.

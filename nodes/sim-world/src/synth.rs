@@ -155,6 +155,17 @@ pub struct LabelCheck {
     pub reason: String,
 }
 
+/// Where a sample's info file keeps the judge's verdicts on its labels.
+const LABEL_CHECKS: &str = "label_checks";
+
+impl LabelCheck {
+    /// The verdicts a sample's info file records (`extra`, as `generate` writes it); none where
+    /// it records none.
+    pub fn recorded(extra: &serde_json::Value) -> Vec<Self> {
+        extra.get(LABEL_CHECKS).and_then(|c| serde_json::from_value(c.clone()).ok()).unwrap_or_default()
+    }
+}
+
 /// One generated sample and what was checked on it.
 #[derive(Debug, Clone)]
 pub struct Synthesized {
@@ -532,7 +543,7 @@ pub fn generate(
                 let extra = serde_json::json!({
                     "family": made.family.name(),
                     "view_elevation_deg": made.elevation_deg,
-                    "label_checks": made.checks,
+                    (LABEL_CHECKS): made.checks,
                     "sampled_grasps": { "tried": made.sampled[0], "accepted": made.sampled[1] },
                 });
                 if let Err(e) = write_sample(out, &made.sample, config.depth_unit_m, extra) {
