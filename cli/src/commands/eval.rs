@@ -458,6 +458,7 @@ impl EvalArgs {
                 &indices,
                 Stage::Main,
                 &Lambdas::default(),
+                ugrasp_data::LabelRule::Paper,
                 &post,
                 &device,
                 &mut progress,

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use clap::{Args, ValueEnum};
-use ugrasp_data::{Augment, Dataset, SplitBy};
+use ugrasp_data::{Augment, Dataset, LabelRule, SplitBy};
 use ugrasp_model::Config;
 use ugrasp_train::{train, AdamConfig, AngleWeighting, Event, Lambdas, LrSchedule, Stage, TrainOptions, WidthRegion};
 
@@ -45,6 +45,15 @@ pub enum LrScheduleArg {
     Constant,
     /// Half a cosine from --lr at the first step to --lr-min at the last of --epochs.
     Cosine,
+}
+
+/// Which grasps the Q windows are drawn from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LabelsArg {
+    /// The paper's rule on each object's mask.
+    Paper,
+    /// The dataset's rectangles that held when tried (`ugrasp synth`'s grasp trials, Jacquard's grasps).
+    Held,
 }
 
 /// How the split is drawn.
@@ -141,6 +150,9 @@ pub struct TrainArgs {
     /// Where the width term is taken.
     #[arg(long, value_enum, default_value = "everywhere")]
     pub width_loss: WidthLossArg,
+    /// Which grasps the Q windows are drawn from.
+    #[arg(long, value_enum, default_value = "paper")]
+    pub labels: LabelsArg,
     /// No rotation or zoom augmentation.
     #[arg(long)]
     pub no_augment: bool,
@@ -205,6 +217,10 @@ impl TrainArgs {
             train_fraction: self.split.train_fraction,
             split_by: self.split.by.into(),
             augment: if self.no_augment { Augment::NONE } else { Augment::default() },
+            labels: match self.labels {
+                LabelsArg::Paper => LabelRule::Paper,
+                LabelsArg::Held => LabelRule::Held,
+            },
             workers: self.workers,
             background: self.background.clone(),
             init: self.init.clone(),

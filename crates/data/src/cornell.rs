@@ -260,6 +260,7 @@ impl Dataset for CornellDataset {
             mask,
             camera: None,
             rects,
+            rect_held: None,
             ideal_depth: None,
             objects: Vec::new(),
             group: self.group(i),

@@ -58,6 +58,9 @@ pub struct SampleInfo {
     /// Ground-truth grasp rectangles (px; angle in rad, anticlockwise as seen).
     #[serde(default)]
     pub rects: Vec<GraspRect>,
+    /// Whether each rectangle held when the writer tried it (the generator's grasp trials).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rect_held: Option<Vec<bool>>,
     /// The identity an object-wise split groups by.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub group: Option<String>,
@@ -182,6 +185,7 @@ impl Dataset for FolderDataset {
             mask,
             camera: info.as_ref().and_then(|i| i.camera),
             rects: info.as_ref().map(|i| i.rects.clone()).unwrap_or_default(),
+            rect_held: info.as_ref().and_then(|i| i.rect_held.clone()),
             ideal_depth,
             objects: info.as_ref().map(|i| i.objects.clone()).unwrap_or_default(),
             group: info.and_then(|i| i.group),
@@ -209,6 +213,7 @@ pub fn write_sample(root: &Path, sample: &Sample, depth_unit_m: f64, extra: serd
         camera: sample.camera,
         objects: sample.objects.clone(),
         rects: sample.rects.clone(),
+        rect_held: sample.rect_held.clone(),
         group: sample.group.clone(),
         extra,
     };

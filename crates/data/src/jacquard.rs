@@ -126,6 +126,8 @@ impl Dataset for JacquardDataset {
             depth,
             mask: Some(mask.data.into_iter().map(|m| u8::from(m > 127)).collect()),
             camera: None,
+            // Jacquard's grasps are the ones that held in its simulated trials.
+            rect_held: Some(vec![true; rects.len()]),
             rects,
             ideal_depth: ideal,
             objects: vec![ObjectInfo {

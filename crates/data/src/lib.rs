@@ -22,4 +22,4 @@ pub use labels::{
 };
 pub use rect::{angle_difference, wrap_angle, GraspRect, RectMetric};
 pub use sample::{open, Dataset, DatasetError, LoadSummary, ObjectInfo, Sample, SampleError};
-pub use training::{Augment, Batch, LoaderConfig, Split, SplitBy, Targets, TrainingSample};
+pub use training::{Augment, Batch, LabelRule, LoaderConfig, Split, SplitBy, Targets, TrainingSample};

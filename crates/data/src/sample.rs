@@ -42,6 +42,9 @@ pub struct Sample {
     pub camera: Option<Camera>,
     /// Ground-truth grasp rectangles (px), if the dataset has them.
     pub rects: Vec<GraspRect>,
+    /// Whether each of `rects` held when it was tried (a simulated grasp trial), where the
+    /// dataset records it: every one of Jacquard's, ours per rectangle.
+    pub rect_held: Option<Vec<bool>>,
     /// Noise-free depth (m), 0 where nothing, if the dataset has it.
     pub ideal_depth: Option<Vec<f32>>,
     /// The objects the mask holds, where known.
@@ -80,6 +83,9 @@ impl Sample {
         }
         if let Some(bad) = self.rects.iter().position(|r| !r.is_valid()) {
             return Err(format!("grasp rectangle {bad} is not finite or has no size: {:?}", self.rects[bad]));
+        }
+        if let Some(held) = self.rect_held.as_ref().filter(|h| h.len() != self.rects.len()) {
+            return Err(format!("rect_held has {} verdicts for {} grasp rectangles", held.len(), self.rects.len()));
         }
         Ok(())
     }

@@ -83,11 +83,48 @@ impl Augment {
     }
 }
 
-/// The label windows of a sample in its own pixels: the paper's labels from its mask, or where
-/// it has no mask, its ground-truth rectangles' lines.
-pub fn sample_windows(sample: &Sample, min_area_px: usize) -> Result<Vec<Window>, String> {
-    if let Some(mask) = &sample.mask {
-        return Ok(label_objects(mask, sample.width, sample.height, min_area_px).iter().map(|l| l.window()).collect());
+/// Which grasps the Q windows are drawn from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LabelRule {
+    /// The paper's rule on the object mask (one window per object), or where a sample has no
+    /// mask, its ground-truth rectangles.
+    #[default]
+    Paper,
+    /// The rectangles that held when tried (`Sample::rect_held`: Jacquard's way): a window per
+    /// held rectangle, none on an object where nothing held, so Q learns where grasps succeed.
+    Held,
+}
+
+/// The label windows of a sample in its own pixels, by `rule`.
+pub fn sample_windows(sample: &Sample, min_area_px: usize, rule: LabelRule) -> Result<Vec<Window>, String> {
+    let labels = sample.mask.as_ref().map(|m| label_objects(m, sample.width, sample.height, min_area_px));
+    if rule == LabelRule::Held {
+        let held = sample.rect_held.as_ref().ok_or(
+            "the dataset records no grasp trials of its rectangles (rect_held): train with --labels paper, \
+             or make the data again with `ugrasp synth`",
+        )?;
+        // The angle weight of the object under the rectangle's centre, as the paper's window of
+        // that object would have it; 1 where no labelled object is there.
+        let elongation = |x: f64, y: f64| {
+            let (Some(mask), Some(labels)) = (&sample.mask, &labels) else { return 1.0 };
+            let (u, v) = (x.round() as isize, y.round() as isize);
+            if u < 0 || v < 0 || u as usize >= sample.width || v as usize >= sample.height {
+                return 1.0;
+            }
+            let index = mask[v as usize * sample.width + u as usize];
+            labels.iter().find(|l| l.index == index).map_or(1.0, |l| l.elongation())
+        };
+        return Ok(sample
+            .rects
+            .iter()
+            .zip(held)
+            .filter(|(_, &h)| h)
+            .map(|(r, _)| Window { x: r.x, y: r.y, angle: r.angle, length: r.width, elongation: elongation(r.x, r.y) })
+            .collect());
+    }
+    if let Some(labels) = labels {
+        return Ok(labels.iter().map(|l| l.window()).collect());
     }
     if sample.rects.is_empty() {
         return Err("no object mask and no grasp rectangles to label from".into());
@@ -105,10 +142,11 @@ pub fn training_sample(
     crop: &CropResize,
     width_scale_px: f64,
     min_area_px: usize,
+    rule: LabelRule,
 ) -> Result<TrainingSample, String> {
     let frame = Frame { width: sample.width, height: sample.height, rgb: &sample.color, depth: &sample.depth };
     let input = prepare_with(&frame, crop).map_err(|e| e.to_string())?;
-    let windows: Vec<Window> = sample_windows(sample, min_area_px)?.iter().map(|w| w.in_crop(crop)).collect();
+    let windows: Vec<Window> = sample_windows(sample, min_area_px, rule)?.iter().map(|w| w.in_crop(crop)).collect();
     let (w, h, n) = (sample.width, sample.height, crop.size);
     let maps = grasp_maps(&windows, n, n, width_scale_px);
     let mask = match &sample.mask {
@@ -220,6 +258,8 @@ pub struct LoaderConfig {
     pub width_scale_px: f64,
     /// Objects smaller than this are not labelled (px).
     pub min_area_px: usize,
+    /// Which grasps the windows are drawn from.
+    pub labels: LabelRule,
     /// Augmentation (training) or none (validation).
     pub augment: Augment,
     /// Shuffle the order each epoch.
@@ -239,6 +279,7 @@ impl Default for LoaderConfig {
             size: 336,
             width_scale_px: 150.0,
             min_area_px: 30,
+            labels: LabelRule::Paper,
             augment: Augment::default(),
             shuffle: true,
             seed: 0,
@@ -277,7 +318,7 @@ pub fn load_training_sample(
     let sample = dataset.load(index)?;
     let mut rng = SplitMix(config.seed ^ epoch.rotate_left(40) ^ (index as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93));
     let crop = config.augment.crop(sample.width, sample.height, config.size, &mut rng);
-    training_sample(&sample, &crop, config.width_scale_px, config.min_area_px)
+    training_sample(&sample, &crop, config.width_scale_px, config.min_area_px, config.labels)
         .map_err(|reason| SampleError::new(&sample.name, dataset.root(), reason))
 }
 

@@ -48,6 +48,7 @@ fn fixture_sample(name: &str) -> Sample {
             max_depth_m: 1.5,
         }),
         rects: vec![GraspRect { x: 29.5, y: 23.5, angle: 1.2, width: 14.0, jaw: 7.0 }],
+        rect_held: Some(vec![true]),
         ideal_depth: Some(depth.iter().map(|d| if *d == 0.0 { 0.6 } else { *d }).collect()),
         objects: vec![ObjectInfo { index: 1, name: "box_1".into(), kind: "box".into(), family: None }],
         group: Some("scene-a".into()),
@@ -82,6 +83,7 @@ fn our_folder_format_reads_back_what_was_written_and_skips_damaged_samples() {
     assert_eq!(back.depth[0], 0.0, "missing depth stays missing");
     assert_eq!(back.camera, good.camera);
     assert_eq!(back.rects, good.rects);
+    assert_eq!(back.rect_held, good.rect_held);
     assert_eq!(back.objects, good.objects);
     assert!(back.ideal_depth.is_some());
 
@@ -185,6 +187,7 @@ fn jacquard_reads_its_files_and_mirrors_the_angle() {
     assert_eq!(sample.depth, s.depth);
     assert_eq!(sample.ideal_depth, s.ideal_depth);
     let r = sample.rects[0];
+    assert_eq!(sample.rect_held, Some(vec![true; sample.rects.len()]), "Jacquard's grasps held in its trials");
     assert!(angle_difference(r.angle, truth.angle) < 1e-4 && (r.width - 18.0).abs() < 1e-3);
     // Jacquard's θ is clockwise as seen: our 0.5 rad is written as −28.648°.
     assert!(grasp_line(&truth).contains(";-28.648;"), "{}", grasp_line(&truth));

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use ugrasp_data::folder::{write_index, write_sample, DatasetIndex};
 use ugrasp_data::training::{batches, split, training_sample};
-use ugrasp_data::{angle_difference, label_objects, open, Augment, LoaderConfig, Sample, SplitBy};
+use ugrasp_data::{angle_difference, label_objects, open, Augment, LabelRule, LoaderConfig, Sample, SplitBy};
 use ugrasp_model::{prepare, resize_nearest, CropResize, Frame};
 use ugrasp_robot::SplitMix;
 
@@ -56,6 +56,7 @@ fn scene_sample(name: &str) -> Sample {
         mask: Some(mask),
         camera: None,
         rects: Vec::new(),
+        rect_held: None,
         ideal_depth: None,
         objects: Vec::new(),
         group: None,
@@ -66,7 +67,7 @@ fn scene_sample(name: &str) -> Sample {
 fn without_augmentation_the_input_is_perceptions_own() {
     let s = scene_sample("a");
     let crop = CropResize::centered(W, H, 96);
-    let t = training_sample(&s, &crop, 150.0, 10).unwrap();
+    let t = training_sample(&s, &crop, 150.0, 10, LabelRule::Paper).unwrap();
     let p = prepare(&Frame { width: W, height: H, rgb: &s.color, depth: &s.depth }, 96).unwrap();
     assert_eq!(t.input.rgb, p.rgb);
     assert_eq!(t.input.depth, p.depth);
@@ -81,6 +82,56 @@ fn without_augmentation_the_input_is_perceptions_own() {
 }
 
 #[test]
+fn held_labels_draw_a_window_per_rectangle_that_held_and_none_where_none_did() {
+    use ugrasp_data::training::sample_windows;
+    use ugrasp_data::GraspRect;
+    let mut s = scene_sample("a");
+    // Two grasps across the bar that held, one along it that failed; none on the disc.
+    let across = (25f64 + 90.0).to_radians() - std::f64::consts::PI;
+    s.rects = vec![
+        GraspRect::from_grasp(80.0, 70.0, across, 26.0),
+        GraspRect::from_grasp(95.0, 63.0, across, 26.0),
+        GraspRect::from_grasp(80.0, 70.0, 25f64.to_radians(), 72.0),
+    ];
+    let paper = sample_windows(&s, 10, LabelRule::Paper).unwrap();
+    assert_eq!(paper.len(), 2, "the paper's rule: one window per object");
+    let err = sample_windows(&s, 10, LabelRule::Held).unwrap_err();
+    assert!(err.contains("rect_held") && err.contains("--labels paper"), "{err}");
+
+    s.rect_held = Some(vec![true, true, false]);
+    let held = sample_windows(&s, 10, LabelRule::Held).unwrap();
+    assert_eq!(held.len(), 2);
+    for (w, r) in held.iter().zip(&s.rects) {
+        assert_eq!((w.x, w.y, w.angle, w.length), (r.x, r.y, r.angle, r.width));
+        // The bar's elongation, as its paper window has it.
+        let bar = paper.iter().find(|p| (p.x - 80.0).abs() < 3.0).unwrap();
+        assert_eq!(w.elongation, bar.elongation);
+    }
+    let crop = CropResize::centered(W, H, 96);
+    let t = training_sample(&s, &crop, 150.0, 10, LabelRule::Held).unwrap();
+    let at = |x: f64, y: f64| {
+        let (u, v) = crop.to_input(x, y);
+        t.targets.q[v.round() as usize * 96 + u.round() as usize]
+    };
+    assert_eq!(at(95.0, 63.0), 1.0, "a held grasp is a window");
+    assert_eq!(at(150.0, 90.0), 0.0, "the disc, where nothing held, is not");
+    assert_eq!(
+        t.targets.mask[{
+            let (u, v) = crop.to_input(150.0, 90.0);
+            v.round() as usize * 96 + u.round() as usize
+        }],
+        1.0,
+        "but it is still an object for the background module"
+    );
+    // The failed grasp along the bar adds nothing: its ends lie outside the held windows.
+    assert_eq!(at(80.0 + 30.0 * 25f64.to_radians().cos(), 70.0 - 30.0 * 25f64.to_radians().sin()), 0.0);
+    // A verdict count that does not match the rectangles is a bad sample, named.
+    s.rect_held = Some(vec![true]);
+    let err = s.check().unwrap_err();
+    assert!(err.contains("rect_held") && err.contains("3 grasp rectangles"), "{err}");
+}
+
+#[test]
 fn rotation_and_zoom_keep_each_label_on_its_object_and_turn_its_angle() {
     let s = scene_sample("a");
     let mask = s.mask.as_ref().unwrap();
@@ -89,7 +140,7 @@ fn rotation_and_zoom_keep_each_label_on_its_object_and_turn_its_angle() {
     let mut seen = 0;
     for _ in 0..12 {
         let crop = augment.crop(W, H, 128, &mut rng);
-        let t = training_sample(&s, &crop, 150.0, 10).unwrap();
+        let t = training_sample(&s, &crop, 150.0, 10, LabelRule::Paper).unwrap();
         // The labels of the warped mask itself, to compare with the mapped ones.
         let warped = resize_nearest(mask, W, H, &crop, 0);
         let relabelled = label_objects(&warped, 128, 128, 10);

@@ -22,7 +22,8 @@ use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 use ugrasp_data::training::{batches, split, training_sample};
 use ugrasp_data::{
-    label_objects, Augment, Dataset, GraspRect, LoaderConfig, RectMetric, Sample, SampleError, SplitBy, TrainingSample,
+    label_objects, Augment, Dataset, GraspRect, LabelRule, LoaderConfig, RectMetric, Sample, SampleError, SplitBy,
+    TrainingSample,
 };
 use ugrasp_model::{
     grasps, Config, CropResize, Gradients, Grasp, Maps, Nhwc, Outputs, PostParams, Tape, UgNet, Value, Variant,
@@ -69,6 +70,9 @@ pub struct TrainOptions {
     pub split_by: SplitBy,
     /// Augmentation of the training samples.
     pub augment: Augment,
+    /// Which grasps the Q windows are drawn from (the paper's rule by default).
+    #[serde(default)]
+    pub labels: LabelRule,
     /// Loader threads.
     pub workers: usize,
     /// The pretrained background module (`Stage::Main` of a variant with one).
@@ -96,6 +100,7 @@ impl TrainOptions {
             train_fraction: 0.8,
             split_by: SplitBy::Image,
             augment: Augment::default(),
+            labels: LabelRule::Paper,
             workers: 1,
             background: None,
             init: None,
@@ -397,6 +402,19 @@ pub fn train(
     if options.stage == Stage::Background && !matches!(config.variant, Variant::Background | Variant::Full) {
         return Err(TrainError::Options(format!("the {} variant has no background module", config.variant.name())));
     }
+    // Held labels need the dataset's grasp trials: a dataset without them fails here, once,
+    // rather than as every sample skipped.
+    if options.labels == LabelRule::Held && dataset.len() > 0 {
+        let first = dataset.load(0).map_err(|e| TrainError::Options(e.to_string()))?;
+        if first.rect_held.is_none() {
+            return Err(TrainError::Options(format!(
+                "--labels held: {} ({}) records no grasp trials of its rectangles (rect_held); \
+                 train with --labels paper, or make the data with `ugrasp synth`",
+                dataset.root().display(),
+                dataset.format()
+            )));
+        }
+    }
     // Initial weights: the checkpoint's, or seeded random ones with the pretrained module.
     let (tensors, mut info, adam_state) = if resume {
         let text =
@@ -466,6 +484,7 @@ pub fn train(
         size: config.input_size,
         width_scale_px: config.width_scale_px,
         augment: options.augment,
+        labels: options.labels,
         seed: options.seed,
         workers: options.workers,
         ..LoaderConfig::default()
@@ -513,6 +532,7 @@ pub fn train(
             &val,
             options.stage,
             &options.lambdas,
+            options.labels,
             &PostParams { width_over_q: options.lambdas.width_region.width_over_q(), ..PostParams::default() },
             device,
             &mut |_| {},
@@ -666,7 +686,8 @@ pub struct TopGrasp {
 /// The stage's loss and, in the main stage, the top-1 rectangle accuracy (IoU > 0.25, angle
 /// within 30°) of `net` as perception runs it — its fast path on the CPU, the post-processing
 /// `post` (its width scale, top-k and threshold set for the network and the metric: the best
-/// peak, whatever its quality) — on the samples `indices` of `dataset`. Bad samples are skipped with their
+/// peak, whatever its quality) — on the samples `indices` of `dataset`; the loss's targets drawn
+/// by `labels`, the metric's truth the dataset's rectangles whatever the rule. Bad samples are skipped with their
 /// file and reason. `progress` hears the number of samples done before each; `on_scored` each
 /// scored sample.
 #[allow(clippy::too_many_arguments)] // each is one of the scoring's independent inputs
@@ -676,6 +697,7 @@ pub fn evaluate(
     indices: &[usize],
     stage: Stage,
     lambdas: &Lambdas,
+    labels: LabelRule,
     post: &PostParams,
     device: &Device,
     progress: &mut dyn FnMut(usize),
@@ -700,7 +722,7 @@ pub fn evaluate(
             }
         };
         let crop = CropResize::centered(sample.width, sample.height, config.input_size);
-        let t = match training_sample(&sample, &crop, config.width_scale_px, min_area_px) {
+        let t = match training_sample(&sample, &crop, config.width_scale_px, min_area_px, labels) {
             Ok(t) => t,
             Err(reason) => {
                 e.skipped.push(SampleError::new(&sample.name, dataset.root(), reason).to_string());

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use candle_core::{Device, Tensor, Var};
 use candle_nn::optim::Optimizer;
 use ugrasp_data::folder::{write_index, write_sample, DatasetIndex};
-use ugrasp_data::{Augment, Dataset, Sample};
+use ugrasp_data::{Augment, Dataset, LabelRule, Sample};
 use ugrasp_model::{max_pool2, upsample2, Config, Variant};
 use ugrasp_train::{
     adam::candle_adam, depth_loss, main_loss, train, Adam, AdamConfig, AngleWeighting, BatchTensors, Event, Lambdas,
@@ -165,6 +165,7 @@ fn write_bars(root: &Path, n: usize) {
             mask: Some(mask),
             camera: None,
             rects: Vec::new(),
+            rect_held: None,
             ideal_depth: Some(depth),
             objects: Vec::new(),
             group: None,
@@ -195,6 +196,17 @@ fn small(variant: Variant, epochs: usize) -> TrainOptions {
         max_val: Some(0),
         ..TrainOptions::paper(variant, Stage::Main)
     }
+}
+
+#[test]
+fn held_labels_need_a_dataset_that_records_its_grasp_trials() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, dataset) = bars_dataset(dir.path(), 2);
+    let options = TrainOptions { labels: LabelRule::Held, ..small(Variant::Baseline, 1) };
+    let err = train(dataset, &options, &dir.path().join("run"), false, &Device::Cpu, &mut |_| {}).unwrap_err();
+    let text = err.to_string();
+    assert!(text.contains("rect_held") && text.contains("--labels paper"), "{text}");
+    assert!(text.contains(&data.display().to_string()), "names the dataset: {text}");
 }
 
 #[test]

@@ -325,6 +325,7 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
         (j.held.is_some(), j.reason)
     };
     let mut rects = Vec::new();
+    let mut rect_held = Vec::new();
     let mut checks = Vec::new();
     let mut sampled = [0usize; 2];
     for (label, field) in &labels {
@@ -332,6 +333,7 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
         let (holds, reason) = try_grasp(label.centre[0], label.centre[1], label.angle, label.width_px);
         checks.push(LabelCheck { object: object.name.clone(), family, holds, reason });
         rects.push(label.rect());
+        rect_held.push(holds);
         // Grasps sampled over the object: a random pixel of it, a random angle, the chord there.
         let pixels: Vec<usize> = (0..w * h).filter(|&p| view.mask[p] == label.index).collect();
         // The grasp along the object's chord through `at` at `angle`, centred on the chord, and
@@ -357,6 +359,7 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
                 sampled[1] += 1;
                 kept += 1;
                 rects.push(rect);
+                rect_held.push(true);
             }
         }
         // No draw from `rng` here: the same seed keeps making the same scenes.
@@ -370,6 +373,7 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
             // shortest line has every direction), so it is a label as much as the one drawn.
             if held || rect.width <= label.width_px * (1.0 + EQUALLY_SHORT) {
                 rects.push(rect);
+                rect_held.push(held);
             }
         }
     }
@@ -394,6 +398,7 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
         mask: Some(view.mask),
         camera: Some(*camera),
         rects,
+        rect_held: Some(rect_held),
         ideal_depth: Some(ideal),
         objects,
         group: None,

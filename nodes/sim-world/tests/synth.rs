@@ -134,7 +134,7 @@ fn a_datasets_index_makes_its_scenes_again_for_the_judge() {
     let source = SynthSource::from_index(folder.index()).unwrap();
     assert_eq!((source.seed, &source.config), (21, &config));
     let dataset = ugrasp_data::open(dir.path()).unwrap();
-    let mut label_verdicts = 0;
+    let (mut label_verdicts, mut rect_verdicts) = (0, [0usize; 2]);
     for i in 0..3 {
         let sample = dataset.load(i).unwrap();
         let view = source.view(&sample.name).unwrap();
@@ -164,8 +164,21 @@ fn a_datasets_index_makes_its_scenes_again_for_the_judge() {
             assert_eq!(j.reason, check["reason"].as_str().unwrap());
             label_verdicts += 1;
         }
+        // Each rectangle's recorded trial is the judge's verdict on it (what `--labels held`
+        // trains on); the label's own is the label check's.
+        let held = sample.rect_held.as_ref().expect("the generator records every rectangle's trial");
+        assert_eq!(held.len(), sample.rects.len());
+        for (r, &h) in sample.rects.iter().zip(held) {
+            let (u, v) = (r.x.round() as usize, r.y.round() as usize);
+            let z = f64::from(ideal[v.min(sample.height - 1) * sample.width + u.min(sample.width - 1)]);
+            let g = ImageGrasp { u: r.x, v: r.y, depth_m: z, angle: r.angle, width_m: r.width * z / camera.fx };
+            let holds = z > 0.0 && view.judge(&camera, &g).held.is_some();
+            assert_eq!(holds, h, "{}: rectangle {r:?}", sample.name);
+            rect_verdicts[usize::from(h)] += 1;
+        }
     }
     assert!(label_verdicts >= 3, "{label_verdicts} labels");
+    assert!(rect_verdicts[0] > 0 && rect_verdicts[1] > 0, "held and failed rectangles: {rect_verdicts:?}");
     // A name the generator does not give has no scene; an index without the generator none.
     assert!(source.view("extra").is_none() && source.view("1").is_none());
     let other = ugrasp_data::folder::DatasetIndex::new(3, 1e-4);

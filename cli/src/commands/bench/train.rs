@@ -82,7 +82,8 @@ impl TrainBench {
         let samples = (0..self.batch)
             .map(|i| {
                 let s = ugrasp_sim_world::synth::synthesize(&config, &camera, 1, i).sample;
-                ugrasp_data::training::training_sample(&s, &crop, 150.0, 30).map_err(anyhow::Error::msg)
+                ugrasp_data::training::training_sample(&s, &crop, 150.0, 30, ugrasp_data::LabelRule::Paper)
+                    .map_err(anyhow::Error::msg)
             })
             .collect::<anyhow::Result<Vec<_>>>()?;
         let variants = if self.variant.is_empty() { ugrasp_model::Variant::ALL.to_vec() } else { self.variant.clone() };
