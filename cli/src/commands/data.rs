@@ -192,7 +192,7 @@ impl LabelArgs {
             lines.push_str(&serde_json::to_string(&LabelLine { sample: &sample.name, labels: &labels })?);
             lines.push('\n');
             let stem = file_stem(&sample.name);
-            let picture = overlay::draw(&sample, &labels, &sample.rects);
+            let picture = overlay::draw(&sample, &labels);
             codec::write_rgb8(&self.out.join(format!("{stem}_overlay.png")), sample.width, sample.height, &picture)
                 .map_err(anyhow::Error::msg)?;
             if self.maps {

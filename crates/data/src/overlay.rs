@@ -52,9 +52,11 @@ const WINDOW: [u8; 3] = [40, 220, 90];
 const RECT: [u8; 3] = [70, 140, 255];
 const LINE: [u8; 3] = [255, 40, 40];
 const TRUTH: [u8; 3] = [0, 230, 230];
+const FAILED: [u8; 3] = [210, 60, 210];
 
-/// The overlay of `labels` on `sample` (rgb8, the sample's size).
-pub fn draw(sample: &Sample, labels: &[ObjectLabel], truth: &[GraspRect]) -> Vec<u8> {
+/// The overlay of `labels` on `sample` (rgb8, the sample's size), with the sample's own
+/// ground-truth rectangles: cyan, or magenta where the sample records that one failed its trial.
+pub fn draw(sample: &Sample, labels: &[ObjectLabel]) -> Vec<u8> {
     let (w, h) = (sample.width, sample.height);
     let mut canvas = Canvas { w, h, px: sample.color.clone() };
     for l in labels {
@@ -87,8 +89,9 @@ pub fn draw(sample: &Sample, labels: &[ObjectLabel], truth: &[GraspRect]) -> Vec
             }
         }
     }
-    for r in truth {
-        canvas.polygon(&r.corners(), TRUTH);
+    for (k, r) in sample.rects.iter().enumerate() {
+        let failed = sample.rect_held.as_ref().is_some_and(|h| h.get(k) == Some(&false));
+        canvas.polygon(&r.corners(), if failed { FAILED } else { TRUTH });
     }
     for l in labels {
         canvas.polygon(&l.min_rect, RECT);

@@ -132,6 +132,22 @@ fn held_labels_draw_a_window_per_rectangle_that_held_and_none_where_none_did() {
 }
 
 #[test]
+fn the_overlay_draws_a_failed_rectangle_apart_from_the_held_ones() {
+    use ugrasp_data::{overlay, GraspRect};
+    let mut s = scene_sample("a");
+    // One rectangle on the table at the top left, one at the bottom right; the second failed.
+    s.rects = vec![GraspRect::from_grasp(30.0, 30.0, 0.0, 20.0), GraspRect::from_grasp(170.0, 130.0, 0.0, 20.0)];
+    s.rect_held = Some(vec![true, false]);
+    let px = overlay::draw(&s, &[]);
+    let at = |x: usize, y: usize| [px[(y * W + x) * 3], px[(y * W + x) * 3 + 1], px[(y * W + x) * 3 + 2]];
+    // The left edge of each (centre − opening/2, centre row).
+    assert_eq!(at(20, 30), [0, 230, 230], "held: cyan");
+    assert_eq!(at(160, 130), [210, 60, 210], "failed: magenta");
+    s.rect_held = None;
+    assert_eq!(overlay::draw(&s, &[])[(130 * W + 160) * 3..(130 * W + 160) * 3 + 3], [0, 230, 230], "no trials: cyan");
+}
+
+#[test]
 fn rotation_and_zoom_keep_each_label_on_its_object_and_turn_its_angle() {
     let s = scene_sample("a");
     let mask = s.mask.as_ref().unwrap();
