@@ -11,6 +11,7 @@ use ugrasp_model::{on_image, prepare_with, resize_bilinear, resize_nearest, Crop
 use ugrasp_robot::SplitMix;
 
 use crate::labels::{grasp_maps, label_objects, Window};
+use crate::rect::GraspRect;
 use crate::sample::{Dataset, Sample, SampleError};
 
 /// What the network is trained to output for one sample, at the input size.
@@ -91,8 +92,9 @@ pub enum LabelRule {
     /// mask, its ground-truth rectangles.
     #[default]
     Paper,
-    /// The rectangles that held when tried (`Sample::rect_held`: Jacquard's way): a window per
-    /// held rectangle, none on an object where nothing held, so Q learns where grasps succeed.
+    /// The rectangles that held when tried (`Sample::rect_held`, Jacquard's truth): per object
+    /// the held one nearest the paper's label (the label where it held), none on an object where
+    /// nothing held, so that Q learns where grasps succeed.
     Held,
 }
 
@@ -104,23 +106,36 @@ pub fn sample_windows(sample: &Sample, min_area_px: usize, rule: LabelRule) -> R
             "the dataset records no grasp trials of its rectangles (rect_held): train with --labels paper, \
              or make the data again with `ugrasp synth`",
         )?;
-        // The angle weight of the object under the rectangle's centre, as the paper's window of
-        // that object would have it; 1 where no labelled object is there.
-        let elongation = |x: f64, y: f64| {
-            let (Some(mask), Some(labels)) = (&sample.mask, &labels) else { return 1.0 };
-            let (u, v) = (x.round() as isize, y.round() as isize);
-            if u < 0 || v < 0 || u as usize >= sample.width || v as usize >= sample.height {
-                return 1.0;
-            }
-            let index = mask[v as usize * sample.width + u as usize];
-            labels.iter().find(|l| l.index == index).map_or(1.0, |l| l.elongation())
+        let held_rects = sample.rects.iter().zip(held).filter(|(_, &h)| h).map(|(r, _)| r);
+        let window =
+            |r: &GraspRect, elongation: f64| Window { x: r.x, y: r.y, angle: r.angle, length: r.width, elongation };
+        let (Some(mask), Some(labels)) = (&sample.mask, &labels) else {
+            // No objects to assign them to: every held rectangle is a window.
+            return Ok(held_rects.map(|r| window(r, 1.0)).collect());
         };
-        return Ok(sample
-            .rects
+        // The object under a rectangle's centre (mask value; 0 off every object).
+        let object_at = |r: &GraspRect| {
+            let (u, v) = (r.x.round(), r.y.round());
+            if u < 0.0 || v < 0.0 || u as usize >= sample.width || v as usize >= sample.height {
+                return 0;
+            }
+            mask[v as usize * sample.width + u as usize]
+        };
+        // Per object the held rectangle nearest its paper label (the label itself where it
+        // held), by centre and then angle: one window per object as the paper draws them, so Q
+        // peaks on a grasp that held rather than in the middle of a union of them.
+        return Ok(labels
             .iter()
-            .zip(held)
-            .filter(|(_, &h)| h)
-            .map(|(r, _)| Window { x: r.x, y: r.y, angle: r.angle, length: r.width, elongation: elongation(r.x, r.y) })
+            .filter_map(|l| {
+                let key = |r: &GraspRect| {
+                    ((r.x - l.centre[0]).hypot(r.y - l.centre[1]), crate::rect::angle_difference(r.angle, l.angle))
+                };
+                held_rects
+                    .clone()
+                    .filter(|r| object_at(r) == l.index)
+                    .min_by(|a, b| key(a).partial_cmp(&key(b)).unwrap_or(std::cmp::Ordering::Equal))
+                    .map(|r| window(r, l.elongation()))
+            })
             .collect());
     }
     if let Some(labels) = labels {

@@ -82,53 +82,64 @@ fn without_augmentation_the_input_is_perceptions_own() {
 }
 
 #[test]
-fn held_labels_draw_a_window_per_rectangle_that_held_and_none_where_none_did() {
+fn held_labels_take_per_object_the_held_grasp_nearest_its_label_and_none_where_none_held() {
     use ugrasp_data::training::sample_windows;
     use ugrasp_data::GraspRect;
     let mut s = scene_sample("a");
-    // Two grasps across the bar that held, one along it that failed; none on the disc.
     let across = (25f64 + 90.0).to_radians() - std::f64::consts::PI;
+    // On the bar: across at its centre (the paper's label), across 16.6 px along it, along it at
+    // its centre; on the disc, one across its centre.
     s.rects = vec![
         GraspRect::from_grasp(80.0, 70.0, across, 26.0),
         GraspRect::from_grasp(95.0, 63.0, across, 26.0),
         GraspRect::from_grasp(80.0, 70.0, 25f64.to_radians(), 72.0),
+        GraspRect::from_grasp(150.0, 90.0, 0.0, 30.0),
+        // Off every object: never a window.
+        GraspRect::from_grasp(20.0, 130.0, 0.0, 20.0),
     ];
     let paper = sample_windows(&s, 10, LabelRule::Paper).unwrap();
     assert_eq!(paper.len(), 2, "the paper's rule: one window per object");
     let err = sample_windows(&s, 10, LabelRule::Held).unwrap_err();
     assert!(err.contains("rect_held") && err.contains("--labels paper"), "{err}");
+    let bar = *paper.iter().find(|p| (p.x - 80.0).abs() < 3.0).unwrap();
+    let held_windows = |held: [bool; 5]| {
+        let mut s = s.clone();
+        s.rect_held = Some(held.to_vec());
+        sample_windows(&s, 10, LabelRule::Held).unwrap()
+    };
+    let is = |w: &ugrasp_data::Window, r: &GraspRect| (w.x, w.y, w.angle, w.length) == (r.x, r.y, r.angle, r.width);
 
-    s.rect_held = Some(vec![true, true, false]);
-    let held = sample_windows(&s, 10, LabelRule::Held).unwrap();
-    assert_eq!(held.len(), 2);
-    for (w, r) in held.iter().zip(&s.rects) {
-        assert_eq!((w.x, w.y, w.angle, w.length), (r.x, r.y, r.angle, r.width));
-        // The bar's elongation, as its paper window has it.
-        let bar = paper.iter().find(|p| (p.x - 80.0).abs() < 3.0).unwrap();
-        assert_eq!(w.elongation, bar.elongation);
-    }
+    // The label held: it is the bar's window (nearest, then by angle); nothing held on the disc.
+    let w = held_windows([true, true, true, false, true]);
+    assert_eq!(w.len(), 1);
+    assert!(is(&w[0], &s.rects[0]), "{w:?}");
+    assert_eq!(w[0].elongation, bar.elongation, "the object's angle weight");
+    // The label failed: the held grasp nearest it on the same object, whatever its angle.
+    let w = held_windows([false, true, true, true, true]);
+    assert_eq!(w.len(), 2);
+    assert!(is(&w[0], &s.rects[2]) || is(&w[1], &s.rects[2]), "{w:?}");
+    assert!(w.iter().any(|w| is(w, &s.rects[3])), "the disc's: {w:?}");
+    let w = held_windows([false, true, false, false, true]);
+    assert_eq!(w.len(), 1);
+    assert!(is(&w[0], &s.rects[1]), "{w:?}");
+
+    // In the targets: Q on the held grasp, none on the disc, which stays an object.
+    let mut s = s.clone();
+    s.rect_held = Some(vec![false, true, false, false, true]);
     let crop = CropResize::centered(W, H, 96);
     let t = training_sample(&s, &crop, 150.0, 10, LabelRule::Held).unwrap();
-    let at = |x: f64, y: f64| {
+    let index = |x: f64, y: f64| {
         let (u, v) = crop.to_input(x, y);
-        t.targets.q[v.round() as usize * 96 + u.round() as usize]
+        v.round() as usize * 96 + u.round() as usize
     };
-    assert_eq!(at(95.0, 63.0), 1.0, "a held grasp is a window");
-    assert_eq!(at(150.0, 90.0), 0.0, "the disc, where nothing held, is not");
-    assert_eq!(
-        t.targets.mask[{
-            let (u, v) = crop.to_input(150.0, 90.0);
-            v.round() as usize * 96 + u.round() as usize
-        }],
-        1.0,
-        "but it is still an object for the background module"
-    );
-    // The failed grasp along the bar adds nothing: its ends lie outside the held windows.
-    assert_eq!(at(80.0 + 30.0 * 25f64.to_radians().cos(), 70.0 - 30.0 * 25f64.to_radians().sin()), 0.0);
+    assert_eq!(t.targets.q[index(95.0, 63.0)], 1.0, "the held grasp is the window");
+    assert_eq!(t.targets.q[index(80.0, 70.0)], 0.0, "the failed label is not");
+    assert_eq!(t.targets.q[index(150.0, 90.0)], 0.0, "nor the disc, where nothing held");
+    assert_eq!(t.targets.mask[index(150.0, 90.0)], 1.0, "which the background module still learns");
     // A verdict count that does not match the rectangles is a bad sample, named.
     s.rect_held = Some(vec![true]);
     let err = s.check().unwrap_err();
-    assert!(err.contains("rect_held") && err.contains("3 grasp rectangles"), "{err}");
+    assert!(err.contains("rect_held") && err.contains("5 grasp rectangles"), "{err}");
 }
 
 #[test]
