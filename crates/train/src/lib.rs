@@ -404,7 +404,7 @@ pub fn train(
     }
     // Held labels need the dataset's grasp trials: a dataset without them fails here, once,
     // rather than as every sample skipped.
-    if options.labels == LabelRule::Held && dataset.len() > 0 {
+    if options.labels == LabelRule::Held && !dataset.is_empty() {
         let first = dataset.load(0).map_err(|e| TrainError::Options(e.to_string()))?;
         if first.rect_held.is_none() {
             return Err(TrainError::Options(format!(
