@@ -107,6 +107,28 @@ fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
         plain_hits.abs_diff(HELD_OUT_HITS_PLAIN) <= HELD_OUT_SLACK,
         "without width_over_q: {plain_hits}, the card says {HELD_OUT_HITS_PLAIN}"
     );
+    // Two models on the same samples: the second against the first, sample by sample, as the
+    // per-sample table has them.
+    let other = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/depth-only.safetensors");
+    let (pair_csv, pair) = (dir.path().join("pair.csv"), format!("{model},{other}"));
+    let paired = run(&eval_args(data_dir, &pair, &["--max", "12", "--csv", pair_csv.to_str().unwrap()]));
+    let paired: serde_json::Value = serde_json::from_str(&paired).unwrap();
+    assert!(paired["rows"][0]["paired"].is_null(), "{paired}");
+    let p = &paired["rows"][1]["paired"];
+    assert_eq!((p["against"].as_str(), &p["samples"]), (Some(model), &12.into()), "{p}");
+    let table = std::fs::read_to_string(&pair_csv).unwrap();
+    let outcome = |m: &str, column: usize| -> Vec<bool> {
+        table.lines().skip(1).filter(|l| l.starts_with(m)).map(|l| l.split(',').nth(column) == Some("true")).collect()
+    };
+    for (column, gained, lost) in [(3, "rect_gained", "rect_lost"), (10, "trials_gained", "trials_lost")] {
+        let (a, b) = (outcome(model, column), outcome(other, column));
+        assert_eq!(a.len(), 12);
+        let count = |x: bool| a.iter().zip(&b).filter(|(f, s)| **f == x && **s != x).count() as u64;
+        assert_eq!((p[gained].as_u64(), p[lost].as_u64()), (Some(count(false)), Some(count(true))), "{p}");
+    }
+    assert!(p["rect_gained"].as_u64().unwrap() + p["rect_lost"].as_u64().unwrap() > 0, "two models alike: {p}");
+    let prob = p["rect_p"].as_f64().unwrap();
+    assert!(prob > 0.0 && prob <= 1.0, "{p}");
     // A sample whose objects are not the ones its seed makes is not tried on the wrong scene.
     let info_file = data.join("000000_info.json");
     let mut info: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&info_file).unwrap()).unwrap();

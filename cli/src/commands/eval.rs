@@ -141,8 +141,71 @@ struct Row {
     judged_accuracy: Option<f64>,
     /// The judged samples by family and view.
     by_family: Vec<FamilyRow>,
+    /// Sample by sample against the first model (every model but the first).
+    paired: Option<Paired>,
     loss: f64,
     skipped: Vec<String>,
+}
+
+/// Each scored sample's outcome by name: (rectangle hit, trial held where tried).
+type Outcomes = BTreeMap<String, (bool, Option<bool>)>;
+
+/// Two models on the same samples: what the second gains and loses against the first, by
+/// rectangles and by trials, each with the exact two-sided sign test's p (how often chance
+/// alone would split the changed samples at least this unevenly).
+#[derive(Debug, Serialize)]
+struct Paired {
+    against: String,
+    samples: usize,
+    rect_gained: usize,
+    rect_lost: usize,
+    rect_p: f64,
+    trials_gained: usize,
+    trials_lost: usize,
+    trials_p: f64,
+}
+
+impl Paired {
+    /// `outcomes` against `first`'s, sample by sample.
+    fn new(against: &str, first: &Outcomes, outcomes: &Outcomes) -> Self {
+        let (mut samples, mut rect, mut trials) = (0, [0usize; 2], [0usize; 2]);
+        for (name, &(hit, held)) in outcomes {
+            let Some(&(first_hit, first_held)) = first.get(name) else { continue };
+            samples += 1;
+            if hit != first_hit {
+                rect[usize::from(first_hit)] += 1;
+            }
+            if let (Some(a), Some(b)) = (first_held, held) {
+                if a != b {
+                    trials[usize::from(a)] += 1;
+                }
+            }
+        }
+        Self {
+            against: against.to_owned(),
+            samples,
+            rect_gained: rect[0],
+            rect_lost: rect[1],
+            rect_p: sign_test(rect[0], rect[1]),
+            trials_gained: trials[0],
+            trials_lost: trials[1],
+            trials_p: sign_test(trials[0], trials[1]),
+        }
+    }
+}
+
+/// The exact two-sided sign test: the chance that a fair coin over `a + b` changed samples
+/// splits them at least as unevenly as `a` against `b` (1 when nothing changed).
+fn sign_test(a: usize, b: usize) -> f64 {
+    let (n, k) = (a + b, a.min(b));
+    // P(X ≤ k) for X ~ Binomial(n, ½), its terms built in logs so that large n does not underflow.
+    let mut ln_term = n as f64 * 0.5f64.ln();
+    let mut tail = 0.0;
+    for i in 0..=k {
+        tail += ln_term.exp();
+        ln_term += ((n - i) as f64 / (i + 1) as f64).ln();
+    }
+    (2.0 * tail).min(1.0)
 }
 
 /// The judged samples of one family and view: rectangles, trials, and the judge on the
@@ -393,6 +456,7 @@ impl EvalArgs {
             .iter()
             .map(|path| ugrasp_model::load(path, &device).with_context(|| format!("--model {}", path.display())))
             .collect::<anyhow::Result<Vec<_>>>()?;
+        let mut first_outcomes: Option<(String, Outcomes)> = None;
         for (path, net) in self.model.iter().zip(&nets) {
             let bar = (!self.json).then(|| progress_bar(indices.len(), &path.display().to_string()));
             let post = ugrasp_model::PostParams {
@@ -419,9 +483,14 @@ impl EvalArgs {
             };
             let (mut drawn, mut figure_errors) = (0usize, Vec::new());
             let mut by_family: BTreeMap<(&'static str, &'static str), FamilyRow> = BTreeMap::new();
+            let mut outcomes = Outcomes::new();
             let mut on_scored = |s: Scored<'_>| {
                 let tried = source.as_ref().ok().and_then(|src| trial(src, &s));
                 let judgement = tried.as_ref().map(|(j, _)| j.clone());
+                outcomes.insert(
+                    s.sample.name.clone(),
+                    (s.top.is_some_and(|t| t.hit), judgement.as_ref().map(|j| j.held.is_some())),
+                );
                 if let (Some((j, view)), Some(folder)) = (&tried, &folder) {
                     let key = (view.family.name(), if view.elevation_deg == 90.0 { "top-down" } else { "side" });
                     let row = by_family.entry(key).or_insert_with(|| FamilyRow {
@@ -480,11 +549,15 @@ impl EvalArgs {
                 judged_held,
                 judged_accuracy: (judged > 0).then(|| judged_held as f64 / judged as f64),
                 by_family: by_family.into_values().collect(),
+                paired: first_outcomes.as_ref().map(|(name, first)| Paired::new(name, first, &outcomes)),
                 loss: e.loss,
                 skipped: e.skipped.into_iter().chain(figure_errors).collect(),
             });
             if let (Some(dir), false) = (&figures, self.json) {
                 eprintln!("{} pictures in {}", drawn, dir.display());
+            }
+            if first_outcomes.is_none() {
+                first_outcomes = Some((path.display().to_string(), outcomes));
             }
         }
         if let (Some(file), Some(rows)) = (&self.csv, &csv) {
@@ -532,6 +605,20 @@ impl EvalArgs {
                     share(f.labels_hold, f.labels)
                 );
             }
+            if let Some(p) = &r.paired {
+                let p_text = |p: f64| if p < 0.001 { "p < 0.001".to_owned() } else { format!("p = {p:.3}") };
+                println!(
+                    "  against {} on the same {} samples: rectangles +{} −{} (sign test {}), trials +{} −{} ({})",
+                    p.against,
+                    p.samples,
+                    p.rect_gained,
+                    p.rect_lost,
+                    p_text(p.rect_p),
+                    p.trials_gained,
+                    p.trials_lost,
+                    p_text(p.trials_p)
+                );
+            }
             if source.is_ok() && r.judged < r.scored {
                 println!(
                     "  grasp trials on {} of {} samples: the others' scenes are not what the generator makes today",
@@ -540,5 +627,23 @@ impl EvalArgs {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sign_test;
+
+    #[test]
+    fn the_sign_test_gives_the_binomial_tail_both_ways() {
+        assert_eq!(sign_test(0, 0), 1.0);
+        // Five of five one way: 2 × (½)⁵.
+        assert!((sign_test(5, 0) - 0.0625).abs() < 1e-12);
+        assert_eq!(sign_test(3, 7), sign_test(7, 3));
+        // 32 against 19: 2 × P(X ≤ 19) for X ~ B(51, ½), 0.09191.
+        assert!((sign_test(32, 19) - 0.0919).abs() < 5e-4, "{}", sign_test(32, 19));
+        assert_eq!(sign_test(10, 10), 1.0);
+        // Large counts do not underflow.
+        assert!(sign_test(600, 400) > 0.0 && sign_test(600, 400) < 1e-9);
     }
 }
