@@ -47,13 +47,15 @@ impl CameraKeys {
     }
 
     /// Sends a colour and depth pair until perception has refused more than `before` frames.
-    async fn until_refused(&self, bus: &Bus, color: &Image, depth: &Image, before: u64) -> NodeStatus {
+    async fn until_refused(&self, bus: &Bus, color: &Image, depth: &Image, before: u64, reason: &str) -> NodeStatus {
         let deadline = std::time::Instant::now() + T;
         loop {
             self.colors.put(color).await.unwrap();
             self.depths.put(depth).await.unwrap();
             let s = status(bus, "perception").await;
-            if s.rejected > before {
+            // The pair is put again until it is refused, so a status may still report an
+            // earlier pair's refusal, refused once more: wait for this pair's reason.
+            if s.rejected > before && s.last_error.contains(reason) {
                 return s;
             }
             assert!(
@@ -126,13 +128,13 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
     let small_depth = Image::from_depth_m(Header::new(bad_stamp, "cam"), 80, 60, &vec![0.5; 80 * 60]);
     let mut color = frame.color.clone();
     color.header.stamp = bad_stamp;
-    let s = cam.until_refused(&bus, &color, &small_depth, 0).await;
-    assert!(s.last_error.contains("color is 160×120 but depth is 80×60"), "{}", s.last_error);
+    let s = cam.until_refused(&bus, &color, &small_depth, 0, "color is 160×120 but depth is 80×60").await;
+    assert!(s.last_error.contains("43.000"), "the refusal names the frame: {}", s.last_error);
     let empty_stamp = Time { sec: 44, nanosec: 0 };
     color.header.stamp = empty_stamp;
     let empty = Image::from_depth_m(Header::new(empty_stamp, "cam"), 160, 120, &vec![f32::NAN; 160 * 120]);
-    let s = cam.until_refused(&bus, &color, &empty, s.rejected).await;
-    assert!(s.last_error.contains("every depth pixel is missing"), "{}", s.last_error);
+    let s = cam.until_refused(&bus, &color, &empty, s.rejected, "every depth pixel is missing").await;
+    assert!(s.last_error.contains("44.000"), "the refusal names the frame: {}", s.last_error);
 
     cam.until_candidates(&out, &table(Time { sec: 45, nanosec: 0 })).await;
     bus.session().close().await.unwrap();
