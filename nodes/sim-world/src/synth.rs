@@ -324,16 +324,15 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
         let j = drawn.judge(camera, &g);
         (j.held.is_some(), j.reason)
     };
-    let mut rects = Vec::new();
-    let mut rect_held = Vec::new();
+    // The metric's rectangles, each with whether it held when tried.
+    let mut truth: Vec<(GraspRect, bool)> = Vec::new();
     let mut checks = Vec::new();
     let mut sampled = [0usize; 2];
     for (label, field) in &labels {
         let object = &scene.objects[label.index as usize - 1];
         let (holds, reason) = try_grasp(label.centre[0], label.centre[1], label.angle, label.width_px);
         checks.push(LabelCheck { object: object.name.clone(), family, holds, reason });
-        rects.push(label.rect());
-        rect_held.push(holds);
+        truth.push((label.rect(), holds));
         // Grasps sampled over the object: a random pixel of it, a random angle, the chord there.
         let pixels: Vec<usize> = (0..w * h).filter(|&p| view.mask[p] == label.index).collect();
         // The grasp along the object's chord through `at` at `angle`, centred on the chord, and
@@ -358,8 +357,7 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
             if held {
                 sampled[1] += 1;
                 kept += 1;
-                rects.push(rect);
-                rect_held.push(true);
+                truth.push((rect, true));
             }
         }
         // No draw from `rng` here: the same seed keeps making the same scenes.
@@ -372,12 +370,12 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
             // As short as the label's line: the paper's rule would pick it as well (a disc's
             // shortest line has every direction), so it is a label as much as the one drawn.
             if held || rect.width <= label.width_px * (1.0 + EQUALLY_SHORT) {
-                rects.push(rect);
-                rect_held.push(held);
+                truth.push((rect, held));
             }
         }
     }
     let t3 = Instant::now();
+    let (rects, rect_held): (Vec<GraspRect>, Vec<bool>) = truth.into_iter().unzip();
     let objects = scene
         .objects
         .iter()
