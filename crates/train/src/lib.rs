@@ -403,10 +403,11 @@ pub fn train(
         return Err(TrainError::Options(format!("the {} variant has no background module", config.variant.name())));
     }
     // Held labels need the dataset's grasp trials: a dataset without them fails here, once,
-    // rather than as every sample skipped.
-    if options.labels == LabelRule::Held && !dataset.is_empty() {
-        let first = dataset.load(0).map_err(|e| TrainError::Options(e.to_string()))?;
-        if first.rect_held.is_none() {
+    // rather than as every sample skipped. Judged on the first sample that reads (a bad one is
+    // the loader's to skip, not a reason to stop).
+    if options.labels == LabelRule::Held {
+        let first = (0..dataset.len()).find_map(|i| dataset.load(i).ok());
+        if first.is_some_and(|s| s.rect_held.is_none()) {
             return Err(TrainError::Options(format!(
                 "--labels held: {} ({}) records no grasp trials of its rectangles (rect_held); \
                  train with --labels paper, or make the data with `ugrasp synth`",

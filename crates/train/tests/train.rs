@@ -202,6 +202,8 @@ fn small(variant: Variant, epochs: usize) -> TrainOptions {
 fn held_labels_need_a_dataset_that_records_its_grasp_trials() {
     let dir = tempfile::tempdir().unwrap();
     let (data, dataset) = bars_dataset(dir.path(), 2);
+    // A damaged first sample is skipped as anywhere else; the next one decides.
+    std::fs::write(data.join("000000_color.png"), b"not a png").unwrap();
     let options = TrainOptions { labels: LabelRule::Held, ..small(Variant::Baseline, 1) };
     let err = train(dataset, &options, &dir.path().join("run"), false, &Device::Cpu, &mut |_| {}).unwrap_err();
     let text = err.to_string();
