@@ -111,6 +111,10 @@ pub struct TrainArgs {
     /// with a fresh optimizer: to go on where a run's checkpoint is not at hand, or to fine-tune.
     #[arg(long)]
     pub init: Option<PathBuf>,
+    /// More datasets, comma-separated, whose every sample also trains (none validates): more
+    /// data, e.g. `ugrasp synth --side-share 1`, without moving --data's validation split.
+    #[arg(long, value_delimiter = ',')]
+    pub train_also: Vec<PathBuf>,
     /// Epochs.
     #[arg(long, default_value_t = 20)]
     pub epochs: usize,
@@ -224,6 +228,7 @@ impl TrainArgs {
             workers: self.workers,
             background: self.background.clone(),
             init: self.init.clone(),
+            train_also: self.train_also.clone(),
             max_val: self.max_val,
         }
     }
@@ -242,6 +247,9 @@ impl TrainArgs {
             dataset.format(),
             ugrasp_model::device_name(&device)
         );
+        for extra in &self.train_also {
+            println!("  every sample of {} also trains", extra.display());
+        }
         // On a terminal a bar per epoch; in a log (a background run) a line per tenth of one.
         let terminal = std::io::IsTerminal::is_terminal(&std::io::stderr());
         let mut bar: Option<(usize, indicatif::ProgressBar)> = None;

@@ -21,5 +21,5 @@ pub use labels::{
     grasp_maps, label_object, label_objects, label_objects_with_fields, GraspMaps, ObjectField, ObjectLabel, Window,
 };
 pub use rect::{angle_difference, wrap_angle, GraspRect, RectMetric};
-pub use sample::{open, Dataset, DatasetError, LoadSummary, ObjectInfo, Sample, SampleError};
+pub use sample::{open, Dataset, DatasetError, Joined, LoadSummary, ObjectInfo, Sample, SampleError};
 pub use training::{Augment, Batch, LabelRule, LoaderConfig, Split, SplitBy, Targets, TrainingSample};

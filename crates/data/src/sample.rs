@@ -2,6 +2,7 @@
 //! the file and the reason.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 use ugrasp_robot::Camera;
@@ -167,6 +168,60 @@ pub fn open(path: &Path) -> Result<Box<dyn Dataset>, DatasetError> {
         return Ok(Box::new(jacquard));
     }
     Err(DatasetError::Unknown(path.into()))
+}
+
+/// Several datasets read as one, in order: sample `i` of the second follows the first's last.
+/// The first names the whole (its format and folder); a later one's samples are named by their
+/// folder too, so that names stay unique.
+pub struct Joined {
+    parts: Vec<Arc<dyn Dataset>>,
+}
+
+impl Joined {
+    /// The datasets `parts`, the first first.
+    pub fn new(parts: Vec<Arc<dyn Dataset>>) -> Self {
+        Self { parts }
+    }
+
+    /// The dataset holding sample `i`, its index there, and whether it is the first.
+    fn locate(&self, mut i: usize) -> (&dyn Dataset, usize, bool) {
+        for (k, part) in self.parts.iter().enumerate() {
+            if i < part.len() {
+                return (part.as_ref(), i, k == 0);
+            }
+            i -= part.len();
+        }
+        panic!("sample index {i} beyond the joined datasets' end")
+    }
+}
+
+impl Dataset for Joined {
+    fn format(&self) -> &'static str {
+        self.parts.first().map_or("joined", |p| p.format())
+    }
+    fn root(&self) -> &Path {
+        self.parts.first().map_or(Path::new(""), |p| p.root())
+    }
+    fn len(&self) -> usize {
+        self.parts.iter().map(|p| p.len()).sum()
+    }
+    fn sample_name(&self, i: usize) -> String {
+        let (part, j, first) = self.locate(i);
+        if first {
+            part.sample_name(j)
+        } else {
+            format!("{}/{}", part.root().display(), part.sample_name(j))
+        }
+    }
+    fn group(&self, i: usize) -> Option<String> {
+        let (part, j, first) = self.locate(i);
+        let group = part.group(j)?;
+        Some(if first { group } else { format!("{}/{group}", part.root().display()) })
+    }
+    fn load(&self, i: usize) -> Result<Sample, SampleError> {
+        let (part, j, _) = self.locate(i);
+        part.load(j)
+    }
 }
 
 /// What a pass over a dataset met: samples read and samples skipped with their reasons.

@@ -3,9 +3,10 @@
 
 use std::path::Path;
 
+use std::sync::Arc;
 use ugrasp_data::folder::{write_index, write_sample, DatasetIndex};
 use ugrasp_data::jacquard::grasp_line;
-use ugrasp_data::{angle_difference, codec, open, GraspRect, ObjectInfo, Sample};
+use ugrasp_data::{angle_difference, codec, open, Dataset, GraspRect, Joined, ObjectInfo, Sample};
 
 const W: usize = 64;
 const H: usize = 48;
@@ -151,6 +152,38 @@ fn cornell_reads_clouds_rectangles_and_masks_from_backgrounds() {
     assert!((r.x - 30.0).abs() < 1e-9 && (r.y - 24.0).abs() < 1e-9);
     assert_eq!(s.mask.as_ref(), truth.mask.as_ref(), "the mask is what differs from the background");
     let bad = dataset.load(1).unwrap_err();
+    assert!(bad.file.ends_with("01/pcd0101r.png"), "{bad}");
+}
+
+#[test]
+fn joined_datasets_read_as_one_in_order_with_names_that_stay_unique() {
+    let dir = tempfile::tempdir().unwrap();
+    let ours = dir.path().join("ours");
+    std::fs::create_dir_all(&ours).unwrap();
+    for name in ["000000", "000001"] {
+        write_sample(&ours, &fixture_sample(name), 0.0001, serde_json::Value::Null).unwrap();
+    }
+    write_index(&ours, &DatasetIndex::new(2, 0.0001)).unwrap();
+    let cornell = dir.path().join("cornell");
+    std::fs::create_dir_all(cornell.join("01")).unwrap();
+    write_cornell_sample(&cornell.join("01"), "0100", "22 20\n38 20\n38 28\n22 28\n");
+    write_cornell_sample(&cornell.join("01"), "0101", "22 20\n38 20\n38 28\n22 28\n");
+    std::fs::write(cornell.join("01/pcd0101r.png"), b"garbage").unwrap();
+    std::fs::write(cornell.join("z.txt"), "0100 7 mug\n0101 7 mug\n").unwrap();
+    let parts: Vec<Arc<dyn Dataset>> = vec![Arc::from(open(&ours).unwrap()), Arc::from(open(&cornell).unwrap())];
+    let joined = Joined::new(parts);
+
+    assert_eq!((joined.len(), joined.format(), joined.root()), (4, "ugrasp", ours.as_path()));
+    let names: Vec<String> = (0..4).map(|i| joined.sample_name(i)).collect();
+    assert_eq!(names[..2], ["000000", "000001"], "the first dataset's names are its own");
+    assert_eq!(names[2], format!("{}/01/pcd0100", cornell.display()), "a later one's name its folder");
+    assert_eq!(joined.group(0).as_deref(), Some("scene-a"));
+    assert_eq!(joined.group(2), Some(format!("{}/7", cornell.display())), "a later one's groups its folder's");
+    // Sample 2 is the Cornell folder's first (one rectangle of 16 px), sample 3 its damaged one.
+    assert_eq!(joined.load(0).unwrap().rects, fixture_sample("000000").rects);
+    assert_eq!(joined.load(2).unwrap().rects.len(), 1);
+    assert!((joined.load(2).unwrap().rects[0].width - 16.0).abs() < 1e-9);
+    let bad = joined.load(3).unwrap_err();
     assert!(bad.file.ends_with("01/pcd0101r.png"), "{bad}");
 }
 

@@ -81,6 +81,10 @@ pub struct TrainOptions {
     /// fresh optimizer: to continue a run whose checkpoint is not at hand, or to fine-tune.
     #[serde(default)]
     pub init: Option<PathBuf>,
+    /// Datasets whose every sample also trains and none validates: more data beside the
+    /// split, the validation samples unchanged.
+    #[serde(default)]
+    pub train_also: Vec<PathBuf>,
     /// Validate on at most this many samples (all if `None`).
     pub max_val: Option<usize>,
 }
@@ -104,6 +108,7 @@ impl TrainOptions {
             workers: 1,
             background: None,
             init: None,
+            train_also: Vec::new(),
             max_val: None,
         }
     }
@@ -402,18 +407,25 @@ pub fn train(
     if options.stage == Stage::Background && !matches!(config.variant, Variant::Background | Variant::Full) {
         return Err(TrainError::Options(format!("the {} variant has no background module", config.variant.name())));
     }
+    let extra = options
+        .train_also
+        .iter()
+        .map(|path| ugrasp_data::open(path).map(Arc::from).map_err(|e| file_err(path, e)))
+        .collect::<Result<Vec<Arc<dyn Dataset>>, _>>()?;
     // Held labels need the dataset's grasp trials: a dataset without them fails here, once,
     // rather than as every sample skipped. Judged on the first sample that reads (a bad one is
     // the loader's to skip, not a reason to stop).
     if options.labels == LabelRule::Held {
-        let first = (0..dataset.len()).find_map(|i| dataset.load(i).ok());
-        if first.is_some_and(|s| s.rect_held.is_none()) {
-            return Err(TrainError::Options(format!(
-                "--labels held: {} ({}) records no grasp trials of its rectangles (rect_held); \
-                 train with --labels paper, or make the data with `ugrasp synth`",
-                dataset.root().display(),
-                dataset.format()
-            )));
+        for set in std::iter::once(&dataset).chain(&extra) {
+            let first = (0..set.len()).find_map(|i| set.load(i).ok());
+            if first.is_some_and(|s| s.rect_held.is_none()) {
+                return Err(TrainError::Options(format!(
+                    "--labels held: {} ({}) records no grasp trials of its rectangles (rect_held); \
+                     train with --labels paper, or make the data with `ugrasp synth`",
+                    set.root().display(),
+                    set.format()
+                )));
+            }
         }
     }
     // Initial weights: the checkpoint's, or seeded random ones with the pretrained module.
@@ -477,7 +489,17 @@ pub fn train(
     if let Some(m) = options.max_val {
         val.truncate(m);
     }
-    if parts.train.is_empty() {
+    // The split's samples keep their indices; the other datasets' follow them, all training.
+    let mut train_indices = parts.train.clone();
+    let dataset: Arc<dyn Dataset> = if extra.is_empty() {
+        dataset
+    } else {
+        let first = dataset.len();
+        let joined = ugrasp_data::Joined::new(std::iter::once(dataset).chain(extra).collect());
+        train_indices.extend(first..joined.len());
+        Arc::new(joined)
+    };
+    if train_indices.is_empty() {
         return Err(TrainError::Options(format!("no training sample in {} samples", dataset.len())));
     }
     let loader = LoaderConfig {
@@ -490,7 +512,7 @@ pub fn train(
         workers: options.workers,
         ..LoaderConfig::default()
     };
-    let batches_per_epoch = parts.train.len().div_ceil(options.batch);
+    let batches_per_epoch = train_indices.len().div_ceil(options.batch);
     // The schedule counts the optimizer's steps, which a checkpoint keeps: a resumed run takes
     // the rates it would have taken (a grown --epochs stretches the rest of the curve).
     let run_steps = (options.epochs * batches_per_epoch) as u64;
@@ -500,7 +522,7 @@ pub fn train(
         let (mut sum, mut count, mut seen) = (0.0f64, 0usize, 0usize);
         let mut term_sums: Vec<(String, f64)> = Vec::new();
         let mut skipped = Vec::new();
-        for (k, batch) in batches(dataset.clone(), &parts.train, loader, epoch as u64).into_iter().enumerate() {
+        for (k, batch) in batches(dataset.clone(), &train_indices, loader, epoch as u64).into_iter().enumerate() {
             skipped.extend(batch.skipped.iter().map(|e| e.to_string()));
             if batch.samples.is_empty() {
                 continue;

@@ -199,6 +199,41 @@ fn small(variant: Variant, epochs: usize) -> TrainOptions {
 }
 
 #[test]
+fn train_also_trains_on_every_sample_of_another_dataset_and_never_validates_on_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, dataset) = bars_dataset(dir.path(), 4);
+    let extra = dir.path().join("extra");
+    std::fs::create_dir_all(&extra).unwrap();
+    write_bars(&extra, 3);
+    // One damaged sample in each: where each is reported says what it was used for.
+    std::fs::write(data.join("000002_color.png"), b"not a png").unwrap();
+    std::fs::write(extra.join("000001_color.png"), b"not a png").unwrap();
+    // Every sample of --data validates: alone, nothing is left to train on.
+    let alone = TrainOptions { train_fraction: 0.0, max_val: None, ..small(Variant::Baseline, 1) };
+    let err = train(dataset.clone(), &alone, &dir.path().join("alone"), false, &Device::Cpu, &mut |_| {}).unwrap_err();
+    assert!(err.to_string().contains("no training sample"), "{err}");
+
+    let with = TrainOptions { train_also: vec![extra.clone()], ..alone.clone() };
+    let mut batches = None;
+    let log = train(dataset.clone(), &with, &dir.path().join("with"), false, &Device::Cpu, &mut |e| {
+        if let Event::Batch(p) = e {
+            batches = Some(p.batches);
+        }
+    })
+    .unwrap();
+    assert_eq!(batches, Some(2), "the other dataset's 3 samples in batches of 2");
+    let skipped = &log[0].skipped;
+    let count = |file: &Path| skipped.iter().filter(|s| s.contains(&*file.to_string_lossy())).count();
+    assert_eq!(count(&extra.join("000001_color.png")), 1, "trained on once, never validated: {skipped:?}");
+    assert_eq!(count(&data.join("000002_color.png")), 1, "validated once, never trained on: {skipped:?}");
+    assert_eq!(skipped.len(), 2, "{skipped:?}");
+
+    let missing = TrainOptions { train_also: vec![dir.path().join("nothing")], ..with };
+    let err = train(dataset, &missing, &dir.path().join("missing"), false, &Device::Cpu, &mut |_| {}).unwrap_err();
+    assert!(err.to_string().contains("nothing") && err.to_string().contains("not a folder"), "{err}");
+}
+
+#[test]
 fn held_labels_need_a_dataset_that_records_its_grasp_trials() {
     let dir = tempfile::tempdir().unwrap();
     let (data, dataset) = bars_dataset(dir.path(), 2);
