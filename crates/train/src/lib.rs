@@ -410,7 +410,9 @@ pub fn train(
     let extra = options
         .train_also
         .iter()
-        .map(|path| ugrasp_data::open(path).map(Arc::from).map_err(|e| file_err(path, e)))
+        .map(|path| {
+            ugrasp_data::open(path).map(Arc::from).map_err(|e| TrainError::Options(format!("--train-also: {e}")))
+        })
         .collect::<Result<Vec<Arc<dyn Dataset>>, _>>()?;
     // Held labels need the dataset's grasp trials: a dataset without them fails here, once,
     // rather than as every sample skipped. Judged on the first sample that reads (a bad one is

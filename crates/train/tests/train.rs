@@ -230,7 +230,9 @@ fn train_also_trains_on_every_sample_of_another_dataset_and_never_validates_on_i
 
     let missing = TrainOptions { train_also: vec![dir.path().join("nothing")], ..with };
     let err = train(dataset, &missing, &dir.path().join("missing"), false, &Device::Cpu, &mut |_| {}).unwrap_err();
-    assert!(err.to_string().contains("nothing") && err.to_string().contains("not a folder"), "{err}");
+    let text = err.to_string();
+    assert!(text.starts_with("--train-also: ") && text.contains("nothing: not a folder"), "{err}");
+    assert_eq!(text.matches("nothing").count(), 1, "the folder named once: {err}");
 }
 
 #[test]
