@@ -5,12 +5,12 @@
 use std::process::Command;
 
 /// The card's held-out figure: `ugrasp synth --n 40 --seed 77` scored by `ugrasp eval
-/// --samples all` (top-1 rectangle accuracy, image-wise), on the development VM (AVX-512).
+/// --samples all` (top-1 rectangle accuracy, image-wise), on a 2-core AMD EPYC VM (AVX2 kernels).
 const HELD_OUT_SAMPLES: u64 = 40;
-const HELD_OUT_HITS: u64 = 32;
+const HELD_OUT_HITS: u64 = 35;
 /// Of the same top grasps, those that hold when the world's grasp judge tries them on the
 /// sample's scene (the card's "grasp trials" figure).
-const HELD_OUT_JUDGED: u64 = 8;
+const HELD_OUT_JUDGED: u64 = 12;
 /// The same with `--width-over-q false`.
 const HELD_OUT_HITS_PLAIN: u64 = 29;
 /// Another CPU's kernels (AVX2, portable) round differently in the last bits, which can tip
