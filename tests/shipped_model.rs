@@ -13,7 +13,7 @@ const HELD_OUT_HITS: u64 = 35;
 const HELD_OUT_JUDGED: u64 = 12;
 /// The same with `--width-over-q false`.
 const HELD_OUT_HITS_PLAIN: u64 = 29;
-/// Another CPU's kernels (AVX2, portable) round differently in the last bits, which can tip
+/// Another CPU's kernels (AVX-512, portable) round differently in the last bits, which can tip
 /// a sample whose top peak is a near tie: one sample either way is the same model.
 const HELD_OUT_SLACK: u64 = 1;
 
