@@ -89,9 +89,10 @@ pub struct EvalArgs {
     /// Zero Q where the sensor has no depth (perception's `zero_q_on_holes`; closed-loop trials too).
     #[arg(long, default_value_t = ugrasp_model::PostParams::default().zero_q_on_holes, action = clap::ArgAction::Set)]
     pub zero_q_on_holes: bool,
-    /// Divide each peak's width by its Q (perception's `width_over_q`; closed-loop trials too).
-    #[arg(long, default_value_t = ugrasp_model::PostParams::default().width_over_q, action = clap::ArgAction::Set)]
-    pub width_over_q: bool,
+    /// Divide each peak's width by its Q (perception's `width_over_q`; closed-loop trials too);
+    /// unset, as each model's width head says (its .json's `width_head`).
+    #[arg(long, action = clap::ArgAction::Set)]
+    pub width_over_q: Option<bool>,
     /// The views of each frame whose maps are averaged (perception's `views`; closed-loop trials too).
     #[arg(long, value_enum, default_value = "one")]
     pub views: ViewsArg,
@@ -129,6 +130,8 @@ pub struct EvalArgs {
 struct Row {
     model: String,
     variant: &'static str,
+    /// Whether its widths were divided by Q (`--width-over-q`, else its width head's).
+    width_over_q: bool,
     samples: usize,
     scored: usize,
     hits: usize,
@@ -346,7 +349,9 @@ impl EvalArgs {
         // Perception's post-processing from the flags it shares with offline scoring.
         let mut perception = toml::Table::new();
         perception.insert("zero_q_on_holes".into(), self.zero_q_on_holes.into());
-        perception.insert("width_over_q".into(), self.width_over_q.into());
+        if let Some(divide) = self.width_over_q {
+            perception.insert("width_over_q".into(), divide.into());
+        }
         perception.insert("views".into(), toml::Value::try_from(ugrasp_model::Views::from(self.views))?);
         let plan = |model: &PathBuf, orientation: &str, set: &TestSet| TrialPlan {
             weights: model.display().to_string(),
@@ -541,6 +546,7 @@ impl EvalArgs {
             rows.push(Row {
                 model: path.display().to_string(),
                 variant: net.config.variant.name(),
+                width_over_q: post.for_network(&net.config).divides_width_by_q(),
                 samples: e.samples,
                 scored: e.scored,
                 hits: e.hits,
@@ -579,13 +585,17 @@ impl EvalArgs {
             return Ok(());
         }
         println!("{} ({} samples, {:?}): top-1 rectangle accuracy", data.display(), indices.len(), self.samples);
-        println!("{:<40} {:<11} {:>8} {:>10} {:>9} {:>9}", "model", "variant", "scored", "accuracy", "judged", "loss");
+        println!(
+            "{:<40} {:<11} {:>7} {:>8} {:>10} {:>9} {:>9}",
+            "model", "variant", "width÷Q", "scored", "accuracy", "judged", "loss"
+        );
         let percent = |a: Option<f64>| a.map_or("–".to_owned(), |a| format!("{:.1} %", 100.0 * a));
         for r in &rows {
             println!(
-                "{:<40} {:<11} {:>8} {:>10} {:>9} {:>9.5}",
+                "{:<40} {:<11} {:>7} {:>8} {:>10} {:>9} {:>9.5}",
                 r.model,
                 r.variant,
+                if r.width_over_q { "yes" } else { "no" },
                 r.scored,
                 percent(r.accuracy),
                 percent(r.judged_accuracy),

@@ -175,7 +175,7 @@ mod tests {
     use super::*;
 
     fn small(variant: Variant, seed: u64, path: &Path) -> std::collections::HashMap<String, candle_core::Tensor> {
-        let config = Config { variant, base_channels: 2, input_size: 16, width_scale_px: 150.0 };
+        let config = Config { variant, base_channels: 2, input_size: 16, ..Config::paper(variant) };
         let tensors = ugrasp_model::random_weights(&config, seed, &Device::Cpu).unwrap();
         ugrasp_model::save(path, &config, &tensors).unwrap();
         tensors

@@ -188,12 +188,7 @@ impl TrainArgs {
             StageArg::Main => Stage::Main,
         };
         TrainOptions {
-            model: Config {
-                variant: self.variant,
-                base_channels: self.base_channels,
-                input_size: self.size,
-                width_scale_px: Config::paper(self.variant).width_scale_px,
-            },
+            model: Config { base_channels: self.base_channels, input_size: self.size, ..Config::paper(self.variant) },
             stage,
             epochs: self.epochs,
             batch: self.batch,

@@ -677,7 +677,7 @@ mod tests {
         let node = nodes.iter().find(|n| n.kind == NodeKind::Perception).expect("a perception node");
         let params: ugrasp_perception::Params = toml::Value::Table(node.params.clone()).try_into().unwrap();
         assert_eq!(params.weights, "models/full.safetensors");
-        assert!(!params.width_over_q, "the default is on: the plan's off must reach the node");
+        assert_eq!(params.width_over_q, Some(false), "unset by default: the plan's off must reach the node");
         assert_eq!(params.views, ugrasp_model::Views::Dihedral);
         assert_eq!(params.threshold, ugrasp_perception::Params::default().threshold);
     }

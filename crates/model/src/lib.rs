@@ -21,7 +21,7 @@ pub use preprocess::{
     Frame, PrepareError, Prepared,
 };
 pub use tape::{Gradients, Tape, Value};
-pub use ugnet::{Background, ConfidenceNet, Config, Fusion, Heads, Outputs, UNet, UgNet, Variant};
+pub use ugnet::{Background, ConfidenceNet, Config, Fusion, Heads, Outputs, UNet, UgNet, Variant, WidthHead};
 pub use views::{run, Views};
 pub use weights::{
     build, config_path, expected_shapes, find_file, load, random_weights, save, WeightsError, DEFAULT_MODEL,

@@ -30,8 +30,10 @@ pub struct PostParams {
     /// Divide the width at a peak by the peak's Q (clamped to [0.1, 1]). Trained by MSE with
     /// width 0 outside the label windows, the width head predicts about Q × the width where
     /// the network is unsure a pixel is in one (the mean of w and 0), and Q is that
-    /// uncertainty: dividing undoes it. On by default, chosen by measurement (`models/README.md`).
-    pub width_over_q: bool,
+    /// uncertainty: dividing undoes it (chosen by measurement, `models/README.md`). Unset (the
+    /// default), the network's own width head decides ([`PostParams::for_network`]): on for
+    /// the paper's width term, off for a head trained inside the windows only.
+    pub width_over_q: Option<bool>,
     /// The views of the frame whose maps are averaged before the peaks (test-time
     /// augmentation; one, the paper's, by default).
     pub views: crate::views::Views,
@@ -48,9 +50,26 @@ impl Default for PostParams {
             top_k: 5,
             width_scale_px: 150.0,
             zero_q_on_holes: false,
-            width_over_q: true,
+            width_over_q: None,
             views: crate::views::Views::One,
         }
+    }
+}
+
+impl PostParams {
+    /// These parameters for a network of `config`: its width scale, and `width_over_q` as its
+    /// width head says where it was not set.
+    pub fn for_network(self, config: &crate::Config) -> Self {
+        Self {
+            width_scale_px: config.width_scale_px as f32,
+            width_over_q: Some(self.width_over_q.unwrap_or(config.width_head.divide_by_q())),
+            ..self
+        }
+    }
+
+    /// Whether widths are divided by Q: as set, else as the paper's width term needs.
+    pub fn divides_width_by_q(&self) -> bool {
+        self.width_over_q.unwrap_or(crate::WidthHead::default().divide_by_q())
     }
 }
 
@@ -216,7 +235,7 @@ pub fn grasps(
             let raw = raw_depth[pv * frame_width + pu];
             let (depth_m, depth_estimated) =
                 if crate::preprocess::is_missing(raw) { (prepared.depth_m(maps.depth[i]), true) } else { (raw, false) };
-            let shrink = if params.width_over_q { maps.q[i].clamp(0.1, 1.0) } else { 1.0 };
+            let shrink = if params.divides_width_by_q() { maps.q[i].clamp(0.1, 1.0) } else { 1.0 };
             let width_px = width[i] / shrink * params.width_scale_px / scale;
             Grasp {
                 x,

@@ -76,12 +76,35 @@ pub struct Config {
     pub input_size: usize,
     /// Width represented by 1.0 of the width output (input px), GG-CNN's convention.
     pub width_scale_px: f64,
+    /// What the width output was trained to be (a file without it: the paper's width term).
+    #[serde(default)]
+    pub width_head: WidthHead,
+}
+
+/// What a trained width output means, which decides how perception reads it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WidthHead {
+    /// Trained against a width of 0 outside the label windows (the paper's width term): where
+    /// the network is unsure a pixel is a grasp it predicts about Q × the opening, so the
+    /// opening is the output divided by Q.
+    #[default]
+    QTimesOpening,
+    /// Trained inside the label windows only: the opening itself, not to be divided.
+    Opening,
+}
+
+impl WidthHead {
+    /// Whether the post-processing divides this head's widths by Q (`PostParams::width_over_q`).
+    pub fn divide_by_q(self) -> bool {
+        self == Self::QTimesOpening
+    }
 }
 
 impl Config {
     /// A variant at the paper's size: 336×336, channels 16–256.
     pub fn paper(variant: Variant) -> Self {
-        Self { variant, base_channels: 16, input_size: 336, width_scale_px: 150.0 }
+        Self { variant, base_channels: 16, input_size: 336, width_scale_px: 150.0, width_head: WidthHead::default() }
     }
 
     fn channels(&self) -> [usize; 5] {

@@ -44,7 +44,7 @@ fn compare_at(
     what: &str,
 ) -> usize {
     let d = Device::Cpu;
-    let config = Config { variant, base_channels, input_size: n, width_scale_px: 40.0 };
+    let config = Config { variant, base_channels, input_size: n, width_scale_px: 40.0, ..Config::paper(variant) };
     let (varmap, net) = network(&config, 3);
     let input = |c: usize, seed: u32| Tensor::from_vec(pseudo_random(c * n * n, seed), (1, c, n, n), &d).unwrap();
     let (rgb, depth, conf) = (input(3, 1), input(1, 2), input(2, 3));

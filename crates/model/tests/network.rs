@@ -4,7 +4,9 @@ use std::collections::HashMap;
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarBuilder;
-use ugrasp_model::{build, expected_shapes, load, random_weights, save, Config, UgNet, Variant, WeightsError};
+use ugrasp_model::{
+    build, expected_shapes, load, random_weights, save, Config, UgNet, Variant, WeightsError, WidthHead,
+};
 
 fn zeros_net(config: &Config) -> UgNet {
     UgNet::new(config, VarBuilder::zeros(DType::F32, &Device::Cpu)).unwrap()
@@ -109,6 +111,17 @@ fn safetensors_round_trip_and_mismatches_name_the_tensor_and_both_shapes() {
     let a = loaded.forward(&rgb, &depth, &conf).unwrap().q.flatten_all().unwrap().to_vec1::<f32>().unwrap();
     let b = original.forward(&rgb, &depth, &conf).unwrap().q.flatten_all().unwrap().to_vec1::<f32>().unwrap();
     assert_eq!(a, b);
+    // The width head travels in the .json; a file from before the field reads as the paper's.
+    assert_eq!(loaded.config.width_head, WidthHead::QTimesOpening);
+    let opening = Config { width_head: WidthHead::Opening, ..config.clone() };
+    save(&path, &opening, &tensors).unwrap();
+    assert_eq!(load(&path, &Device::Cpu).unwrap().config, opening);
+    let json = dir.path().join("model.json");
+    let old = std::fs::read_to_string(&json).unwrap().replace(",\n  \"width_head\": \"opening\"", "");
+    assert!(!old.contains("width_head"), "{old}");
+    std::fs::write(&json, old).unwrap();
+    assert_eq!(load(&path, &Device::Cpu).unwrap().config.width_head, WidthHead::QTimesOpening);
+    save(&path, &config, &tensors).unwrap();
     // Same seed, same weights; another seed, others.
     let again = random_weights(&config, 3, &Device::Cpu).unwrap();
     let name = "heads.q.weight";

@@ -2,7 +2,10 @@
 
 use std::f32::consts::{FRAC_PI_2, FRAC_PI_4};
 
-use ugrasp_model::{decode_angle, gaussian_blur, grasps, inpaint, peaks, prepare, CropResize, Frame, Maps, PostParams};
+use ugrasp_model::{
+    decode_angle, gaussian_blur, grasps, inpaint, peaks, prepare, Config, CropResize, Frame, Maps, PostParams, Variant,
+    WidthHead,
+};
 
 #[test]
 fn inpainting_fills_holes_of_known_shape() {
@@ -154,7 +157,7 @@ fn a_known_peak_becomes_a_grasp_with_metres_and_a_missing_depth_is_estimated() {
             m.sin[y * n + x] = 0.8f32.sin();
         }
     }
-    let params = PostParams { min_distance: 4, width_over_q: false, ..PostParams::default() };
+    let params = PostParams { min_distance: 4, width_over_q: Some(false), ..PostParams::default() };
     let g = grasps(&m, &prepared, &depth, w, 600.0, &params);
     assert_eq!(g.len(), 1, "{g:?}");
     let g = g[0];
@@ -197,8 +200,13 @@ fn width_over_q_undoes_the_width_heads_shrinking_where_q_is_low() {
                 m.q[y * n + x] = peak_q * (-r2 / 8.0).exp();
             }
         }
-        let params =
-            PostParams { min_distance: 4, threshold: 0.0, q_sigma: 0.0, width_over_q, ..PostParams::default() };
+        let params = PostParams {
+            min_distance: 4,
+            threshold: 0.0,
+            q_sigma: 0.0,
+            width_over_q: Some(width_over_q),
+            ..PostParams::default()
+        };
         let g = grasps(&m, &prepared, &depth, w, 600.0, &params);
         assert_eq!((g[0].x, g[0].y), (20, 12));
         g[0].width_px
@@ -210,7 +218,16 @@ fn width_over_q_undoes_the_width_heads_shrinking_where_q_is_low() {
     // Q above 1 does not narrow it; Q near 0 widens it at most tenfold.
     assert!((width_at(1.5, true) - 45.0).abs() < 0.1);
     assert!((width_at(0.02, true) - 450.0).abs() < 0.5);
-    assert!(PostParams::default().width_over_q);
+    // Unset, the network's width head decides: divided for the paper's width term, not for a
+    // head trained inside the windows; set, the setting stands.
+    let config = |width_head| Config { width_head, ..Config::paper(Variant::Full) };
+    assert!(PostParams::default().width_over_q.is_none() && PostParams::default().divides_width_by_q());
+    assert!(PostParams::default().for_network(&config(WidthHead::QTimesOpening)).divides_width_by_q());
+    assert!(!PostParams::default().for_network(&config(WidthHead::Opening)).divides_width_by_q());
+    let forced = PostParams { width_over_q: Some(true), ..PostParams::default() };
+    assert!(forced.for_network(&config(WidthHead::Opening)).divides_width_by_q());
+    let scaled = PostParams::default().for_network(&Config { width_scale_px: 40.0, ..config(WidthHead::Opening) });
+    assert_eq!(scaled.width_scale_px, 40.0);
 }
 
 #[test]

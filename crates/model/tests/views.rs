@@ -58,7 +58,7 @@ fn assert_moved(before: &Maps, after: &Maps, source: &dyn Fn(usize, usize) -> (u
 }
 
 fn net(variant: Variant) -> ugrasp_model::UgNet {
-    let config = Config { variant, base_channels: 4, input_size: N, width_scale_px: 150.0 };
+    let config = Config { variant, base_channels: 4, input_size: N, ..Config::paper(variant) };
     build(&config, random_weights(&config, 11, &Device::Cpu).unwrap(), "random", &Device::Cpu).unwrap()
 }
 

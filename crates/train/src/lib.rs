@@ -47,7 +47,7 @@ pub enum Stage {
 /// Everything a run is made of; saved in its checkpoint so that a resume continues the same run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainOptions {
-    /// The network.
+    /// The network (its `width_head` is set from `lambdas.width_region` when the run starts).
     pub model: Config,
     /// The step.
     pub stage: Stage,
@@ -304,6 +304,13 @@ pub fn step(
     Ok(loss)
 }
 
+/// `options` with the model's width head the one its width term trains, so that the saved
+/// model tells perception how to read it (a checkpoint from before the field reads the same).
+fn with_width_head(options: &TrainOptions) -> TrainOptions {
+    let model = Config { width_head: options.lambdas.width_region.head(), ..options.model.clone() };
+    TrainOptions { model, ..options.clone() }
+}
+
 /// The network over the variables of `varmap` (as they are now).
 fn network(varmap: &VarMap, config: &Config, device: &Device) -> Result<UgNet, TrainError> {
     UgNet::new(config, VarBuilder::from_varmap(varmap, DType::F32, device)).map_err(candle("building the network"))
@@ -398,6 +405,7 @@ pub fn train(
     device: &Device,
     progress: &mut dyn FnMut(Event<'_>),
 ) -> Result<Vec<EpochLog>, TrainError> {
+    let options = &with_width_head(options);
     let files = RunFiles { dir: dir.into() };
     std::fs::create_dir_all(dir).map_err(|e| file_err(dir, e))?;
     if options.batch == 0 || options.epochs == 0 {
@@ -436,7 +444,8 @@ pub fn train(
             std::fs::read_to_string(files.checkpoint_info()).map_err(|e| file_err(&files.checkpoint_info(), e))?;
         let info: CheckpointInfo = serde_json::from_str(&text).map_err(|e| file_err(&files.checkpoint_info(), e))?;
         // The schedule may be lengthened; everything else must be the run's own.
-        let same = TrainOptions { epochs: 0, ..info.options.clone() } == TrainOptions { epochs: 0, ..options.clone() };
+        let same = TrainOptions { epochs: 0, ..with_width_head(&info.options) }
+            == TrainOptions { epochs: 0, ..options.clone() };
         if !same {
             return Err(TrainError::Options(format!(
                 "{}: the checkpoint was made with other options; resume with the same ones (only --epochs may change)",
@@ -456,7 +465,9 @@ pub fn train(
             let net = ugrasp_model::load(path, device).map_err(|e| file_err(path, e))?;
             // The network is fully convolutional: its weights fit any input size, so a run may
             // start from a model trained at another one.
-            if (Config { input_size: config.input_size, ..net.config }) != *config {
+            // Nor need its width head be the one this run trains.
+            let comparable = Config { input_size: config.input_size, width_head: config.width_head, ..net.config };
+            if comparable != *config {
                 return Err(file_err(path, format!("is a {:?}, not the {:?} being trained", net.config, config)));
             }
             // `load` checked every name and shape against the network.
@@ -558,7 +569,7 @@ pub fn train(
             options.stage,
             &options.lambdas,
             options.labels,
-            &PostParams { width_over_q: options.lambdas.width_region.width_over_q(), ..PostParams::default() },
+            &PostParams::default(),
             device,
             &mut |_| {},
             &mut |_| {},
@@ -732,8 +743,7 @@ pub fn evaluate(
     let min_area_px = LoaderConfig::default().min_area_px;
     // The metric scores the top-1 grasp whatever its quality (as GG-CNN's and the paper's
     // evaluations do): perception's threshold decides whether to act, not what the best is.
-    let post =
-        PostParams { width_scale_px: config.width_scale_px as f32, top_k: 1, threshold: f32::NEG_INFINITY, ..*post };
+    let post = PostParams { top_k: 1, threshold: f32::NEG_INFINITY, ..post.for_network(config) };
     let metric = RectMetric::default();
     let mut e = Evaluation::default();
     let mut loss_sum = 0.0f64;

@@ -4,7 +4,7 @@
 use candle_core::{Device, Result, Tensor, D};
 use serde::{Deserialize, Serialize};
 use ugrasp_data::TrainingSample;
-use ugrasp_model::Outputs;
+use ugrasp_model::{Outputs, WidthHead};
 
 /// The weight of each loss term (the paper sets all to 1).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -68,9 +68,12 @@ pub enum WidthRegion {
 }
 
 impl WidthRegion {
-    /// Whether perception should divide this network's widths by Q (`PostParams::width_over_q`).
-    pub fn width_over_q(self) -> bool {
-        self == Self::Everywhere
+    /// The width head this term trains (saved with the model, read by perception).
+    pub fn head(self) -> WidthHead {
+        match self {
+            Self::Everywhere => WidthHead::QTimesOpening,
+            Self::Windows => WidthHead::Opening,
+        }
     }
 }
 

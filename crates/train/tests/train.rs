@@ -9,7 +9,7 @@ use candle_core::{Device, Tensor, Var};
 use candle_nn::optim::Optimizer;
 use ugrasp_data::folder::{write_index, write_sample, DatasetIndex};
 use ugrasp_data::{Augment, Dataset, LabelRule, Sample};
-use ugrasp_model::{max_pool2, upsample2, Config, Variant};
+use ugrasp_model::{max_pool2, upsample2, Config, Variant, WidthHead};
 use ugrasp_train::{
     adam::candle_adam, depth_loss, main_loss, train, Adam, AdamConfig, AngleWeighting, BatchTensors, Event, Lambdas,
     LrSchedule, Stage, TrainOptions, WidthRegion,
@@ -134,7 +134,7 @@ fn a_width_loss_in_the_windows_leaves_the_table_untaught() {
     assert!((width_term(WidthRegion::Everywhere) - 4.0 / 16.0 / 4.0).abs() < 1e-7);
     assert!((width_term(WidthRegion::Windows) - 2.0 / 16.0 / 4.0).abs() < 1e-7);
     // Such a network's widths are not divided by Q.
-    assert!(WidthRegion::Everywhere.width_over_q() && !WidthRegion::Windows.width_over_q());
+    assert!(WidthRegion::Everywhere.head().divide_by_q() && !WidthRegion::Windows.head().divide_by_q());
 }
 
 const W: usize = 64;
@@ -187,7 +187,7 @@ fn bars_dataset(root: &Path, n: usize) -> (std::path::PathBuf, Arc<dyn Dataset>)
 
 fn small(variant: Variant, epochs: usize) -> TrainOptions {
     TrainOptions {
-        model: Config { variant, base_channels: 4, input_size: 32, width_scale_px: 40.0 },
+        model: Config { variant, base_channels: 4, input_size: 32, width_scale_px: 40.0, ..Config::paper(variant) },
         epochs,
         batch: 2,
         adam: AdamConfig { lr: 3e-3, ..AdamConfig::default() },
@@ -376,6 +376,14 @@ fn a_run_can_start_from_a_models_weights() {
         .map(|(name, t)| (t - &d[name]).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap())
         .fold(0.0f32, f32::max);
     assert!(moved < 1e-6, "at 48² the weights moved by {moved}");
+    // Fine-tuned with the width term inside the windows, the saved model says its width head
+    // is the opening itself, which perception then does not divide by Q.
+    let windows =
+        TrainOptions { lambdas: Lambdas { width_region: WidthRegion::Windows, ..options.lambdas }, ..options };
+    train(dataset.clone(), &windows, &dir.path().join("e"), false, &Device::Cpu, &mut |_| {}).unwrap();
+    let head = |run: &str| ugrasp_model::load(&dir.path().join(run), &Device::Cpu).unwrap().config.width_head;
+    assert_eq!(head("a/model.safetensors"), WidthHead::QTimesOpening);
+    assert_eq!(head("e/model.safetensors"), WidthHead::Opening);
     // Weights of another network are refused, naming the file.
     let other = TrainOptions { init: Some(model), ..small(Variant::Full, 1) };
     let err = train(dataset, &other, &dir.path().join("c"), false, &Device::Cpu, &mut |_| {}).unwrap_err();

@@ -76,7 +76,7 @@ impl Detector {
                 (net, format!("{}/random-seed-{seed}", config.variant.name()), true)
             }
         };
-        let post = PostParams { width_scale_px: net.config.width_scale_px as f32, ..post };
+        let post = post.for_network(&net.config);
         Ok(Self { net, device, post, model, untrained })
     }
 

@@ -62,8 +62,9 @@ pub struct Params {
     pub publish_maps: bool,
     /// Zero Q where the sensor has no depth; off, grasps on holes use the network's depth.
     pub zero_q_on_holes: bool,
-    /// Divide each candidate's width by its Q (the width head's shortfall where it is unsure).
-    pub width_over_q: bool,
+    /// Divide each candidate's width by its Q (the width head's shortfall where it is unsure);
+    /// unset, as the model's width head says (its .json's `width_head`).
+    pub width_over_q: Option<bool>,
     /// The views of each frame whose maps are averaged: `one` (the paper), `flips` (4 runs)
     /// or `dihedral` (8 runs).
     pub views: Views,
@@ -295,5 +296,28 @@ mod tests {
             let gpu = with("cuda:0").unwrap_err().to_string();
             assert!(gpu.contains("--features cuda"), "{gpu}");
         }
+    }
+
+    #[test]
+    fn an_unset_width_over_q_follows_the_models_width_head_and_a_set_one_stands() {
+        let dir = tempfile::tempdir().unwrap();
+        let divides = |head: ugrasp_model::WidthHead, param: &[&str]| -> Option<bool> {
+            let config = Config { input_size: 32, base_channels: 2, width_head: head, ..Config::paper(Variant::Full) };
+            let path = dir.path().join("model.safetensors");
+            let tensors = ugrasp_model::random_weights(&config, 1, &candle_core::Device::Cpu).unwrap();
+            ugrasp_model::save(&path, &config, &tensors).unwrap();
+            let mut args = vec![format!("weights={}", path.display()), "device=cpu".into()];
+            args.extend(param.iter().map(|p| p.to_string()));
+            let params: Params = ugrasp_bus::parse_params(&args).unwrap();
+            match params.source().unwrap() {
+                Source::Network(detector) => detector.post.width_over_q,
+                Source::Oracle => panic!("a network was asked for"),
+            }
+        };
+        use ugrasp_model::WidthHead::{Opening, QTimesOpening};
+        assert_eq!(divides(QTimesOpening, &[]), Some(true));
+        assert_eq!(divides(Opening, &[]), Some(false));
+        assert_eq!(divides(Opening, &["width_over_q=true"]), Some(true));
+        assert_eq!(divides(QTimesOpening, &["width_over_q=false"]), Some(false));
     }
 }
