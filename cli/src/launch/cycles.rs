@@ -18,13 +18,14 @@ pub const SUPERVISOR_IDENTITY: &str = "supervisor";
 /// `shutdown`. The reports are `None` when the graph ended first. `wait_for` bounds the wait
 /// for every node's liveliness; `on_report` sees each cycle's report as it comes.
 pub async fn run_graph_with_cycles(
-    nodes: Vec<NodeSpec>,
+    mut nodes: Vec<NodeSpec>,
     namespace: &Namespace,
     config: &CycleConfig,
     shutdown: &Shutdown,
     wait_for: Duration,
     on_report: &mut dyn FnMut(&CycleReport),
 ) -> anyhow::Result<(Vec<NodeOutcome>, Option<Vec<CycleReport>>)> {
+    wait_for_the_loop(&mut nodes);
     // Join the graph the way its nodes do.
     let client = nodes
         .iter()
@@ -68,6 +69,25 @@ pub async fn run_graph_with_cycles(
     Ok((outcomes, reports.transpose()?))
 }
 
+/// Makes each world on simulated time wait for the loop's outcome subscriber too (the last it
+/// makes) before time starts: otherwise a fast perception can plan, and the arm execute, the
+/// first scene's grasp before the loop listens, and the loop's first attempt is the second
+/// scene. A `wait_for` that is not a list is left for the world to refuse.
+fn wait_for_the_loop(nodes: &mut [NodeSpec]) {
+    let outcome = toml::Value::from(ugrasp_interfaces::GRASP_OUTCOME.path);
+    for node in nodes.iter_mut().filter(|n| n.kind == NodeKind::SimWorld && n.sim_time) {
+        let mut topics = match node.params.get("wait_for") {
+            None => ugrasp_sim_world::Params::default().wait_for.into_iter().map(toml::Value::from).collect(),
+            Some(toml::Value::Array(topics)) => topics.clone(),
+            Some(_) => continue,
+        };
+        if !topics.contains(&outcome) {
+            topics.push(outcome.clone());
+        }
+        node.params.insert("wait_for".into(), toml::Value::Array(topics));
+    }
+}
+
 /// Waits until every named node's liveliness token is up.
 pub async fn wait_for_nodes(bus: &ugrasp_bus::Bus, names: &[String], timeout: Duration) -> anyhow::Result<()> {
     let deadline = std::time::Instant::now() + timeout;
@@ -83,5 +103,32 @@ pub async fn wait_for_nodes(bus: &ugrasp_bus::Bus, names: &[String], timeout: Du
             missing.join(", ")
         );
         tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn worlds_on_simulated_time_wait_for_the_loops_outcome_subscriber() {
+        let world = |params: &str, sim_time: bool| {
+            NodeSpec::on_loopback("world", NodeKind::SimWorld, params.parse().unwrap(), 7447, sim_time)
+        };
+        let mut nodes = vec![
+            world("", true),
+            world("wait_for = [\"clock\"]", true),
+            world("wait_for = [\"clock\", \"world/grasp_outcome\"]", true),
+            world("wait_for = \"clock\"", true),
+            world("", false),
+            NodeSpec::on_loopback("planner", NodeKind::Planner, toml::Table::new(), 7447, true),
+        ];
+        wait_for_the_loop(&mut nodes);
+        let topics = |i: usize| nodes[i].params.get("wait_for").map(|v| v.to_string());
+        assert_eq!(topics(0).unwrap(), r#"["camera/color/image_raw", "clock", "world/grasp_outcome"]"#);
+        assert_eq!(topics(1).unwrap(), r#"["clock", "world/grasp_outcome"]"#);
+        assert_eq!(topics(2).unwrap(), r#"["clock", "world/grasp_outcome"]"#);
+        assert_eq!(topics(3).unwrap(), r#""clock""#, "not a list: the world refuses it");
+        assert_eq!((topics(4), topics(5)), (None, None), "a wall-clock world and other nodes are left as they are");
     }
 }

@@ -441,8 +441,7 @@ fn graph(plan: &TrialPlan, observation: &[f64; ugrasp_robot::DOF], port: u16) ->
             "world",
             NodeKind::SimWorld,
             table(&format!(
-                "rate_hz = 10.0\nseed = {}\nobjects = [1, 1]\nkinds = [{}]\nhold_for_plan = true\nreal_time_factor = 0.0\n\
-                 wait_for = [\"camera/color/image_raw\", \"clock\", \"world/grasp_outcome\"]",
+                "rate_hz = 10.0\nseed = {}\nobjects = [1, 1]\nkinds = [{}]\nhold_for_plan = true\nreal_time_factor = 0.0",
                 plan.seed,
                 kinds.join(", ")
             )),

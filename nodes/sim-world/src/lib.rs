@@ -16,6 +16,7 @@ pub mod render;
 pub mod scene;
 pub mod synth;
 
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use serde::Deserialize;
@@ -27,7 +28,7 @@ use ugrasp_interfaces::{
 };
 use ugrasp_msgs::{CameraInfo, GraspOutcome, Header, Image, SceneDescription, SceneObject, Time};
 use ugrasp_robot::nalgebra::{Isometry3, Vector3 as V3};
-use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, BASE_LINK, GRIPPER_JOINT, OBSERVATION};
+use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, SplitMix, BASE_LINK, GRIPPER_JOINT, OBSERVATION};
 
 pub use attempt::{AttemptTracker, FingerCommand, Outcome};
 pub use judge::{judge, judge_image_grasp, Failure, Gripper, Judgement};
@@ -273,6 +274,8 @@ struct World {
     /// The arm as last seen: joint positions, stamp, and whether it was at rest. Until a joint
     /// state arrives the camera sits at the observation pose.
     latest: Option<(Vec<f64>, Time, bool)>,
+    /// Frames this scene has shown, per pose they were seen from.
+    looks: HashMap<u64, u64>,
 }
 
 impl World {
@@ -281,6 +284,7 @@ impl World {
         self.scene = Scene::random(&self.params.scene_config(), seed);
         self.tracker.reset();
         self.reset_at = None;
+        self.looks.clear();
         let names: Vec<&str> = self.scene.objects.iter().map(|o| o.name.as_str()).collect();
         info!("scene {seed}: {}", names.join(", "));
         describe(&self.scene, self.tracker.attempts(), now)
@@ -310,6 +314,17 @@ impl World {
         self.reset_at.is_some_and(|t| now >= t).then(|| self.reset(None, now))
     }
 
+    /// The seed of the depth noise of a frame seen from joint positions `q`: drawn from the
+    /// scene's seed, the pose (to 0.1 mrad) and how many frames this scene has shown from it,
+    /// so that the k-th look at a scene from a pose is the same image whatever earlier scenes
+    /// and attempts took — two runs, or two models, see each scene's observations alike.
+    fn noise_seed(&mut self, q: &[f64]) -> u64 {
+        let pose = q.iter().fold(self.scene.seed, |acc, &x| SplitMix(acc ^ (x * 1e4).round() as i64 as u64).next_u64());
+        let looked = self.looks.entry(pose).or_insert(0);
+        *looked += 1;
+        SplitMix(pose ^ looked.wrapping_mul(0x9E37_79B9_7F4A_7C15)).next_u64()
+    }
+
     /// True when a frame now shows the scene to plan on: the arm still, no attempt under way.
     fn observing(&self) -> bool {
         self.tracker.idle() && self.reset_at.is_none() && self.latest.as_ref().is_none_or(|l| l.2)
@@ -334,6 +349,7 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
         arm: Jaco::new(IkConfig::default())?,
         reset_at: None,
         latest: None,
+        looks: HashMap::new(),
         params: params.clone(),
     };
     let clock_source = ctx.clock_source();
@@ -382,12 +398,12 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
     );
     // Renders and publishes a frame of the arm as last seen; returns its stamp (none if it
     // could not be made) and the rendering time (ms).
-    let render_frame = |world: &World, frames: &mut u64, now: Time| {
+    let render_frame = |world: &mut World, frames: &mut u64, now: Time| {
         let (q, stamp) = world.latest.as_ref().map_or_else(|| (OBSERVATION.to_vec(), now), |(q, t, _)| (q.clone(), *t));
         let base_t_camera = world.arm.forward(&q).map(|hand| hand * ee_t_camera);
         *frames += 1;
+        let noise_seed = world.noise_seed(&q);
         let (scene, frame_id, sensor) = (world.scene.clone(), mount.frame.clone(), sensor.clone());
-        let noise_seed = scene.seed.rotate_left(32) ^ *frames;
         let (color, depth, info_pub, mask) = (&color, &depth, &info_pub, &mask);
         let started = Instant::now();
         async move {
@@ -472,7 +488,7 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
             // The wall clock: a frame every period.
             now = frame_tick.tick(), if clock_source.is_none() => {
                 reset_if_due(&mut world, now, &scenes, &stats).await;
-                render_ms = render_frame(&world, &mut frames, now).await.1;
+                render_ms = render_frame(&mut world, &mut frames, now).await.1;
             }
             // Simulated time: the lockstep's deadline.
             _ = tokio::time::sleep_until(lockstep.wake_at().into()), if clock_source.is_some() => {
@@ -503,7 +519,7 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
         reset_if_due(&mut world, now, &scenes, &stats).await;
         if lockstep.step_done(now, Instant::now()) {
             let observing = world.observing();
-            let (stamp, ms) = render_frame(&world, &mut frames, now).await;
+            let (stamp, ms) = render_frame(&mut world, &mut frames, now).await;
             render_ms = ms;
             if let Some(stamp) = stamp {
                 lockstep.rendered(stamp, observing, Instant::now());
@@ -554,5 +570,46 @@ async fn wait_for_graph(ctx: &NodeContext, params: &Params) {
             _ = ctx.shutdown.wait() => return,
             _ = tokio::time::sleep(Duration::from_millis(100)) => {}
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn world(seed: u64) -> World {
+        let params = Params { seed, ..Params::default() };
+        World {
+            scene: Scene::random(&params.scene_config(), seed),
+            tracker: AttemptTracker::new(Gripper::default()),
+            arm: Jaco::new(IkConfig::default()).unwrap(),
+            reset_at: None,
+            latest: None,
+            looks: HashMap::new(),
+            params,
+        }
+    }
+
+    #[test]
+    fn a_scenes_kth_look_from_a_pose_has_the_same_noise_whatever_came_before() {
+        let elsewhere = [0.3, 3.5, 0.1, 1.2, 0.2, 4.0, 0.5];
+        // One world takes frames of scene 7 from two poses, then goes on to scene 8; another
+        // starts at scene 8: the same looks from the observation pose get the same noise.
+        let mut busy = world(7);
+        for _ in 0..5 {
+            busy.noise_seed(&elsewhere);
+        }
+        let first_of_7 = busy.noise_seed(&OBSERVATION);
+        busy.reset(None, Time::default());
+        let mut fresh = world(8);
+        let looks = |w: &mut World| (0..3).map(|_| w.noise_seed(&OBSERVATION)).collect::<Vec<_>>();
+        let (a, b) = (looks(&mut busy), looks(&mut fresh));
+        assert_eq!(a, b);
+        // Each look has noise of its own, and another scene or pose others.
+        assert!(a[0] != a[1] && a[1] != a[2] && a[0] != a[2], "{a:?}");
+        assert!(!a.contains(&first_of_7));
+        let mut moved = world(8);
+        let nudged: Vec<f64> = OBSERVATION.iter().map(|q| q + 1e-3).collect();
+        assert_ne!(moved.noise_seed(&nudged), b[0]);
     }
 }
