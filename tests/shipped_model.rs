@@ -114,6 +114,9 @@ fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
     let paired = run(&eval_args(data_dir, &pair, &["--max", "12", "--csv", pair_csv.to_str().unwrap()]));
     let paired: serde_json::Value = serde_json::from_str(&paired).unwrap();
     assert!(paired["rows"][0]["paired"].is_null(), "{paired}");
+    // Each model's widths read as its .json's width head says: the full model's divided by Q
+    // (the paper's width term), the depth-only network's not (trained inside the windows).
+    assert_eq!((&paired["rows"][0]["width_over_q"], &paired["rows"][1]["width_over_q"]), (&true.into(), &false.into()));
     let p = &paired["rows"][1]["paired"];
     assert_eq!((p["against"].as_str(), &p["samples"]), (Some(model), &12.into()), "{p}");
     let table = std::fs::read_to_string(&pair_csv).unwrap();
