@@ -101,11 +101,18 @@ pub async fn test_bus(port: u16, ns: &Namespace) -> Bus {
     config.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]")).unwrap();
     config.insert_json5("connect/timeout_ms", "10000").unwrap();
     config.insert_json5("scouting/multicast/enabled", "false").unwrap();
-    let session = tokio::time::timeout(Duration::from_secs(20), zenoh::open(config))
-        .await
-        .expect("opening the test session timed out")
-        .expect("open the test session");
-    Bus::new(session, ns.clone())
+    // The router is a process of its own, started just before: on a busy machine it may not
+    // listen within one connect timeout, so the session is tried again until a deadline.
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    loop {
+        let error = match tokio::time::timeout(Duration::from_secs(20), zenoh::open(config.clone())).await {
+            Ok(Ok(session)) => return Bus::new(session, ns.clone()),
+            Ok(Err(e)) => e.to_string(),
+            Err(_) => "opening the test session timed out".to_owned(),
+        };
+        assert!(std::time::Instant::now() < deadline, "open the test session on port {port}: {error}");
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
 }
 
 /// Waits until every named node's liveliness token is up.
