@@ -38,6 +38,35 @@ fn synth_then_label_skips_a_damaged_sample_and_draws_the_others() {
     assert!(!labels.join("000001_overlay.png").exists());
     let lines = std::fs::read_to_string(labels.join("labels.jsonl")).unwrap();
     assert_eq!(lines.lines().count(), 2);
+    // On what the fingers reach: a label per object, each on its object; a sample without the
+    // noise-free depth is skipped by name.
+    std::fs::remove_file(data.join("000002_ideal_depth.png")).unwrap();
+    let reach = dir.path().join("reach");
+    let out = Command::new(env!("CARGO_BIN_EXE_ugrasp"))
+        .arg("label")
+        .arg(&data)
+        .args(["--reach", "--out"])
+        .arg(&reach)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "label --reach failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("1 samples read, 2 skipped"), "{stdout}");
+    assert!(stdout.contains("000002: no noise-free depth"), "{stdout}");
+    let labels_of = |text: &str| -> Vec<serde_json::Value> {
+        let v: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+        v["labels"].as_array().unwrap().clone()
+    };
+    let (paper, reached) =
+        (labels_of(&lines), labels_of(&std::fs::read_to_string(reach.join("labels.jsonl")).unwrap()));
+    assert_eq!(paper.len(), reached.len(), "one label per object either way");
+    // Each on its own object.
+    let sample = ugrasp_data::open(&data).unwrap().load(0).unwrap();
+    for l in &reached {
+        let (u, v) =
+            (l["centre"][0].as_f64().unwrap().round() as usize, l["centre"][1].as_f64().unwrap().round() as usize);
+        assert_eq!(u64::from(sample.mask.as_ref().unwrap()[v * sample.width + u]), l["index"].as_u64().unwrap(), "{l}");
+    }
     // A smaller run into the same folder leaves no stale samples; a folder of other files is refused.
     let out =
         Command::new(env!("CARGO_BIN_EXE_ugrasp")).args(["synth", "--n", "2", "--out"]).arg(&data).output().unwrap();

@@ -78,7 +78,11 @@ fn the_shipped_model_scores_its_cards_figure_on_scenes_it_never_saw() {
         serde_json::from_str(&std::fs::read_to_string(data.join("dataset.json")).unwrap()).unwrap();
     let families = index["generator"]["report"]["families"].as_object().unwrap();
     let report = |k: &str| families.values().map(|f| f[k].as_u64().unwrap()).sum::<u64>();
-    assert_eq!((sum("labels"), sum("labels_hold")), (report("labels"), report("labels_hold")), "{row}");
+    assert_eq!(
+        (sum("labels"), sum("labels_hold"), sum("reach_labels_hold")),
+        (report("labels"), report("labels_hold"), report("reach_labels_hold")),
+        "{row}"
+    );
     assert!(by.iter().all(|f| f["view"] == "top-down" || f["view"] == "side"), "{row}");
     // The per-sample table says the same as the summary, one row per scored sample.
     let table = std::fs::read_to_string(&csv).unwrap();

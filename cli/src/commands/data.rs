@@ -117,6 +117,21 @@ pub fn print_report(report: &SynthReport) {
             .map(|(v, [n, held])| format!("{v}°: {held}/{n} ({:.0} %)", 100.0 * *held as f64 / (*n).max(1) as f64))
             .collect();
         println!("  {:<12} by view elevation: {}", "", views.join(", "));
+        let reach: Vec<String> = f
+            .by_view
+            .iter()
+            .map(|(v, [n, _])| {
+                let held = f.reach_by_view.get(v).copied().unwrap_or(0);
+                format!("{v}°: {held}/{n} ({:.0} %)", 100.0 * held as f64 / (*n).max(1) as f64)
+            })
+            .collect();
+        println!(
+            "  {:<12} labels on what the fingers reach: {} of {} hold; by view: {}",
+            "",
+            f.reach_labels_hold,
+            f.labels,
+            reach.join(", ")
+        );
         if !f.failures.is_empty() {
             let why: Vec<String> = f.failures.iter().map(|(k, v)| format!("{k} {v}")).collect();
             println!("  {:<12} failures: {}", "", why.join(", "));
@@ -124,7 +139,7 @@ pub fn print_report(report: &SynthReport) {
     }
 }
 
-/// Label a dataset with the paper's rule and draw each sample's labels.
+/// Label a dataset with the paper's rule (or on what the fingers reach) and draw each sample's labels.
 #[derive(Debug, Args)]
 pub struct LabelArgs {
     /// The dataset folder (ours, Cornell or Jacquard; found by its files).
@@ -141,6 +156,10 @@ pub struct LabelArgs {
     /// Objects smaller than this are not labelled (px).
     #[arg(long, default_value_t = 30)]
     pub min_area: usize,
+    /// Label what the fingers reach below each object's top (`ugrasp train --labels reach`),
+    /// not the whole silhouette; needs the noise-free depth `ugrasp synth` writes.
+    #[arg(long)]
+    pub reach: bool,
 }
 
 #[derive(Serialize)]
@@ -183,11 +202,31 @@ impl LabelArgs {
                     continue;
                 }
             };
-            load.read += 1;
-            let labels = match &sample.mask {
-                Some(mask) => label_objects(mask, sample.width, sample.height, self.min_area),
-                None => Vec::new(),
+            let labels = match (&sample.mask, &sample.ideal_depth) {
+                (Some(mask), Some(depth)) if self.reach => {
+                    let (w, h) = (sample.width, sample.height);
+                    ugrasp_data::label_objects_within_reach(
+                        mask,
+                        depth,
+                        w,
+                        h,
+                        ugrasp_data::finger_reach_m(),
+                        self.min_area,
+                    )
+                    .into_iter()
+                    .map(|(l, _)| l)
+                    .collect()
+                }
+                (Some(_), None) if self.reach => {
+                    let reason = format!("{}: no noise-free depth (ideal_depth) for --reach", sample.name);
+                    bar.suspend(|| eprintln!("skipped {reason}"));
+                    load.skipped.push(reason);
+                    continue;
+                }
+                (Some(mask), _) => label_objects(mask, sample.width, sample.height, self.min_area),
+                (None, _) => Vec::new(),
             };
+            load.read += 1;
             objects += labels.len();
             lines.push_str(&serde_json::to_string(&LabelLine { sample: &sample.name, labels: &labels })?);
             lines.push('\n');

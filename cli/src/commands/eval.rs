@@ -59,7 +59,8 @@ pub struct EvalArgs {
     #[arg(long)]
     pub data: Option<PathBuf>,
     /// Trained models (`NAME.safetensors`, `NAME.json` beside it), comma-separated; in the
-    /// closed loop also `oracle` (the paper's labels of the world's true mask: the loop's ceiling).
+    /// closed loop also `oracle` (the paper's labels of the world's true mask: the loop's ceiling)
+    /// and `oracle-reach` (the labels on what the fingers reach: `ugrasp train --labels reach`'s).
     #[arg(long, value_delimiter = ',', default_value = ugrasp_model::DEFAULT_MODEL)]
     pub model: Vec<PathBuf>,
     /// Closed loop: a few minutes' check (household and adversarial, 4 trials each, viewpoint).
@@ -222,14 +223,16 @@ struct FamilyRow {
     judged_held: usize,
     labels: usize,
     labels_hold: usize,
+    reach_labels_hold: usize,
 }
 
-/// The generator's verdicts on a sample's own labels: how many, and how many hold (none where
-/// its info file has no checks).
-fn label_checks(folder: &FolderDataset, name: &str) -> (usize, usize) {
-    let Ok(Some(info)) = folder.info(name) else { return (0, 0) };
+/// The generator's verdicts on a sample's own labels: how many, how many hold, and how many of
+/// the labels on what the fingers reach hold (none where its info file has no checks).
+fn label_checks(folder: &FolderDataset, name: &str) -> (usize, usize, usize) {
+    let Ok(Some(info)) = folder.info(name) else { return (0, 0, 0) };
     let checks = LabelCheck::recorded(&info.extra);
-    (checks.len(), checks.iter().filter(|c| c.holds).count())
+    let count = |f: &dyn Fn(&LabelCheck) -> bool| checks.iter().filter(|c| f(c)).count();
+    (checks.len(), count(&|c| c.holds), count(&|c| c.reach_holds == Some(true)))
 }
 
 /// One scored sample, a CSV row.
@@ -336,7 +339,7 @@ impl EvalArgs {
                 "{flag} scores on a dataset only (--data): perception has no such parameter"
             );
         }
-        for m in self.model.iter().filter(|m| m.as_os_str() != ugrasp_perception::ORACLE) {
+        for m in self.model.iter().filter(|m| !ugrasp_perception::is_oracle(&m.to_string_lossy())) {
             anyhow::ensure!(
                 ugrasp_model::find_file(m).is_some(),
                 "{}: no such model (from the working directory, its parents or the program's)",
@@ -392,7 +395,7 @@ impl EvalArgs {
         let generations = if self.quick { 20 } else { self.generations };
         let mut rgg = Vec::new();
         // The oracle reads the true mask: no noise reaches it but the depth at its centre.
-        for model in self.model.iter().filter(|m| m.as_os_str() != ugrasp_perception::ORACLE) {
+        for model in self.model.iter().filter(|m| !ugrasp_perception::is_oracle(&m.to_string_lossy())) {
             for set in &sets {
                 println!("[eval] RGG: {} on one {} scene, {generations} generations", model.display(), set.name);
                 let name = model_name(&model.display().to_string());
@@ -503,12 +506,13 @@ impl EvalArgs {
                         view: key.1,
                         ..FamilyRow::default()
                     });
-                    let (labels, labels_hold) = label_checks(folder, &s.sample.name);
+                    let (labels, labels_hold, reach_labels_hold) = label_checks(folder, &s.sample.name);
                     row.samples += 1;
                     row.hits += usize::from(s.top.is_some_and(|t| t.hit));
                     row.judged_held += usize::from(j.held.is_some());
                     row.labels += labels;
                     row.labels_hold += labels_hold;
+                    row.reach_labels_hold += reach_labels_hold;
                 }
                 if let Some(csv) = csv.as_mut() {
                     let model = path.display().to_string();
@@ -607,12 +611,13 @@ impl EvalArgs {
             for f in &r.by_family {
                 let share = |k: usize, n: usize| format!("{k}/{n} ({:.0} %)", 100.0 * k as f64 / n.max(1) as f64);
                 println!(
-                    "  {:<12} {:<9} rectangles {:<16} trials {:<16} labels that hold {}",
+                    "  {:<12} {:<9} rectangles {:<16} trials {:<16} labels that hold {:<16} reach labels {}",
                     f.family,
                     f.view,
                     share(f.hits, f.samples),
                     share(f.judged_held, f.samples),
-                    share(f.labels_hold, f.labels)
+                    share(f.labels_hold, f.labels),
+                    share(f.reach_labels_hold, f.labels)
                 );
             }
             if let Some(p) = &r.paired {

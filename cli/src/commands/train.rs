@@ -54,6 +54,9 @@ pub enum LabelsArg {
     Paper,
     /// The dataset's rectangles that held when tried (`ugrasp synth`'s grasp trials, Jacquard's grasps).
     Held,
+    /// The paper's rule on what the fingers reach below each object's nearest point (a bottle's
+    /// neck from above); needs the noise-free depth `ugrasp synth` writes.
+    Reach,
 }
 
 /// How the split is drawn.
@@ -219,6 +222,7 @@ impl TrainArgs {
             labels: match self.labels {
                 LabelsArg::Paper => LabelRule::Paper,
                 LabelsArg::Held => LabelRule::Held,
+                LabelsArg::Reach => LabelRule::Reach,
             },
             workers: self.workers,
             background: self.background.clone(),

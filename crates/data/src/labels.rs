@@ -204,6 +204,101 @@ pub fn label_objects_with_fields(
         .collect()
 }
 
+/// How far past an object's nearest point a grasp from the camera reaches (m): the planner's
+/// finger length less the clearance it keeps the palm above the seen point (5.5 − 1 cm).
+pub fn finger_reach_m() -> f64 {
+    let plan = ugrasp_robot::PlanConfig::default();
+    plan.finger_length_m - plan.palm_clearance_m
+}
+
+/// Share of an object's depths nearer than what counts as its nearest point: a sensor's stray
+/// pixels (an edge's flying pixel, a speck of noise) must not stand for the object's top.
+const NEAREST_QUANTILE: f64 = 0.01;
+
+/// The mask of what a grasp from the camera can reach: each object's pixels whose depth lies
+/// within `reach_m` of the object's nearest point (its 1 % depth quantile; pixels without depth
+/// left out). From above, a bottle's reachable part is its neck and cap, which the whole
+/// silhouette's rule never labels; an object whose visible depth spans less than the reach
+/// keeps every pixel. Objects smaller than `min_area_px` in the full mask are left out, as
+/// [`label_objects`] leaves them.
+pub fn within_reach(
+    mask: &[u8],
+    depth: &[f32],
+    width: usize,
+    height: usize,
+    reach_m: f64,
+    min_area_px: usize,
+) -> Vec<u8> {
+    if mask.len() != width * height || depth.len() != mask.len() {
+        return vec![0; mask.len()];
+    }
+    let seen = |d: f32| d.is_finite() && d > 0.0;
+    let mut area = [0usize; 256];
+    let mut depths: Vec<Vec<f32>> = vec![Vec::new(); 256];
+    for (&m, &d) in mask.iter().zip(depth) {
+        area[m as usize] += 1;
+        if m > 0 && seen(d) {
+            depths[m as usize].push(d);
+        }
+    }
+    let nearest: Vec<f64> = depths
+        .iter_mut()
+        .map(|d| {
+            if d.is_empty() {
+                return f64::NEG_INFINITY;
+            }
+            let k = (NEAREST_QUANTILE * d.len() as f64) as usize;
+            f64::from(*d.select_nth_unstable_by(k, f32::total_cmp).1)
+        })
+        .collect();
+    mask.iter()
+        .zip(depth)
+        .map(|(&m, &d)| {
+            let keep = m > 0
+                && area[m as usize] >= min_area_px.max(1)
+                && seen(d)
+                && f64::from(d) <= nearest[m as usize] + reach_m;
+            if keep {
+                m
+            } else {
+                0
+            }
+        })
+        .collect()
+}
+
+/// How far past an object's nearest point its top lies (m): a bottle's cap, a box's top face.
+const TOP_BAND_M: f64 = 0.005;
+
+/// The labels on what a grasp can reach, each with its field: per object the shortest line,
+/// across the part of it within `reach_m` of its nearest point ([`within_reach`]), through the
+/// middle of its top (the pixels within 5 mm of that point). The top, not the middle of the
+/// reachable part, because a camera sees the side of what sticks up (a bottle's neck) beside
+/// its top, and a line through the middle of both misses the neck's axis by its radius.
+pub fn label_objects_within_reach(
+    mask: &[u8],
+    depth: &[f32],
+    width: usize,
+    height: usize,
+    reach_m: f64,
+    min_area_px: usize,
+) -> Vec<(ObjectLabel, ObjectField)> {
+    let reachable = within_reach(mask, depth, width, height, reach_m, min_area_px);
+    let top = within_reach(mask, depth, width, height, TOP_BAND_M.min(reach_m), min_area_px);
+    let mut sums = vec![[0.0f64; 3]; 256];
+    for (i, &m) in top.iter().enumerate() {
+        let s = &mut sums[m as usize];
+        *s = [s[0] + (i % width) as f64, s[1] + (i / width) as f64, s[2] + 1.0];
+    }
+    (1..=255u8)
+        .filter(|&v| sums[v as usize][2] > 0.0)
+        .filter_map(|v| {
+            let [x, y, n] = sums[v as usize];
+            label_object_through(&reachable, width, height, v, Some([x / n, y / n]))
+        })
+        .collect()
+}
+
 /// The label of the object with mask value `index`, or `None` if it has no pixel.
 pub fn label_object(mask: &[u8], width: usize, height: usize, index: u8) -> Option<ObjectLabel> {
     label_object_with_field(mask, width, height, index).map(|(l, _)| l)
@@ -211,6 +306,19 @@ pub fn label_object(mask: &[u8], width: usize, height: usize, index: u8) -> Opti
 
 /// [`label_object`] with the object's field.
 fn label_object_with_field(mask: &[u8], width: usize, height: usize, index: u8) -> Option<(ObjectLabel, ObjectField)> {
+    label_object_through(mask, width, height, index, None)
+}
+
+/// [`label_object_with_field`] with the grasp line through `through` where given (the object
+/// pixel nearest it where it falls off the object), else through the minimum-area rectangle's
+/// centre as the paper draws it.
+fn label_object_through(
+    mask: &[u8],
+    width: usize,
+    height: usize,
+    index: u8,
+    through: Option<[f64; 2]>,
+) -> Option<(ObjectLabel, ObjectField)> {
     if mask.len() != width * height {
         return None;
     }
@@ -242,11 +350,9 @@ fn label_object_with_field(mask: &[u8], width: usize, height: usize, index: u8) 
     let pts: Vec<[f64; 2]> = rect.exterior().coords().take(4).map(|c| [c.x, c.y]).collect();
     let min_rect: [[f64; 2]; 4] = pts.clone().try_into().ok()?;
     let rect_centre = [pts.iter().map(|p| p[0]).sum::<f64>() / 4.0, pts.iter().map(|p| p[1]).sum::<f64>() / 4.0];
-    let centre = if field.inside(rect_centre[0], rect_centre[1]) {
-        rect_centre
-    } else {
-        nearest_pixel(mask, width, height, index, rect_centre)?
-    };
+    let wanted = through.unwrap_or(rect_centre);
+    let centre =
+        if field.inside(wanted[0], wanted[1]) { wanted } else { nearest_pixel(mask, width, height, index, wanted)? };
 
     let chord = |a: f64| field.reach(centre, a, 1.0) + field.reach(centre, a, -1.0);
     // Every angle, then the middle of the run of angles within a hair of the shortest: for a

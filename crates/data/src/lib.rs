@@ -18,7 +18,8 @@ pub mod training;
 
 pub use folder::{DatasetIndex, FolderDataset, SampleInfo};
 pub use labels::{
-    grasp_maps, label_object, label_objects, label_objects_with_fields, GraspMaps, ObjectField, ObjectLabel, Window,
+    finger_reach_m, grasp_maps, label_object, label_objects, label_objects_with_fields, label_objects_within_reach,
+    within_reach, GraspMaps, ObjectField, ObjectLabel, Window,
 };
 pub use rect::{angle_difference, wrap_angle, GraspRect, RectMetric};
 pub use sample::{open, Dataset, DatasetError, Joined, LoadSummary, ObjectInfo, Sample, SampleError};

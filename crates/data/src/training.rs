@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use ugrasp_model::{on_image, prepare_with, resize_bilinear, resize_nearest, CropResize, Frame, Prepared};
 use ugrasp_robot::SplitMix;
 
-use crate::labels::{grasp_maps, label_objects, Window};
+use crate::labels::{finger_reach_m, grasp_maps, label_objects, label_objects_within_reach, Window};
 use crate::rect::GraspRect;
 use crate::sample::{Dataset, Sample, SampleError};
 
@@ -96,10 +96,25 @@ pub enum LabelRule {
     /// the held one nearest the paper's label (the label where it held), none on an object where
     /// nothing held, so that Q learns where grasps succeed.
     Held,
+    /// The paper's rule on what the fingers can reach from the camera ([`within_reach`](crate::within_reach) of the
+    /// noise-free depth, [`finger_reach_m`]): from above a bottle's neck and cap rather than its
+    /// whole silhouette, whose centre the palm meets; the same as `paper` wherever an object's
+    /// visible depth spans less than the fingers.
+    Reach,
 }
 
 /// The label windows of a sample in its own pixels, by `rule`.
 pub fn sample_windows(sample: &Sample, min_area_px: usize, rule: LabelRule) -> Result<Vec<Window>, String> {
+    if rule == LabelRule::Reach {
+        let (Some(mask), Some(depth)) = (&sample.mask, &sample.ideal_depth) else {
+            return Err("--labels reach needs each sample's object mask and noise-free depth (ideal_depth): \
+                 train with --labels paper, or make the data with `ugrasp synth`"
+                .into());
+        };
+        let labels =
+            label_objects_within_reach(mask, depth, sample.width, sample.height, finger_reach_m(), min_area_px);
+        return Ok(labels.iter().map(|(l, _)| l.window()).collect());
+    }
     let labels = sample.mask.as_ref().map(|m| label_objects(m, sample.width, sample.height, min_area_px));
     if rule == LabelRule::Held {
         let held = sample.rect_held.as_ref().ok_or(

@@ -189,3 +189,69 @@ fn the_angle_weight_is_zero_on_a_disc_and_full_on_a_bar() {
     // Outside every window the angle terms keep their weight (they teach 0 there).
     assert_eq!(maps.angle_weight[5 * w + 5], 1.0);
 }
+
+/// A bottle seen from above, off the optical axis: its body a disc at 0.70 m, its cap a disc
+/// at 0.60 m, and between them the side of the neck the camera sees beside the cap, a strip
+/// running from the cap towards the image centre at 0.60–0.64 m.
+fn bottle_from_above() -> (Vec<u8>, Vec<f32>) {
+    let (body, cap) = ([200.0, 150.0], [210.0, 155.0]);
+    let mut mask = vec![0u8; W * H];
+    let mut depth = vec![0.9f32; W * H];
+    for i in 0..W * H {
+        let (x, y) = ((i % W) as f64, (i / W) as f64);
+        let in_disc = |c: [f64; 2], r: f64| (x - c[0]).hypot(y - c[1]) <= r;
+        // The neck's side: within the neck's radius of the segment from the cap 20 px left.
+        let along = (cap[0] - x).clamp(0.0, 20.0);
+        let on_side = (x - (cap[0] - along)).hypot(y - cap[1]) <= 8.0 && x <= cap[0];
+        if in_disc(cap, 8.0) {
+            (mask[i], depth[i]) = (1, 0.60);
+        } else if on_side {
+            (mask[i], depth[i]) = (1, 0.60 + 0.04 * (along / 20.0) as f32);
+        } else if in_disc(body, 45.0) {
+            (mask[i], depth[i]) = (1, 0.70);
+        }
+    }
+    (mask, depth)
+}
+
+#[test]
+fn within_reach_keeps_what_the_fingers_reach_below_each_objects_top() {
+    let (mask, mut depth) = bottle_from_above();
+    // A pixel of the cap without depth is left out; so is the body, 10 cm below the cap.
+    let hole = 155 * W + 212;
+    depth[hole] = 0.0;
+    let reach = ugrasp_data::within_reach(&mask, &depth, W, H, 0.045, 1);
+    assert_eq!(reach[hole], 0, "no depth: left out");
+    let kept = (0..W * H).filter(|&i| reach[i] == 1).count();
+    let near = (0..W * H).filter(|&i| mask[i] == 1 && depth[i] > 0.0 && depth[i] <= 0.645).count();
+    assert_eq!(kept, near, "every pixel within 4.5 cm of the cap, nothing else");
+    assert!(kept > 0 && kept < mask.iter().filter(|&&m| m == 1).count() / 4, "the body is left out: {kept}");
+    // A reach past the body keeps the whole object but the hole.
+    let all = ugrasp_data::within_reach(&mask, &depth, W, H, 0.2, 1);
+    assert_eq!(all.iter().filter(|&&m| m == 1).count(), mask.iter().filter(|&&m| m == 1).count() - 1);
+    // An object smaller than the least area is left out; a mask of another size gives nothing.
+    assert!(ugrasp_data::within_reach(&mask, &depth, W, H, 0.045, W * H).iter().all(|&m| m == 0));
+    assert!(ugrasp_data::within_reach(&mask[1..], &depth, W, H, 0.045, 1).iter().all(|&m| m == 0));
+}
+
+#[test]
+fn the_reach_label_goes_through_the_top_across_what_the_fingers_reach() {
+    let (mask, depth) = bottle_from_above();
+    let paper = only_label(&mask);
+    let reach = ugrasp_data::label_objects_within_reach(&mask, &depth, W, H, 0.045, 1);
+    assert_eq!(reach.len(), 1);
+    let l = &reach[0].0;
+    // Through the cap's centre (not the middle of the cap and the neck's side beside it, 10 px
+    // off), across the neck: the strip's 16 px, not the body's 90.
+    assert_label(l, [210.0, 155.0], FRAC_PI_2, 16.0, "bottle from above");
+    assert!((paper.width_px - 90.0).abs() <= 1.5, "the paper's label spans the body: {}", paper.width_px);
+    // An object whose visible depth spans less than the reach: the paper's label.
+    let (cx, cy, a, b) = (150.3, 120.7, 60.0, 25.0);
+    let ellipse = mask_of(|x, y| ((x - cx) / a).powi(2) + ((y - cy) / b).powi(2) <= 1.0);
+    let flat: Vec<f32> = ellipse.iter().map(|&m| if m > 0 { 0.5 } else { 0.9 }).collect();
+    let same = ugrasp_data::label_objects_within_reach(&ellipse, &flat, W, H, 0.045, 1);
+    assert_eq!(same.len(), 1);
+    let p = only_label(&ellipse);
+    assert!(angle_difference(same[0].0.angle, p.angle) < 1e-3 && (same[0].0.width_px - p.width_px).abs() < 0.1);
+    assert!((same[0].0.centre[0] - p.centre[0]).hypot(same[0].0.centre[1] - p.centre[1]) < 0.5);
+}

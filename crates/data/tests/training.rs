@@ -268,3 +268,38 @@ fn the_loader_prefetches_every_sample_once_per_epoch_and_skips_bad_ones_with_the
     assert_eq!(collect(0).0, names);
     assert_ne!(collect(1).0, names);
 }
+
+#[test]
+fn reach_labels_need_the_noise_free_depth_and_follow_it() {
+    use ugrasp_data::training::sample_windows;
+    let mut s = scene_sample("a");
+    let err = sample_windows(&s, 10, LabelRule::Reach).unwrap_err();
+    assert!(err.contains("ideal_depth") && err.contains("--labels paper"), "{err}");
+    // Flat objects (the bar and the disc lie 0.52 m away, all of them): the paper's windows.
+    s.ideal_depth = Some(s.depth.clone());
+    let paper = sample_windows(&s, 10, LabelRule::Paper).unwrap();
+    let reach = sample_windows(&s, 10, LabelRule::Reach).unwrap();
+    assert_eq!(reach.len(), paper.len());
+    for (r, p) in reach.iter().zip(&paper) {
+        assert!((r.x - p.x).hypot(r.y - p.y) < 1.0 && (r.length - p.length).abs() < 1.0, "{r:?} vs {p:?}");
+    }
+    // The bar's left half 10 cm nearer the camera: its window moves onto that half, across it.
+    let depth: Vec<f32> = (0..W * H)
+        .map(|i| {
+            let (x, m) = (i % W, s.mask.as_ref().unwrap()[i]);
+            if m == 1 && x < 80 {
+                0.42
+            } else {
+                s.depth[i]
+            }
+        })
+        .collect();
+    s.ideal_depth = Some(depth);
+    let reach = sample_windows(&s, 10, LabelRule::Reach).unwrap();
+    let bar = reach.iter().find(|w| w.x < 100.0).unwrap();
+    assert!(bar.x < 75.0, "on the near half: {bar:?}");
+    // Across the bar as the paper's is (its 24 px), through the middle of the near half.
+    let bar_paper = paper.iter().find(|w| w.x < 100.0).unwrap();
+    assert!(angle_difference(bar.angle, bar_paper.angle) < 0.02 && (bar.length - 24.0).abs() < 1.5, "{bar:?}");
+    assert!(bar.elongation < bar_paper.elongation, "half a bar is less elongated: {bar:?}");
+}

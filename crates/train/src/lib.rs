@@ -422,16 +422,22 @@ pub fn train(
             ugrasp_data::open(path).map(Arc::from).map_err(|e| TrainError::Options(format!("--train-also: {e}")))
         })
         .collect::<Result<Vec<Arc<dyn Dataset>>, _>>()?;
-    // Held labels need the dataset's grasp trials: a dataset without them fails here, once,
-    // rather than as every sample skipped. Judged on the first sample that reads (a bad one is
-    // the loader's to skip, not a reason to stop).
-    if options.labels == LabelRule::Held {
+    // Held and reach labels need what only some datasets record: a dataset without it fails
+    // here, once, rather than as every sample skipped. Judged on the first sample that reads (a
+    // bad one is the loader's to skip, not a reason to stop).
+    if options.labels != LabelRule::Paper {
         for set in std::iter::once(&dataset).chain(&extra) {
-            let first = (0..set.len()).find_map(|i| set.load(i).ok());
-            if first.is_some_and(|s| s.rect_held.is_none()) {
+            let Some(first) = (0..set.len()).find_map(|i| set.load(i).ok()) else { continue };
+            let lacks = match options.labels {
+                LabelRule::Held => {
+                    first.rect_held.is_none().then_some(("held", "no grasp trials of its rectangles (rect_held)"))
+                }
+                _ => (first.mask.is_none() || first.ideal_depth.is_none())
+                    .then_some(("reach", "no object masks or no noise-free depth (ideal_depth)")),
+            };
+            if let Some((rule, what)) = lacks {
                 return Err(TrainError::Options(format!(
-                    "--labels held: {} ({}) records no grasp trials of its rectangles (rect_held); \
-                     train with --labels paper, or make the data with `ugrasp synth`",
+                    "--labels {rule}: {} ({}) has {what}; train with --labels paper, or make the data with `ugrasp synth`",
                     set.root().display(),
                     set.format()
                 )));

@@ -249,6 +249,39 @@ fn held_labels_need_a_dataset_that_records_its_grasp_trials() {
 }
 
 #[test]
+fn reach_labels_need_a_dataset_with_the_noise_free_depth() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, _) = bars_dataset(dir.path(), 2);
+    let options = TrainOptions { labels: LabelRule::Reach, epochs: 1, ..small(Variant::Baseline, 1) };
+    // With it, a run trains.
+    let log = train(
+        Arc::from(ugrasp_data::open(&data).unwrap()),
+        &options,
+        &dir.path().join("ok"),
+        false,
+        &Device::Cpu,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(log.len(), 1);
+    // Without it, refused once with the reason and the dataset's name.
+    for entry in std::fs::read_dir(&data).unwrap() {
+        let path = entry.unwrap().path();
+        if path.to_string_lossy().ends_with("_ideal_depth.png") {
+            std::fs::remove_file(path).unwrap();
+        }
+    }
+    let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&data).unwrap());
+    let err = train(dataset, &options, &dir.path().join("run"), false, &Device::Cpu, &mut |_| {}).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        text.contains("--labels reach") && text.contains("ideal_depth") && text.contains("--labels paper"),
+        "{text}"
+    );
+    assert!(text.contains(&data.display().to_string()), "names the dataset: {text}");
+}
+
+#[test]
 fn a_small_network_overfits_a_handful_of_samples() {
     let dir = tempfile::tempdir().unwrap();
     let (_, dataset) = bars_dataset(dir.path(), 4);

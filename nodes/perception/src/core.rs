@@ -141,8 +141,12 @@ impl<A: Copy + Ord> Pairing<A> {
 pub enum Source {
     /// UG-Net V3 with its pre- and post-processing.
     Network(Arc<Detector>),
-    /// The paper's labels of the world's object mask.
-    Oracle,
+    /// The paper's labels of the world's object mask; with `reach`, on what the fingers reach
+    /// below each object's top (the sensor's depth).
+    Oracle {
+        /// The labels of `ugrasp train --labels reach`.
+        reach: bool,
+    },
 }
 
 /// The candidates of one pair, and the network's detection they came from (none for the oracle).
@@ -157,14 +161,15 @@ pub struct Found {
 impl Source {
     /// Whether pairs must wait for the object mask.
     pub fn needs_mask(&self) -> bool {
-        matches!(self, Source::Oracle)
+        matches!(self, Source::Oracle { .. })
     }
 
     /// What the candidates' `model` field says.
     pub fn model(&self) -> &str {
         match self {
             Source::Network(d) => &d.model,
-            Source::Oracle => crate::ORACLE,
+            Source::Oracle { reach: false } => crate::ORACLE,
+            Source::Oracle { reach: true } => crate::ORACLE_REACH,
         }
     }
 
@@ -178,9 +183,9 @@ impl Source {
                     detection: Some(detection),
                 })
             }
-            Source::Oracle => {
+            Source::Oracle { reach } => {
                 let mask = pair.mask.as_ref().ok_or("the oracle needs the world's object mask")?;
-                Ok(Found { candidates: oracle_candidates(mask, &pair.depth, &pair.info)?, detection: None })
+                Ok(Found { candidates: oracle_candidates(mask, &pair.depth, &pair.info, *reach)?, detection: None })
             }
         }
     }

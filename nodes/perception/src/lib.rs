@@ -33,6 +33,15 @@ pub const RANDOM: &str = "random";
 /// mask; simulation only).
 pub const ORACLE: &str = "oracle";
 
+/// The `weights` value that asks for the oracle on what the fingers reach (the labels of
+/// `ugrasp train --labels reach` on the world's true mask and the sensor's depth).
+pub const ORACLE_REACH: &str = "oracle-reach";
+
+/// Whether a `weights` value names an oracle rather than a file.
+pub fn is_oracle(weights: &str) -> bool {
+    weights == ORACLE || weights == ORACLE_REACH
+}
+
 /// The node kind.
 pub const KIND: &str = "perception";
 
@@ -111,7 +120,7 @@ impl NodeParams for Params {
         );
         anyhow::ensure!(self.top_k >= 1, "top_k must be at least 1");
         ugrasp_model::DeviceChoice::parse(&self.device)?.check(&self.device)?;
-        if self.weights != RANDOM && self.weights != ORACLE {
+        if self.weights != RANDOM && !is_oracle(&self.weights) {
             anyhow::ensure!(
                 ugrasp_model::find_file(std::path::Path::new(&self.weights)).is_some(),
                 "weights file {} not found (from the working directory, its parents or the program's); \
@@ -144,8 +153,8 @@ impl Params {
 
     /// What makes the candidates: the oracle, or the network these parameters name, loaded.
     pub fn source(&self) -> anyhow::Result<Source> {
-        Ok(if self.weights == ORACLE {
-            Source::Oracle
+        Ok(if is_oracle(&self.weights) {
+            Source::Oracle { reach: self.weights == ORACLE_REACH }
         } else {
             Source::Network(Arc::new(Detector::new(&self.weights(), self.post(), self.open_device()?)?))
         })
@@ -169,8 +178,9 @@ impl Params {
 pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext> {
     let source = params.source()?;
     match &source {
-        Source::Oracle => {
-            info!("perception runs the ORACLE: the paper's labels of the world's true object mask, not a network")
+        Source::Oracle { reach } => {
+            let labels = if *reach { "the labels on what the fingers reach" } else { "the paper's labels" };
+            info!("perception runs the ORACLE: {labels} of the world's true object mask, not a network")
         }
         Source::Network(detector) => {
             let on = ugrasp_model::device_name(detector.device());
@@ -311,7 +321,7 @@ mod tests {
             let params: Params = ugrasp_bus::parse_params(&args).unwrap();
             match params.source().unwrap() {
                 Source::Network(detector) => detector.post.width_over_q,
-                Source::Oracle => panic!("a network was asked for"),
+                Source::Oracle { .. } => panic!("a network was asked for"),
             }
         };
         use ugrasp_model::WidthHead::{Opening, QTimesOpening};

@@ -11,7 +11,9 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 use ugrasp_data::folder::{write_index, write_sample, DatasetIndex};
-use ugrasp_data::{label_objects_with_fields, GraspRect, ObjectInfo, Sample};
+use ugrasp_data::{
+    finger_reach_m, label_objects_with_fields, label_objects_within_reach, GraspRect, ObjectInfo, Sample,
+};
 use ugrasp_robot::nalgebra::{Isometry3, Vector3};
 use ugrasp_robot::{Camera, ImageGrasp, PlanConfig, SplitMix};
 
@@ -153,6 +155,13 @@ pub struct LabelCheck {
     pub holds: bool,
     /// The judge's reason.
     pub reason: String,
+    /// Whether the label on what the fingers can reach holds ([`ugrasp_data::within_reach`]);
+    /// `None` in files made before it was checked, or where the object has no depth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reach_holds: Option<bool>,
+    /// The judge's reason for the reach label.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reach_reason: Option<String>,
 }
 
 /// Where a sample's info file keeps the judge's verdicts on its labels.
@@ -328,11 +337,28 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
     let mut truth: Vec<(GraspRect, bool)> = Vec::new();
     let mut checks = Vec::new();
     let mut sampled = [0usize; 2];
+    let reach_labels = label_objects_within_reach(&view.mask, &ideal, w, h, finger_reach_m(), config.min_area_px);
     for (label, field) in &labels {
         let object = &scene.objects[label.index as usize - 1];
         let (holds, reason) = try_grasp(label.centre[0], label.centre[1], label.angle, label.width_px);
-        checks.push(LabelCheck { object: object.name.clone(), family, holds, reason });
         truth.push((label.rect(), holds));
+        // The label on what the fingers can reach, a truth rectangle where it holds (as a
+        // sampled grasp is); drawn from no random number.
+        let reach = reach_labels.iter().find(|(r, _)| r.index == label.index).map(|(r, _)| {
+            let (held, why) = try_grasp(r.centre[0], r.centre[1], r.angle, r.width_px);
+            if held && r.rect() != label.rect() {
+                truth.push((r.rect(), true));
+            }
+            (held, why)
+        });
+        checks.push(LabelCheck {
+            object: object.name.clone(),
+            family,
+            holds,
+            reason,
+            reach_holds: reach.as_ref().map(|r| r.0),
+            reach_reason: reach.map(|r| r.1),
+        });
         // Grasps sampled over the object: a random pixel of it, a random angle, the chord there.
         let pixels: Vec<usize> = (0..w * h).filter(|&p| view.mask[p] == label.index).collect();
         // The grasp along the object's chord through `at` at `angle`, centred on the chord, and
@@ -430,6 +456,12 @@ pub struct FamilyReport {
     pub failures: BTreeMap<String, usize>,
     /// Per view elevation (deg, 90 top-down): labels, and labels that hold.
     pub by_view: BTreeMap<String, [usize; 2]>,
+    /// Labels on what the fingers can reach that the judge says hold.
+    #[serde(default)]
+    pub reach_labels_hold: usize,
+    /// Per view elevation: reach labels that hold.
+    #[serde(default)]
+    pub reach_by_view: BTreeMap<String, usize>,
 }
 
 /// What a generation made: per family, per view, and the time it took.
@@ -476,6 +508,9 @@ impl SynthReport {
                 let view = f.by_view.entry(format!("{}", s.elevation_deg)).or_default();
                 view[0] += 1;
                 view[1] += usize::from(c.holds);
+                let reach_held = usize::from(c.reach_holds == Some(true));
+                f.reach_labels_hold += reach_held;
+                *f.reach_by_view.entry(format!("{}", s.elevation_deg)).or_default() += reach_held;
                 if c.holds {
                     f.labels_hold += 1;
                 } else {

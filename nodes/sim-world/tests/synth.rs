@@ -81,6 +81,48 @@ fn the_judge_holds_most_household_labels_seen_from_above() {
 }
 
 #[test]
+fn bottles_from_above_hold_by_the_labels_on_what_the_fingers_reach_not_by_the_papers() {
+    // From above the paper's rule grasps a bottle across its body, whose centre is the cap the
+    // palm meets; the labels on what the fingers reach grasp the neck.
+    use ugrasp_data::{finger_reach_m, label_objects_within_reach};
+    let camera = ugrasp_robot::Camera::shipped().unwrap();
+    let config = SynthConfig { families: vec![Family::Bottles], side_share: 0.0, ..SynthConfig::default() };
+    let made: Vec<_> = (0..12).map(|i| synthesize(&config, &camera, 3, i)).collect();
+    let checks: Vec<_> = made.iter().flat_map(|m| m.checks.iter()).collect();
+    let paper = checks.iter().filter(|c| c.holds).count();
+    let reach = checks.iter().filter(|c| c.reach_holds == Some(true)).count();
+    eprintln!("bottles from above: the paper's labels {paper}, the reach labels {reach} of {}", checks.len());
+    assert!(checks.len() >= 12, "{} labels", checks.len());
+    assert!(reach * 4 >= checks.len() * 3, "only {reach} of {} reach labels hold", checks.len());
+    assert!(reach >= 2 * paper.max(1), "reach {reach} against the paper's {paper}");
+    assert!(checks.iter().all(|c| c.reach_reason.as_ref().is_some_and(|r| !r.is_empty())), "each says why");
+    // Each reach label that held is a truth rectangle, recorded as held.
+    for m in &made {
+        let s = &m.sample;
+        let labels = label_objects_within_reach(
+            s.mask.as_ref().unwrap(),
+            s.ideal_depth.as_ref().unwrap(),
+            s.width,
+            s.height,
+            finger_reach_m(),
+            config.min_area_px,
+        );
+        for (l, _) in &labels {
+            let name = &s.objects.iter().find(|o| o.index == l.index).unwrap().name;
+            let c = m.checks.iter().find(|c| &c.object == name).unwrap();
+            let at = s.rects.iter().position(|r| *r == l.rect());
+            assert_eq!(
+                at.map(|k| s.rect_held.as_ref().unwrap()[k]),
+                c.reach_holds.filter(|&h| h),
+                "{}: {}",
+                s.name,
+                c.object
+            );
+        }
+    }
+}
+
+#[test]
 fn round_objects_get_truth_at_every_angle_through_their_centre_and_the_scenes_stay_the_same() {
     use ugrasp_data::{angle_difference, label_objects};
     let camera = ugrasp_robot::Camera::shipped().unwrap();
