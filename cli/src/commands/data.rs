@@ -213,9 +213,6 @@ impl LabelArgs {
                         ugrasp_data::finger_reach_m(),
                         self.min_area,
                     )
-                    .into_iter()
-                    .map(|(l, _)| l)
-                    .collect()
                 }
                 (Some(_), None) if self.reach => {
                     let reason = format!("{}: no noise-free depth (ideal_depth) for --reach", sample.name);

@@ -232,49 +232,53 @@ pub fn within_reach(
     if mask.len() != width * height || depth.len() != mask.len() {
         return vec![0; mask.len()];
     }
-    let seen = |d: f32| d.is_finite() && d > 0.0;
-    let mut area = [0usize; 256];
-    let mut depths: Vec<Vec<f32>> = vec![Vec::new(); 256];
-    for (&m, &d) in mask.iter().zip(depth) {
-        area[m as usize] += 1;
-        if m > 0 && seen(d) {
-            depths[m as usize].push(d);
+    NearestPoints::of(mask, depth, min_area_px).within(mask, depth, reach_m)
+}
+
+/// Whether a depth was measured.
+fn seen(d: f32) -> bool {
+    d.is_finite() && d > 0.0
+}
+
+/// Each object's nearest depth (its 1 % quantile), or none for an object left out (too small,
+/// or no depth): what [`within_reach`] measures from.
+struct NearestPoints([Option<f64>; 256]);
+
+impl NearestPoints {
+    fn of(mask: &[u8], depth: &[f32], min_area_px: usize) -> Self {
+        let mut area = [0usize; 256];
+        let mut depths: Vec<Vec<f32>> = vec![Vec::new(); 256];
+        for (&m, &d) in mask.iter().zip(depth) {
+            area[m as usize] += 1;
+            if m > 0 && seen(d) {
+                depths[m as usize].push(d);
+            }
         }
+        let mut nearest = [None; 256];
+        for (m, d) in depths.iter_mut().enumerate() {
+            if !d.is_empty() && area[m] >= min_area_px.max(1) {
+                let k = (NEAREST_QUANTILE * d.len() as f64) as usize;
+                nearest[m] = Some(f64::from(*d.select_nth_unstable_by(k, f32::total_cmp).1));
+            }
+        }
+        Self(nearest)
     }
-    let nearest: Vec<f64> = depths
-        .iter_mut()
-        .map(|d| {
-            if d.is_empty() {
-                return f64::NEG_INFINITY;
-            }
-            let k = (NEAREST_QUANTILE * d.len() as f64) as usize;
-            f64::from(*d.select_nth_unstable_by(k, f32::total_cmp).1)
-        })
-        .collect();
-    mask.iter()
-        .zip(depth)
-        .map(|(&m, &d)| {
-            let keep = m > 0
-                && area[m as usize] >= min_area_px.max(1)
-                && seen(d)
-                && f64::from(d) <= nearest[m as usize] + reach_m;
-            if keep {
-                m
-            } else {
-                0
-            }
-        })
-        .collect()
+
+    /// The mask of each object's pixels within `reach_m` of its nearest point.
+    fn within(&self, mask: &[u8], depth: &[f32], reach_m: f64) -> Vec<u8> {
+        let keep = |m: u8, d: f32| self.0[m as usize].is_some_and(|n| seen(d) && f64::from(d) <= n + reach_m);
+        mask.iter().zip(depth).map(|(&m, &d)| if keep(m, d) { m } else { 0 }).collect()
+    }
 }
 
 /// How far past an object's nearest point its top lies (m): a bottle's cap, a box's top face.
 const TOP_BAND_M: f64 = 0.005;
 
-/// The labels on what a grasp can reach, each with its field: per object the shortest line,
-/// across the part of it within `reach_m` of its nearest point ([`within_reach`]), through the
-/// middle of its top (the pixels within 5 mm of that point). The top, not the middle of the
-/// reachable part, because a camera sees the side of what sticks up (a bottle's neck) beside
-/// its top, and a line through the middle of both misses the neck's axis by its radius.
+/// The labels on what a grasp can reach: per object the shortest line, across the part of it
+/// within `reach_m` of its nearest point ([`within_reach`]), through the middle of its top (the
+/// pixels within 5 mm of that point). The top, not the middle of the reachable part, because a
+/// camera sees the side of what sticks up (a bottle's neck) beside its top, and a line through
+/// the middle of both misses the neck's axis by its radius.
 pub fn label_objects_within_reach(
     mask: &[u8],
     depth: &[f32],
@@ -282,9 +286,13 @@ pub fn label_objects_within_reach(
     height: usize,
     reach_m: f64,
     min_area_px: usize,
-) -> Vec<(ObjectLabel, ObjectField)> {
-    let reachable = within_reach(mask, depth, width, height, reach_m, min_area_px);
-    let top = within_reach(mask, depth, width, height, TOP_BAND_M.min(reach_m), min_area_px);
+) -> Vec<ObjectLabel> {
+    if mask.len() != width * height || depth.len() != mask.len() {
+        return Vec::new();
+    }
+    let nearest = NearestPoints::of(mask, depth, min_area_px);
+    let reachable = nearest.within(mask, depth, reach_m);
+    let top = nearest.within(mask, depth, TOP_BAND_M.min(reach_m));
     let mut sums = vec![[0.0f64; 3]; 256];
     for (i, &m) in top.iter().enumerate() {
         let s = &mut sums[m as usize];
@@ -294,7 +302,7 @@ pub fn label_objects_within_reach(
         .filter(|&v| sums[v as usize][2] > 0.0)
         .filter_map(|v| {
             let [x, y, n] = sums[v as usize];
-            label_object_through(&reachable, width, height, v, Some([x / n, y / n]))
+            label_object_through(&reachable, width, height, v, Some([x / n, y / n])).map(|(l, _)| l)
         })
         .collect()
 }

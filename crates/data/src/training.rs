@@ -113,7 +113,7 @@ pub fn sample_windows(sample: &Sample, min_area_px: usize, rule: LabelRule) -> R
         };
         let labels =
             label_objects_within_reach(mask, depth, sample.width, sample.height, finger_reach_m(), min_area_px);
-        return Ok(labels.iter().map(|(l, _)| l.window()).collect());
+        return Ok(labels.iter().map(|l| l.window()).collect());
     }
     let labels = sample.mask.as_ref().map(|m| label_objects(m, sample.width, sample.height, min_area_px));
     if rule == LabelRule::Held {

@@ -240,7 +240,7 @@ fn the_reach_label_goes_through_the_top_across_what_the_fingers_reach() {
     let paper = only_label(&mask);
     let reach = ugrasp_data::label_objects_within_reach(&mask, &depth, W, H, 0.045, 1);
     assert_eq!(reach.len(), 1);
-    let l = &reach[0].0;
+    let l = &reach[0];
     // Through the cap's centre (not the middle of the cap and the neck's side beside it, 10 px
     // off), across the neck: the strip's 16 px, not the body's 90.
     assert_label(l, [210.0, 155.0], FRAC_PI_2, 16.0, "bottle from above");
@@ -252,6 +252,6 @@ fn the_reach_label_goes_through_the_top_across_what_the_fingers_reach() {
     let same = ugrasp_data::label_objects_within_reach(&ellipse, &flat, W, H, 0.045, 1);
     assert_eq!(same.len(), 1);
     let p = only_label(&ellipse);
-    assert!(angle_difference(same[0].0.angle, p.angle) < 1e-3 && (same[0].0.width_px - p.width_px).abs() < 0.1);
-    assert!((same[0].0.centre[0] - p.centre[0]).hypot(same[0].0.centre[1] - p.centre[1]) < 0.5);
+    assert!(angle_difference(same[0].angle, p.angle) < 1e-3 && (same[0].width_px - p.width_px).abs() < 0.1);
+    assert!((same[0].centre[0] - p.centre[0]).hypot(same[0].centre[1] - p.centre[1]) < 0.5);
 }

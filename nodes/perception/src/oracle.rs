@@ -36,9 +36,6 @@ pub fn oracle_candidates(
         // would otherwise cut the chord through it short.
         let filled = ugrasp_model::inpaint(&depth_m, w, h).ok_or("no valid depth in the frame")?;
         label_objects_within_reach(&values, &filled, w, h, finger_reach_m(), MIN_AREA_PX)
-            .into_iter()
-            .map(|(l, _)| l)
-            .collect()
     } else {
         label_objects(&values, w, h, MIN_AREA_PX)
     };

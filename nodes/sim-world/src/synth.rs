@@ -344,7 +344,7 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
         truth.push((label.rect(), holds));
         // The label on what the fingers can reach, a truth rectangle where it holds (as a
         // sampled grasp is); drawn from no random number.
-        let reach = reach_labels.iter().find(|(r, _)| r.index == label.index).map(|(r, _)| {
+        let reach = reach_labels.iter().find(|r| r.index == label.index).map(|r| {
             let (held, why) = try_grasp(r.centre[0], r.centre[1], r.angle, r.width_px);
             if held && r.rect() != label.rect() {
                 truth.push((r.rect(), true));

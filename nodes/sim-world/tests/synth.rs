@@ -107,7 +107,7 @@ fn bottles_from_above_hold_by_the_labels_on_what_the_fingers_reach_not_by_the_pa
             finger_reach_m(),
             config.min_area_px,
         );
-        for (l, _) in &labels {
+        for l in &labels {
             let name = &s.objects.iter().find(|o| o.index == l.index).unwrap().name;
             let c = m.checks.iter().find(|c| &c.object == name).unwrap();
             let at = s.rects.iter().position(|r| *r == l.rect());
