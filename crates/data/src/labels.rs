@@ -287,6 +287,22 @@ pub fn label_objects_within_reach(
     reach_m: f64,
     min_area_px: usize,
 ) -> Vec<ObjectLabel> {
+    label_objects_within_reach_with_fields(mask, depth, width, height, reach_m, min_area_px)
+        .into_iter()
+        .map(|(l, _)| l)
+        .collect()
+}
+
+/// [`label_objects_within_reach`], each label with the field of the object's reachable part
+/// (for chords across it through other points or at other angles).
+pub fn label_objects_within_reach_with_fields(
+    mask: &[u8],
+    depth: &[f32],
+    width: usize,
+    height: usize,
+    reach_m: f64,
+    min_area_px: usize,
+) -> Vec<(ObjectLabel, ObjectField)> {
     if mask.len() != width * height || depth.len() != mask.len() {
         return Vec::new();
     }
@@ -302,7 +318,7 @@ pub fn label_objects_within_reach(
         .filter(|&v| sums[v as usize][2] > 0.0)
         .filter_map(|v| {
             let [x, y, n] = sums[v as usize];
-            label_object_through(&reachable, width, height, v, Some([x / n, y / n])).map(|(l, _)| l)
+            label_object_through(&reachable, width, height, v, Some([x / n, y / n]))
         })
         .collect()
 }

@@ -19,7 +19,7 @@ pub mod training;
 pub use folder::{DatasetIndex, FolderDataset, SampleInfo};
 pub use labels::{
     finger_reach_m, grasp_maps, label_object, label_objects, label_objects_with_fields, label_objects_within_reach,
-    within_reach, GraspMaps, ObjectField, ObjectLabel, Window,
+    label_objects_within_reach_with_fields, within_reach, GraspMaps, ObjectField, ObjectLabel, Window,
 };
 pub use rect::{angle_difference, wrap_angle, GraspRect, RectMetric};
 pub use sample::{open, Dataset, DatasetError, Joined, LoadSummary, ObjectInfo, Sample, SampleError};

@@ -79,6 +79,9 @@ pub enum Failure {
     HitObject {
         /// The object.
         object: String,
+        /// Whether the closing line crosses it between the fingers (the object grasped, met off
+        /// the line by a finger or the palm), or not (a neighbour in the way).
+        on_closing_line: bool,
     },
     /// The object is wider along the closing line than the opening.
     TooWide {
@@ -111,7 +114,7 @@ impl Failure {
     /// The object the failure names, if any.
     pub fn object(&self) -> Option<&str> {
         match self {
-            Failure::HitObject { object }
+            Failure::HitObject { object, .. }
             | Failure::TooWide { object, .. }
             | Failure::OutsideFrictionCone { object, .. } => Some(object),
             Failure::TwoObjects { first, .. } => Some(first),
@@ -169,7 +172,20 @@ pub fn judge(
                         ),
                     );
                 }
-                return fail(Failure::HitObject { object: name.clone() }, format!("{part} hit {name} on the way down"));
+                // Whether it lies between the fingers says what to change: the opening or the
+                // angle for the object grasped, the choice of grasp for a neighbour in the way.
+                let between = CastScene::new(scene, |j| j == i)
+                    .cast_objects(
+                        &Ray { origin: line_origin.coords + closing * (opening_m / 2.0), dir: -closing },
+                        opening_m,
+                    )
+                    .is_some();
+                let whose =
+                    if between { "it lies between the fingers" } else { "a neighbour, outside the fingers' span" };
+                return fail(
+                    Failure::HitObject { object: name.clone(), on_closing_line: between },
+                    format!("{part} hit {name} on the way down ({whose})"),
+                );
             }
         }
     }

@@ -12,7 +12,8 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 use ugrasp_data::folder::{write_index, write_sample, DatasetIndex};
 use ugrasp_data::{
-    finger_reach_m, label_objects_with_fields, label_objects_within_reach, GraspRect, ObjectInfo, Sample,
+    finger_reach_m, label_objects_with_fields, label_objects_within_reach_with_fields, GraspRect, ObjectField,
+    ObjectInfo, Sample,
 };
 use ugrasp_robot::nalgebra::{Isometry3, Vector3};
 use ugrasp_robot::{Camera, ImageGrasp, PlanConfig, SplitMix};
@@ -337,14 +338,16 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
     let mut truth: Vec<(GraspRect, bool)> = Vec::new();
     let mut checks = Vec::new();
     let mut sampled = [0usize; 2];
-    let reach_labels = label_objects_within_reach(&view.mask, &ideal, w, h, finger_reach_m(), config.min_area_px);
+    let reach_labels =
+        label_objects_within_reach_with_fields(&view.mask, &ideal, w, h, finger_reach_m(), config.min_area_px);
     for (label, field) in &labels {
         let object = &scene.objects[label.index as usize - 1];
         let (holds, reason) = try_grasp(label.centre[0], label.centre[1], label.angle, label.width_px);
         truth.push((label.rect(), holds));
         // The label on what the fingers can reach, a truth rectangle where it holds (as a
         // sampled grasp is); drawn from no random number.
-        let reach = reach_labels.iter().find(|r| r.index == label.index).map(|r| {
+        let reach_label = reach_labels.iter().find(|(r, _)| r.index == label.index);
+        let reach = reach_label.map(|(r, _)| {
             let (held, why) = try_grasp(r.centre[0], r.centre[1], r.angle, r.width_px);
             if held && r.rect() != label.rect() {
                 truth.push((r.rect(), true));
@@ -361,10 +364,10 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
         });
         // Grasps sampled over the object: a random pixel of it, a random angle, the chord there.
         let pixels: Vec<usize> = (0..w * h).filter(|&p| view.mask[p] == label.index).collect();
-        // The grasp along the object's chord through `at` at `angle`, centred on the chord, and
-        // whether the judge holds it.
-        let chord_grasp = |at: [f64; 2], angle: f64| {
-            let ends = field.chord(at, angle)?;
+        // The grasp along the chord of `across` (the object, or its reachable part) through `at`
+        // at `angle`, centred on the chord, and whether the judge holds it.
+        let chord_grasp = |across: &ObjectField, at: [f64; 2], angle: f64| {
+            let ends = across.chord(at, angle)?;
             let length = (ends[0][0] - ends[1][0]).hypot(ends[0][1] - ends[1][1]);
             let mid = [(ends[0][0] + ends[1][0]) / 2.0, (ends[0][1] + ends[1][1]) / 2.0];
             let held = try_grasp(mid[0], mid[1], angle, length).0;
@@ -378,7 +381,7 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
             let p = pixels[(rng.next_u64() % pixels.len() as u64) as usize];
             let (x, y) = ((p % w) as f64, (p / w) as f64);
             let angle = rng.range(-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2);
-            let Some((rect, held)) = chord_grasp([x, y], angle) else { continue };
+            let Some((rect, held)) = chord_grasp(field, [x, y], angle) else { continue };
             sampled[0] += 1;
             if held {
                 sampled[1] += 1;
@@ -387,16 +390,31 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
             }
         }
         // No draw from `rng` here: the same seed keeps making the same scenes.
-        for k in 0..config.angles_through_centre {
-            let angle =
-                -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * k as f64 / config.angles_through_centre as f64;
-            let Some((rect, held)) = chord_grasp(label.centre, angle) else { continue };
+        let angles = (0..config.angles_through_centre).map(|k| {
+            -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * k as f64 / config.angles_through_centre as f64
+        });
+        for angle in angles.clone() {
+            let Some((rect, held)) = chord_grasp(field, label.centre, angle) else { continue };
             sampled[0] += 1;
             sampled[1] += usize::from(held);
             // As short as the label's line: the paper's rule would pick it as well (a disc's
             // shortest line has every direction), so it is a label as much as the one drawn.
             if held || rect.width <= label.width_px * (1.0 + EQUALLY_SHORT) {
                 truth.push((rect, held));
+            }
+        }
+        // The same sweep across the reachable part through the reach label's centre (a
+        // bottle's neck from above is a disc too, its label's direction as accidental), kept
+        // where the judge holds it, as the reach label itself is (not again where the two labels
+        // are one).
+        if let Some((r, reachable)) = reach_label.filter(|(r, _)| r.rect() != label.rect()) {
+            for angle in angles {
+                let Some((rect, held)) = chord_grasp(reachable, r.centre, angle) else { continue };
+                sampled[0] += 1;
+                sampled[1] += usize::from(held);
+                if held {
+                    truth.push((rect, true));
+                }
             }
         }
     }

@@ -162,6 +162,51 @@ fn round_objects_get_truth_at_every_angle_through_their_centre_and_the_scenes_st
 }
 
 #[test]
+fn a_bottles_neck_from_above_gets_truth_at_several_angles_across_the_neck() {
+    // The neck seen from above is a disc, its reach label's direction an accident of the pixels:
+    // the sweep through that label's centre adds the lines across the neck that the judge holds.
+    use ugrasp_data::{angle_difference, finger_reach_m, label_objects, label_objects_within_reach};
+    let camera = ugrasp_robot::Camera::shipped().unwrap();
+    let swept = SynthConfig { families: vec![Family::Bottles], side_share: 0.0, ..SynthConfig::default() };
+    let unswept = SynthConfig { angles_through_centre: 0, ..swept.clone() };
+    let (mut necks, mut bottles, mut most) = (0, 0, 0);
+    for i in 0..6 {
+        let (a, b) = (synthesize(&swept, &camera, 3, i), synthesize(&unswept, &camera, 3, i));
+        assert!(a.sample.color == b.sample.color && a.sample.mask == b.sample.mask, "sample {i} changed");
+        let s = &a.sample;
+        let (mask, ideal) = (s.mask.as_ref().unwrap(), s.ideal_depth.as_ref().unwrap());
+        let held = s.rect_held.as_ref().unwrap();
+        let bodies = label_objects(mask, s.width, s.height, swept.min_area_px);
+        for r in label_objects_within_reach(mask, ideal, s.width, s.height, finger_reach_m(), swept.min_area_px) {
+            let body = bodies.iter().find(|l| l.index == r.index).unwrap();
+            let through: Vec<_> = s
+                .rects
+                .iter()
+                .zip(held)
+                .filter(|(t, _)| (t.x - r.centre[0]).hypot(t.y - r.centre[1]) < 3.0 && !b.sample.rects.contains(t))
+                .collect();
+            // What the sweep added there: kept only where the judge held it, and across the neck,
+            // not the body (whose own sweep through the same centre, the cap, was there before).
+            assert!(through.iter().all(|(_, &h)| h), "sample {i}: a line through the neck's centre that failed");
+            assert!(
+                through.iter().all(|(t, _)| t.width < 0.8 * body.width_px),
+                "sample {i}: a line through the neck as wide as the body ({} px)",
+                body.width_px
+            );
+            let mut angles: Vec<f64> = through.iter().map(|(t, _)| t.angle).collect();
+            angles.sort_by(f64::total_cmp);
+            angles.dedup_by(|x, y| angle_difference(*x, *y) < 5f64.to_radians());
+            most = most.max(angles.len());
+            bottles += 1;
+            necks += usize::from(!angles.is_empty());
+        }
+    }
+    // Where no neighbour stands in the fingers' way, a neck holds at most of the twelve angles.
+    assert!(most >= 8, "no bottle held across its neck at more than {most} angles");
+    assert!(necks * 4 >= bottles * 3, "the sweep added lines across the neck to {necks} of {bottles} bottles");
+}
+
+#[test]
 fn a_datasets_index_makes_its_scenes_again_for_the_judge() {
     use ugrasp_data::folder::FolderDataset;
     use ugrasp_data::label_objects;

@@ -157,13 +157,36 @@ fn fingers_landing_on_an_object_and_off_centre_contacts_fail() {
 }
 
 #[test]
+fn a_finger_on_a_neighbour_is_told_from_a_finger_on_the_object_grasped() {
+    // A 4 cm box grasped open to 7 cm: the fingers' inner faces 3.5 cm from its centre. A slab
+    // as tall standing just outside the right finger's inner face is met by that finger, and
+    // the verdict names it as a neighbour (the palm on the object grasped: the next test).
+    let target = object("box_1", Shape::Box { half: Vector3::new(0.02, 0.02, 0.05) }, 0.0, -0.5);
+    let slab = object("box_2", Shape::Box { half: Vector3::new(0.005, 0.02, 0.05) }, 0.041, -0.5);
+    let scene = scene_of(vec![target, slab]);
+    let j = verdict(&scene, grasp_at(0.0, -0.5, 0.07), 0.07);
+    assert!(
+        matches!(&j.failure, Some(Failure::HitObject { object, on_closing_line: false }) if object == "box_2"),
+        "{:?}: {}",
+        j.failure,
+        j.reason
+    );
+    assert_eq!(j.reason, "a finger hit box_2 on the way down (a neighbour, outside the fingers' span)");
+}
+
+#[test]
 fn fingers_sent_deeper_than_they_are_long_put_the_palm_on_the_object() {
     // A 6 cm ball, top at 6 cm; the fingertips at the table, 6 cm past its top: the 5.5 cm
     // fingers clear it (opened 8 cm) but the palm comes down on it, and the reason says so.
     let scene = scene_of(vec![object("sphere_1", Shape::Sphere { radius: 0.03 }, 0.0, -0.5)]);
     let j = verdict(&scene, grasp_at(0.0, -0.5, 0.0), 0.08);
-    assert!(matches!(j.failure, Some(Failure::HitObject { .. })), "{:?}: {}", j.failure, j.reason);
-    assert_eq!(j.reason, "the palm hit sphere_1 on the way down");
+    assert!(
+        matches!(j.failure, Some(Failure::HitObject { on_closing_line: true, .. })),
+        "{:?}: {}",
+        j.failure,
+        j.reason
+    );
+    assert_eq!(j.reason, "the palm hit sphere_1 on the way down (it lies between the fingers)");
     // 4 cm past the top (the planner's half-width depth for it) the palm stays 1.5 cm above,
     // the closing line 1 cm behind the tips goes through the centre, and it holds.
     assert_eq!(verdict(&scene, grasp_at(0.0, -0.5, 0.02), 0.08).held, Some(0));
