@@ -229,10 +229,10 @@ pub fn within_reach(
     reach_m: f64,
     min_area_px: usize,
 ) -> Vec<u8> {
-    if mask.len() != width * height || depth.len() != mask.len() {
-        return vec![0; mask.len()];
+    match NearestPoints::of(mask, depth, width, height, min_area_px) {
+        Some(nearest) => nearest.within(mask, depth, reach_m),
+        None => vec![0; mask.len()],
     }
-    NearestPoints::of(mask, depth, min_area_px).within(mask, depth, reach_m)
 }
 
 /// Whether a depth was measured.
@@ -245,7 +245,11 @@ fn seen(d: f32) -> bool {
 struct NearestPoints([Option<f64>; 256]);
 
 impl NearestPoints {
-    fn of(mask: &[u8], depth: &[f32], min_area_px: usize) -> Self {
+    /// `None` where the mask and the depth are not both `width`×`height`.
+    fn of(mask: &[u8], depth: &[f32], width: usize, height: usize, min_area_px: usize) -> Option<Self> {
+        if mask.len() != width * height || depth.len() != mask.len() {
+            return None;
+        }
         let mut area = [0usize; 256];
         let mut depths: Vec<Vec<f32>> = vec![Vec::new(); 256];
         for (&m, &d) in mask.iter().zip(depth) {
@@ -261,7 +265,7 @@ impl NearestPoints {
                 nearest[m] = Some(f64::from(*d.select_nth_unstable_by(k, f32::total_cmp).1));
             }
         }
-        Self(nearest)
+        Some(Self(nearest))
     }
 
     /// The mask of each object's pixels within `reach_m` of its nearest point.
@@ -303,10 +307,7 @@ pub fn label_objects_within_reach_with_fields(
     reach_m: f64,
     min_area_px: usize,
 ) -> Vec<(ObjectLabel, ObjectField)> {
-    if mask.len() != width * height || depth.len() != mask.len() {
-        return Vec::new();
-    }
-    let nearest = NearestPoints::of(mask, depth, min_area_px);
+    let Some(nearest) = NearestPoints::of(mask, depth, width, height, min_area_px) else { return Vec::new() };
     let reachable = nearest.within(mask, depth, reach_m);
     let top = nearest.within(mask, depth, TOP_BAND_M.min(reach_m));
     let mut sums = vec![[0.0f64; 3]; 256];

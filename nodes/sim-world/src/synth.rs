@@ -347,9 +347,11 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
         // The label on what the fingers can reach, a truth rectangle where it holds (as a
         // sampled grasp is); drawn from no random number.
         let reach_label = reach_labels.iter().find(|(r, _)| r.index == label.index);
+        // Where it is not the paper's label too (a flat object's, all of it within reach, is).
+        let reach_own = reach_label.filter(|(r, _)| r.rect() != label.rect());
         let reach = reach_label.map(|(r, _)| {
             let (held, why) = try_grasp(r.centre[0], r.centre[1], r.angle, r.width_px);
-            if held && r.rect() != label.rect() {
+            if held && reach_own.is_some() {
                 truth.push((r.rect(), true));
             }
             (held, why)
@@ -405,9 +407,8 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
         }
         // The same sweep across the reachable part through the reach label's centre (a
         // bottle's neck from above is a disc too, its label's direction as accidental), kept
-        // where the judge holds it, as the reach label itself is (not again where the two labels
-        // are one).
-        if let Some((r, reachable)) = reach_label.filter(|(r, _)| r.rect() != label.rect()) {
+        // where the judge holds it, as the reach label itself is.
+        if let Some((r, reachable)) = reach_own {
             for angle in angles {
                 let Some((rect, held)) = chord_grasp(reachable, r.centre, angle) else { continue };
                 sampled[0] += 1;
