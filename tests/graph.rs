@@ -116,6 +116,55 @@ async fn an_image_frame_reaches_perception_whole() {
     bus.session().close().await.unwrap();
 }
 
+#[tokio::test(flavor = "multi_thread")]
+async fn with_the_arm_silent_the_camera_waits_rather_than_repeat_a_frames_stamp() {
+    use ugrasp_interfaces::COLOR_IMAGE;
+    let (port, ns) = (free_port(), unique_namespace("stalled"));
+    let _router = spawn_router(port, &ns);
+    let _world = spawn_node("sim-world", "world", port, &ns, &["rate_hz=10"]);
+    let bus = test_bus(port, &ns).await;
+    wait_for_nodes(&bus, &["world"], T).await;
+    let frames = bus.subscriber(COLOR_IMAGE, Buffering::Queue(256)).await.unwrap();
+    let arm = bus.publisher(JOINT_STATES).await.unwrap();
+    let deadline = tokio::time::Instant::now() + T;
+    while !bus.has_subscribers_on(JOINT_STATES.path).await.unwrap() {
+        assert!(tokio::time::Instant::now() < deadline, "the world never subscribed to the joint states");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    tokio::time::timeout(T, frames.recv()).await.expect("no frame from the world").unwrap();
+    // Two arm states a second apart, where the arm driver sends a hundred a second (the arm's
+    // joints at the observation pose and the gripper open).
+    let state = |stamp| {
+        let mut js = ugrasp_arm_driver::joint_state_at(stamp, &ugrasp_robot::OBSERVATION);
+        js.name.push(ugrasp_robot::GRIPPER_JOINT.into());
+        js.position.push(0.08);
+        js.velocity.push(0.0);
+        js.effort.push(0.0);
+        js
+    };
+    // Ahead of the frames stamped with the world's clock before it (an earlier stamp would be
+    // one the camera had passed, shown never).
+    let first = ugrasp_bus::later(ugrasp_msgs::Time::now(), Duration::from_millis(300));
+    arm.put(&state(first)).await.unwrap();
+    wait_status(&bus, "world", T, |s| counter(s, "frames_waiting_for_arm") >= 5).await;
+    let second = ugrasp_msgs::Time::now();
+    arm.put(&state(second)).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    let mut stamps = Vec::new();
+    while let Ok(Some(f)) = tokio::time::timeout(Duration::from_millis(100), frames.recv()).await {
+        stamps.push(f.msg.header.stamp);
+    }
+    // Every frame has a stamp of its own, later than the one before; those showing the arm
+    // carry its state's stamp, once each.
+    assert!(stamps.windows(2).all(|w| w[0] < w[1]), "{stamps:?}");
+    assert_eq!(stamps.iter().filter(|&&t| t == first).count(), 1, "{stamps:?}");
+    assert_eq!(stamps.iter().filter(|&&t| t == second).count(), 1, "{stamps:?}");
+    assert_eq!(stamps.last(), Some(&second), "no frame after the last state: {stamps:?}");
+    let s = wait_status(&bus, "world", T, |s| counter(s, "frames_waiting_for_arm") >= 10).await;
+    assert_eq!(s.rejected, 0, "{}", s.last_error);
+    bus.session().close().await.unwrap();
+}
+
 #[test]
 fn the_load_benchmark_samples_the_whole_graph_in_two_halves_as_json() {
     let out = ugrasp().args(["bench", "load", "--minutes", "0.4", "--sample-s", "4", "--json"]).output().unwrap();

@@ -3,6 +3,7 @@
 //! wires the bus to it, and offline replay (`ugrasp replay --offline`) feeds a recording through
 //! the very same core.
 
+use std::collections::VecDeque;
 use std::sync::Arc;
 
 use ugrasp_msgs::{encodings, CameraInfo, GraspCandidate, Image, Time};
@@ -84,31 +85,61 @@ pub enum Next<A> {
     },
 }
 
-/// Pairs the newest color and depth frames: a frame replaces the one of its stream still
-/// waiting (the network always works on the newest pair, never a queue), a pair forms when the
-/// two stamps are within the tolerance, and each frame is used at most once.
+/// Pairs the newest color frame with its depth frame: a color replaces the one still waiting
+/// (the network always works on the newest pair, never a queue), a pair forms with the depth
+/// nearest it in time within the tolerance, and each frame is used at most once. A depth is a
+/// color's only if no other recent color lies nearer it: when the next color arrived before
+/// this one's depth, the depth still waiting is the previous frame's, and pairing it with the
+/// next color would make a pair that no one can tell from the right one by their stamps (and
+/// that offline replay, pairing in log order, would not make).
 #[derive(Debug)]
 pub struct Pairing<A> {
     tolerance_s: f64,
     needs_mask: bool,
     color: Option<(Image, A)>,
-    depth: Option<(Image, A)>,
+    /// The stamps of the last few colors, the waiting one's among them.
+    recent_colors: VecDeque<Time>,
+    /// The last few depth frames not yet used, oldest first.
+    depths: VecDeque<(Image, A)>,
     mask: Option<Image>,
     info: Option<CameraInfo>,
 }
+
+/// How many frames of each stream the pairing remembers: enough to know a depth's own color
+/// when the streams arrive interleaved out of step.
+const REMEMBERED: usize = 4;
 
 impl<A: Copy + Ord> Pairing<A> {
     /// A pairing with this stamp tolerance (s); `needs_mask` waits for the object mask of the
     /// same frame too (the oracle).
     pub fn new(tolerance_s: f64, needs_mask: bool) -> Self {
-        Self { tolerance_s, needs_mask, color: None, depth: None, mask: None, info: None }
+        Self {
+            tolerance_s,
+            needs_mask,
+            color: None,
+            recent_colors: VecDeque::new(),
+            depths: VecDeque::new(),
+            mask: None,
+            info: None,
+        }
     }
 
     /// Takes one input.
     pub fn push(&mut self, input: Input<A>) {
         match input {
-            Input::Color(image, at) => self.color = Some((image, at)),
-            Input::Depth(image, at) => self.depth = Some((image, at)),
+            Input::Color(image, at) => {
+                if self.recent_colors.len() == REMEMBERED {
+                    self.recent_colors.pop_front();
+                }
+                self.recent_colors.push_back(image.header.stamp);
+                self.color = Some((image, at));
+            }
+            Input::Depth(image, at) => {
+                if self.depths.len() == REMEMBERED {
+                    self.depths.pop_front();
+                }
+                self.depths.push_back((image, at));
+            }
             Input::Info(info) => self.info = Some(info),
             Input::Mask(mask) => self.mask = Some(mask),
         }
@@ -116,17 +147,27 @@ impl<A: Copy + Ord> Pairing<A> {
 
     /// The pair to work on now, if there is one; the frames it uses are taken out.
     pub fn take_pair(&mut self) -> Next<A> {
-        let (Some((c, _)), Some((d, _))) = (&self.color, &self.depth) else { return Next::Wait };
-        if (c.header.stamp.as_secs_f64() - d.header.stamp.as_secs_f64()).abs() > self.tolerance_s {
-            return Next::Wait;
-        }
+        let Some((c, _)) = &self.color else { return Next::Wait };
         let stamp = c.header.stamp;
+        let apart = |a: Time, b: Time| (a.as_secs_f64() - b.as_secs_f64()).abs();
+        // The depth nearest the color, within the tolerance, and no nearer another color.
+        let partner = self
+            .depths
+            .iter()
+            .enumerate()
+            .map(|(i, (d, _))| (i, d.header.stamp, apart(d.header.stamp, stamp)))
+            .filter(|&(_, at, gap)| {
+                gap <= self.tolerance_s && self.recent_colors.iter().all(|&other| apart(at, other) >= gap)
+            })
+            .min_by(|a, b| a.2.total_cmp(&b.2))
+            .map(|(i, _, _)| i);
+        let Some(i) = partner else { return Next::Wait };
         if self.needs_mask && self.mask.as_ref().is_none_or(|m| m.header.stamp != stamp) {
             return Next::Wait;
         }
-        let (Some((color, c_at)), Some((depth, d_at))) = (self.color.take(), self.depth.take()) else {
-            return Next::Wait;
-        };
+        let Some((color, c_at)) = self.color.take() else { return Next::Wait };
+        // Older depths than the one used belong to frames already passed over.
+        let Some((depth, d_at)) = self.depths.drain(..=i).last() else { return Next::Wait };
         let Some(info) = self.info.clone() else { return Next::BeforeCameraInfo };
         if let Err(reason) = check_pair(&color, &depth) {
             return Next::Refused { stamp, reason };
@@ -255,6 +296,32 @@ mod tests {
         assert!(matches!(p.take_pair(), Next::Wait));
         p.push(Input::Color(color(1200), 14));
         assert!(matches!(p.take_pair(), Next::Wait));
+    }
+
+    #[test]
+    fn a_depth_still_waiting_is_its_own_frames_not_the_next_colors() {
+        // Frames 10 ms apart, within the tolerance: the next color came before this one's depth.
+        let mut p = Pairing::new(0.02, false);
+        p.push(Input::Info(info()));
+        p.push(Input::Color(color(1000), 1));
+        p.push(Input::Color(color(1010), 2));
+        p.push(Input::Depth(depth(1000), 3));
+        assert!(matches!(p.take_pair(), Next::Wait), "the depth at 1.000 is the color at 1.000's");
+        p.push(Input::Depth(depth(1010), 4));
+        let pair = ready(p.take_pair());
+        assert_eq!((pair.color.header.stamp, pair.depth.header.stamp), (ms(1010), ms(1010)));
+        // The depth came first this time, then the next frame's: each color takes its own.
+        p.push(Input::Depth(depth(1020), 5));
+        p.push(Input::Depth(depth(1030), 6));
+        p.push(Input::Color(color(1020), 7));
+        let pair = ready(p.take_pair());
+        assert_eq!(pair.depth.header.stamp, ms(1020), "the nearest, not the newest");
+        p.push(Input::Color(color(1030), 8));
+        assert_eq!(ready(p.take_pair()).depth.header.stamp, ms(1030), "the newer depth was kept for it");
+        // A depth beside no color still pairs within the tolerance (streams of a real camera).
+        p.push(Input::Color(color(2000), 9));
+        p.push(Input::Depth(depth(2015), 10));
+        assert_eq!(ready(p.take_pair()).depth.header.stamp, ms(2015));
     }
 
     #[test]

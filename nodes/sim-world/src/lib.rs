@@ -379,6 +379,8 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
     }
     let mut lockstep = Lockstep::new(params.lockstep(), clock.now(), Instant::now());
     let mut frames: u64 = 0;
+    // The stamp of the last frame published on the wall clock.
+    let mut last_stamp: Option<Time> = None;
     let mut render_ms = 0.0f64;
     info!(
         "scene {}: {} objects; rendering {}×{} at up to {} Hz on {threads} threads; {}",
@@ -488,7 +490,16 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
             // The wall clock: a frame every period.
             now = frame_tick.tick(), if clock_source.is_none() => {
                 reset_if_due(&mut world, now, &scenes, &stats).await;
-                render_ms = render_frame(&mut world, &mut frames, now).await.1;
+                // A frame carries the stamp of the arm state it shows: with no newer state since
+                // the last frame, another would carry the same stamp and other noise, and nothing
+                // downstream could tell the two apart (perception pairs color and depth by stamp).
+                if world.latest.as_ref().is_some_and(|(_, t, _)| Some(*t) <= last_stamp) {
+                    stats.add("frames_waiting_for_arm", 1);
+                } else {
+                    let (stamp, ms) = render_frame(&mut world, &mut frames, now).await;
+                    render_ms = ms;
+                    last_stamp = stamp.or(last_stamp);
+                }
             }
             // Simulated time: the lockstep's deadline.
             _ = tokio::time::sleep_until(lockstep.wake_at().into()), if clock_source.is_some() => {
