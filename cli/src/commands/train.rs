@@ -57,6 +57,9 @@ pub enum LabelsArg {
     /// The paper's rule on what the fingers reach below each object's nearest point (a bottle's
     /// neck from above); needs the noise-free depth `ugrasp synth` writes.
     Reach,
+    /// Per object the paper's label where the dataset's grasp trial held it, else the label on
+    /// what the fingers reach where that held, else the paper's (`ugrasp synth`'s data).
+    PaperOrReach,
 }
 
 /// How the split is drawn.
@@ -223,6 +226,7 @@ impl TrainArgs {
                 LabelsArg::Paper => LabelRule::Paper,
                 LabelsArg::Held => LabelRule::Held,
                 LabelsArg::Reach => LabelRule::Reach,
+                LabelsArg::PaperOrReach => LabelRule::PaperOrReach,
             },
             workers: self.workers,
             background: self.background.clone(),

@@ -101,10 +101,47 @@ pub enum LabelRule {
     /// whole silhouette, whose centre the palm meets; the same as `paper` wherever an object's
     /// visible depth spans less than the fingers.
     Reach,
+    /// Per object the paper's label where it held when tried (`Sample::rect_held`), else the
+    /// label on what the fingers reach where that held, else the paper's: each window is a
+    /// rectangle of the metric's truth, and one that held wherever either rule's did.
+    PaperOrReach,
+}
+
+/// Whether `rect` is one of `held` (the same grasp: centre within 1.5 px, angle within 5°,
+/// opening within 10 %): the dataset's verdict on a label drawn again here, from depth stored
+/// in millimetres where the generator drew it from the float depth.
+fn held_when_tried<'a>(mut held: impl Iterator<Item = &'a GraspRect>, rect: &GraspRect) -> bool {
+    held.any(|h| {
+        (h.x - rect.x).hypot(h.y - rect.y) <= 1.5
+            && crate::rect::angle_difference(h.angle, rect.angle) <= 5f64.to_radians()
+            && (h.width - rect.width).abs() <= 0.1 * rect.width.max(1.0)
+    })
 }
 
 /// The label windows of a sample in its own pixels, by `rule`.
 pub fn sample_windows(sample: &Sample, min_area_px: usize, rule: LabelRule) -> Result<Vec<Window>, String> {
+    if rule == LabelRule::PaperOrReach {
+        let (Some(mask), Some(depth), Some(held)) = (&sample.mask, &sample.ideal_depth, &sample.rect_held) else {
+            return Err("--labels paper-or-reach needs each sample's object mask, noise-free depth (ideal_depth) \
+                 and grasp trials (rect_held): train with --labels paper, or make the data with `ugrasp synth`"
+                .into());
+        };
+        let (w, h) = (sample.width, sample.height);
+        let held_rects = || sample.rects.iter().zip(held).filter(|(_, &h)| h).map(|(r, _)| r);
+        let reach = label_objects_within_reach(mask, depth, w, h, finger_reach_m(), min_area_px);
+        return Ok(label_objects(mask, w, h, min_area_px)
+            .iter()
+            .map(|paper| {
+                if held_when_tried(held_rects(), &paper.rect()) {
+                    return paper.window();
+                }
+                match reach.iter().find(|r| r.index == paper.index) {
+                    Some(r) if held_when_tried(held_rects(), &r.rect()) => r.window(),
+                    _ => paper.window(),
+                }
+            })
+            .collect());
+    }
     if rule == LabelRule::Reach {
         let (Some(mask), Some(depth)) = (&sample.mask, &sample.ideal_depth) else {
             return Err("--labels reach needs each sample's object mask and noise-free depth (ideal_depth): \

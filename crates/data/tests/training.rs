@@ -303,3 +303,43 @@ fn reach_labels_need_the_noise_free_depth_and_follow_it() {
     assert!(angle_difference(bar.angle, bar_paper.angle) < 0.02 && (bar.length - 24.0).abs() < 1.5, "{bar:?}");
     assert!(bar.elongation < bar_paper.elongation, "half a bar is less elongated: {bar:?}");
 }
+
+#[test]
+fn paper_or_reach_takes_the_papers_label_where_it_held_else_the_reach_label_where_that_held() {
+    use ugrasp_data::training::sample_windows;
+    use ugrasp_data::{finger_reach_m, label_objects_within_reach, GraspRect};
+    let mut s = scene_sample("a");
+    // The bar's left half 10 cm nearer the camera: its reach label lies on that half.
+    let near: Vec<f32> =
+        (0..W * H).map(|i| if s.mask.as_ref().unwrap()[i] == 1 && i % W < 80 { 0.42 } else { s.depth[i] }).collect();
+    s.ideal_depth = Some(near.clone());
+    let mask = s.mask.clone().unwrap();
+    let paper = label_objects(&mask, W, H, 10);
+    let reach = label_objects_within_reach(&mask, &near, W, H, finger_reach_m(), 10);
+    let (bar_paper, disc) = (paper[0].rect(), paper[1].rect());
+    let bar_reach = reach[0].rect();
+    assert!(bar_reach.x + 5.0 < bar_paper.x, "the two rules differ on the bar: {bar_reach:?} {bar_paper:?}");
+    // The generator's order: each object's label, then its reach label where that held.
+    s.rects = vec![bar_paper, bar_reach, disc];
+    let err = sample_windows(&s, 10, LabelRule::PaperOrReach).unwrap_err();
+    assert!(err.contains("rect_held") && err.contains("--labels paper"), "{err}");
+    let bar_window = |s: &Sample, held: [bool; 3]| {
+        let mut s = s.clone();
+        s.rect_held = Some(held.to_vec());
+        let windows = sample_windows(&s, 10, LabelRule::PaperOrReach).unwrap();
+        assert_eq!(windows.len(), 2, "one window per object, whatever held: {windows:?}");
+        assert!((windows[1].x, windows[1].y) == (disc.x, disc.y), "the disc keeps the paper's: {windows:?}");
+        (windows[0].x, windows[0].y)
+    };
+    let (at_paper, at_reach) = ((bar_paper.x, bar_paper.y), (bar_reach.x, bar_reach.y));
+    assert_eq!(bar_window(&s, [true, true, true]), at_paper, "the paper's label held: it is the window");
+    assert_eq!(bar_window(&s, [false, true, false]), at_reach, "it failed and the reach label held");
+    assert_eq!(bar_window(&s, [false, false, false]), at_paper, "neither held: the paper's");
+    // The dataset's rectangle a pixel off the label drawn here (depth read back in millimetres)
+    // is the same grasp; four pixels off is another.
+    let mut moved = s.clone();
+    moved.rects[1] = GraspRect { x: bar_reach.x + 1.0, ..bar_reach };
+    assert_eq!(bar_window(&moved, [false, true, false]), at_reach);
+    moved.rects[1] = GraspRect { x: bar_reach.x + 4.0, ..bar_reach };
+    assert_eq!(bar_window(&moved, [false, true, false]), at_paper);
+}

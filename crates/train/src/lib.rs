@@ -432,6 +432,12 @@ pub fn train(
                 LabelRule::Held => {
                     first.rect_held.is_none().then_some(("held", "no grasp trials of its rectangles (rect_held)"))
                 }
+                LabelRule::PaperOrReach => {
+                    (first.mask.is_none() || first.ideal_depth.is_none() || first.rect_held.is_none()).then_some((
+                        "paper-or-reach",
+                        "no object masks, no noise-free depth (ideal_depth) or no grasp trials (rect_held)",
+                    ))
+                }
                 _ => (first.mask.is_none() || first.ideal_depth.is_none())
                     .then_some(("reach", "no object masks or no noise-free depth (ideal_depth)")),
             };
