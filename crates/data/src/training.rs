@@ -127,7 +127,7 @@ pub fn sample_windows(sample: &Sample, min_area_px: usize, rule: LabelRule) -> R
                 .into());
         };
         let (w, h) = (sample.width, sample.height);
-        let held_rects = || sample.rects.iter().zip(held).filter(|(_, &h)| h).map(|(r, _)| r);
+        let held_rects = || sample.rects.iter().zip(held).filter(|(_, &ok)| ok).map(|(r, _)| r);
         let reach = label_objects_within_reach(mask, depth, w, h, finger_reach_m(), min_area_px);
         return Ok(label_objects(mask, w, h, min_area_px)
             .iter()
