@@ -72,11 +72,7 @@ async fn a_garbage_payload_is_counted_and_the_node_keeps_running() {
     let key = ns.key("joint_states");
     let garbage = bus.session().declare_publisher(key.clone()).await.unwrap();
     // Wait until the planner's subscription is matched, then send what no JointState is.
-    let deadline = tokio::time::Instant::now() + T;
-    while !garbage.matching_status().await.unwrap().matching() {
-        assert!(tokio::time::Instant::now() < deadline, "planner never subscribed to {key}");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    wait_for_subscriber(&bus, JOINT_STATES.path, T).await;
     // The planner keeps only the newest joint state, so send one bad payload at a time.
     for (i, payload) in
         [&b"not cdr at all"[..], &[0, 1, 0, 0, 0xff, 0xff, 0xff, 0x7f][..], &[][..]].into_iter().enumerate()
@@ -126,11 +122,7 @@ async fn with_the_arm_silent_the_camera_waits_rather_than_repeat_a_frames_stamp(
     wait_for_nodes(&bus, &["world"], T).await;
     let frames = bus.subscriber(COLOR_IMAGE, Buffering::Queue(256)).await.unwrap();
     let arm = bus.publisher(JOINT_STATES).await.unwrap();
-    let deadline = tokio::time::Instant::now() + T;
-    while !bus.has_subscribers_on(JOINT_STATES.path).await.unwrap() {
-        assert!(tokio::time::Instant::now() < deadline, "the world never subscribed to the joint states");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    wait_for_subscriber(&bus, JOINT_STATES.path, T).await;
     tokio::time::timeout(T, frames.recv()).await.expect("no frame from the world").unwrap();
     // Two arm states a second apart, where the arm driver sends a hundred a second (the arm's
     // joints at the observation pose and the gripper open).

@@ -128,6 +128,15 @@ pub async fn wait_for_nodes(bus: &Bus, names: &[&str], timeout: Duration) {
     }
 }
 
+/// Waits until something subscribes to `path` under the bus's namespace.
+pub async fn wait_for_subscriber(bus: &Bus, path: &str, timeout: Duration) {
+    let deadline = Instant::now() + timeout;
+    while !bus.has_subscribers_on(path).await.unwrap() {
+        assert!(Instant::now() < deadline, "nothing subscribed to '{path}' within {timeout:?}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 /// The status of a node, by query.
 pub async fn status(bus: &Bus, node: &str) -> ugrasp_msgs::NodeStatus {
     bus.query_at::<ugrasp_msgs::Empty, ugrasp_msgs::NodeStatus>(

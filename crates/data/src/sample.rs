@@ -55,6 +55,12 @@ pub struct Sample {
 }
 
 impl Sample {
+    /// The rectangles that held when tried; `None` where the dataset records no trials.
+    pub fn held_rects(&self) -> Option<impl Iterator<Item = &GraspRect> + Clone> {
+        let held = self.rect_held.as_ref()?;
+        Some(self.rects.iter().zip(held).filter(|(_, &ok)| ok).map(|(r, _)| r))
+    }
+
     /// 1 where the measured depth is valid.
     pub fn valid(&self) -> Vec<bool> {
         self.depth.iter().map(|&d| !ugrasp_model::is_missing(d)).collect()

@@ -121,22 +121,22 @@ fn held_when_tried<'a>(mut held: impl Iterator<Item = &'a GraspRect>, rect: &Gra
 /// The label windows of a sample in its own pixels, by `rule`.
 pub fn sample_windows(sample: &Sample, min_area_px: usize, rule: LabelRule) -> Result<Vec<Window>, String> {
     if rule == LabelRule::PaperOrReach {
-        let (Some(mask), Some(depth), Some(held)) = (&sample.mask, &sample.ideal_depth, &sample.rect_held) else {
+        let (Some(mask), Some(depth), Some(held_rects)) = (&sample.mask, &sample.ideal_depth, sample.held_rects())
+        else {
             return Err("--labels paper-or-reach needs each sample's object mask, noise-free depth (ideal_depth) \
                  and grasp trials (rect_held): train with --labels paper, or make the data with `ugrasp synth`"
                 .into());
         };
         let (w, h) = (sample.width, sample.height);
-        let held_rects = || sample.rects.iter().zip(held).filter(|(_, &ok)| ok).map(|(r, _)| r);
         let reach = label_objects_within_reach(mask, depth, w, h, finger_reach_m(), min_area_px);
         return Ok(label_objects(mask, w, h, min_area_px)
             .iter()
             .map(|paper| {
-                if held_when_tried(held_rects(), &paper.rect()) {
+                if held_when_tried(held_rects.clone(), &paper.rect()) {
                     return paper.window();
                 }
                 match reach.iter().find(|r| r.index == paper.index) {
-                    Some(r) if held_when_tried(held_rects(), &r.rect()) => r.window(),
+                    Some(r) if held_when_tried(held_rects.clone(), &r.rect()) => r.window(),
                     _ => paper.window(),
                 }
             })
@@ -154,11 +154,10 @@ pub fn sample_windows(sample: &Sample, min_area_px: usize, rule: LabelRule) -> R
     }
     let labels = sample.mask.as_ref().map(|m| label_objects(m, sample.width, sample.height, min_area_px));
     if rule == LabelRule::Held {
-        let held = sample.rect_held.as_ref().ok_or(
+        let held_rects = sample.held_rects().ok_or(
             "the dataset records no grasp trials of its rectangles (rect_held): train with --labels paper, \
              or make the data again with `ugrasp synth`",
         )?;
-        let held_rects = sample.rects.iter().zip(held).filter(|(_, &h)| h).map(|(r, _)| r);
         let window =
             |r: &GraspRect, elongation: f64| Window { x: r.x, y: r.y, angle: r.angle, length: r.width, elongation };
         let (Some(mask), Some(labels)) = (&sample.mask, &labels) else {

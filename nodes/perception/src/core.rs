@@ -109,6 +109,14 @@ pub struct Pairing<A> {
 /// when the streams arrive interleaved out of step.
 const REMEMBERED: usize = 4;
 
+/// Appends `item`, forgetting the oldest beyond [`REMEMBERED`].
+fn remember<T>(queue: &mut VecDeque<T>, item: T) {
+    if queue.len() == REMEMBERED {
+        queue.pop_front();
+    }
+    queue.push_back(item);
+}
+
 impl<A: Copy + Ord> Pairing<A> {
     /// A pairing with this stamp tolerance (s); `needs_mask` waits for the object mask of the
     /// same frame too (the oracle).
@@ -128,18 +136,10 @@ impl<A: Copy + Ord> Pairing<A> {
     pub fn push(&mut self, input: Input<A>) {
         match input {
             Input::Color(image, at) => {
-                if self.recent_colors.len() == REMEMBERED {
-                    self.recent_colors.pop_front();
-                }
-                self.recent_colors.push_back(image.header.stamp);
+                remember(&mut self.recent_colors, image.header.stamp);
                 self.color = Some((image, at));
             }
-            Input::Depth(image, at) => {
-                if self.depths.len() == REMEMBERED {
-                    self.depths.pop_front();
-                }
-                self.depths.push_back((image, at));
-            }
+            Input::Depth(image, at) => remember(&mut self.depths, (image, at)),
             Input::Info(info) => self.info = Some(info),
             Input::Mask(mask) => self.mask = Some(mask),
         }
