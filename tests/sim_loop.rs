@@ -322,10 +322,15 @@ kind = "planner"
         ),
     );
     let (mut launcher, reader) = start_attempts(&file, 2, 30);
-    // Kill without warning as soon as the first grasp trajectory runs.
+    // Kill without warning as soon as the first grasp trajectory runs; the pids are asked first,
+    // so that on a busy machine the kill still lands within that trajectory.
     let bus = test_bus(port, &ns).await;
     let executions =
         bus.subscriber(ugrasp_interfaces::EXECUTION_STATUS, ugrasp_bus::Buffering::Queue(64)).await.unwrap();
+    let mut pids = Vec::new();
+    for victim in victims {
+        pids.push(wait_status(&bus, victim, Duration::from_secs(120), |_| true).await.pid);
+    }
     let running = async {
         while let Some(e) = executions.recv().await {
             if e.msg.state == ugrasp_msgs::ExecutionStatus::EXECUTING {
@@ -334,8 +339,7 @@ kind = "planner"
         }
     };
     tokio::time::timeout(Duration::from_secs(120), running).await.expect("no trajectory ran");
-    for victim in victims {
-        let pid = status(&bus, victim).await.pid;
+    for pid in pids {
         nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
     }
     bus.session().close().await.unwrap();

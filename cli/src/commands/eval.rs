@@ -97,6 +97,10 @@ pub struct EvalArgs {
     /// The views of each frame whose maps are averaged (perception's `views`; closed-loop trials too).
     #[arg(long, value_enum, default_value = "one")]
     pub views: ViewsArg,
+    /// Peaks keep at least this far from the network input's edge (input px; perception's
+    /// `border`; closed-loop trials too).
+    #[arg(long, default_value_t = ugrasp_model::PostParams::default().border)]
+    pub border: usize,
     /// Gaussian σ on Q before the peaks are taken (input px; scoring on a dataset only).
     #[arg(long, default_value_t = ugrasp_model::PostParams::default().q_sigma)]
     pub q_sigma: f32,
@@ -352,6 +356,7 @@ impl EvalArgs {
         // Perception's post-processing from the flags it shares with offline scoring.
         let mut perception = toml::Table::new();
         perception.insert("zero_q_on_holes".into(), self.zero_q_on_holes.into());
+        perception.insert("border".into(), i64::try_from(self.border)?.into());
         if let Some(divide) = self.width_over_q {
             perception.insert("width_over_q".into(), divide.into());
         }
@@ -471,6 +476,7 @@ impl EvalArgs {
                 zero_q_on_holes: self.zero_q_on_holes,
                 width_over_q: self.width_over_q,
                 views: self.views.into(),
+                border: self.border,
                 q_sigma: self.q_sigma,
                 angle_sigma: self.angle_sigma,
                 width_sigma: self.width_sigma,
@@ -579,6 +585,7 @@ impl EvalArgs {
                 "samples": format!("{:?}", self.samples).to_lowercase(),
                 "metric": "top-1 rectangle: IoU > 0.25 and angle within 30°",
                 "zero_q_on_holes": self.zero_q_on_holes,
+                "border": self.border,
                 "grasp_trials": match &source {
                     Ok(_) => "the top grasp tried by the world's grasp judge on the sample's scene".to_owned(),
                     Err(why) => format!("none: {why}"),

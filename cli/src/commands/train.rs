@@ -60,6 +60,9 @@ pub enum LabelsArg {
     /// Per object the paper's label where the dataset's grasp trial held it, else the label on
     /// what the fingers reach where that held, else the paper's (`ugrasp synth`'s data).
     PaperOrReach,
+    /// Per object the label on what the fingers reach where the dataset's grasp trial held it,
+    /// else the paper's (`ugrasp synth`'s data).
+    ReachOrPaper,
 }
 
 /// How the split is drawn.
@@ -227,6 +230,7 @@ impl TrainArgs {
                 LabelsArg::Held => LabelRule::Held,
                 LabelsArg::Reach => LabelRule::Reach,
                 LabelsArg::PaperOrReach => LabelRule::PaperOrReach,
+                LabelsArg::ReachOrPaper => LabelRule::ReachOrPaper,
             },
             workers: self.workers,
             background: self.background.clone(),

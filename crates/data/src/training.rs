@@ -105,6 +105,23 @@ pub enum LabelRule {
     /// label on what the fingers reach where that held, else the paper's: each window is a
     /// rectangle of the metric's truth, and one that held wherever either rule's did.
     PaperOrReach,
+    /// As `PaperOrReach` with the reach label first: per object the reach label where it held,
+    /// else the paper's (whether or not that held), so that objects that look alike (a bottle
+    /// from above) are taught the same grasp wherever it holds.
+    ReachOrPaper,
+}
+
+impl LabelRule {
+    /// The rule's `--labels` name.
+    pub fn flag(self) -> &'static str {
+        match self {
+            LabelRule::Paper => "paper",
+            LabelRule::Held => "held",
+            LabelRule::Reach => "reach",
+            LabelRule::PaperOrReach => "paper-or-reach",
+            LabelRule::ReachOrPaper => "reach-or-paper",
+        }
+    }
 }
 
 /// Whether `rect` is one of `held` (the same grasp: centre within 1.5 px, angle within 5°,
@@ -120,23 +137,25 @@ fn held_when_tried<'a>(mut held: impl Iterator<Item = &'a GraspRect>, rect: &Gra
 
 /// The label windows of a sample in its own pixels, by `rule`.
 pub fn sample_windows(sample: &Sample, min_area_px: usize, rule: LabelRule) -> Result<Vec<Window>, String> {
-    if rule == LabelRule::PaperOrReach {
+    if matches!(rule, LabelRule::PaperOrReach | LabelRule::ReachOrPaper) {
         let (Some(mask), Some(depth), Some(held_rects)) = (&sample.mask, &sample.ideal_depth, sample.held_rects())
         else {
-            return Err("--labels paper-or-reach needs each sample's object mask, noise-free depth (ideal_depth) \
-                 and grasp trials (rect_held): train with --labels paper, or make the data with `ugrasp synth`"
-                .into());
+            return Err(format!(
+                "--labels {} needs each sample's object mask, noise-free depth (ideal_depth) and grasp \
+                 trials (rect_held): train with --labels paper, or make the data with `ugrasp synth`",
+                rule.flag()
+            ));
         };
         let (w, h) = (sample.width, sample.height);
         let reach = label_objects_within_reach(mask, depth, w, h, finger_reach_m(), min_area_px);
+        let held = |r: &GraspRect| held_when_tried(held_rects.clone(), r);
         return Ok(label_objects(mask, w, h, min_area_px)
             .iter()
             .map(|paper| {
-                if held_when_tried(held_rects.clone(), &paper.rect()) {
-                    return paper.window();
-                }
-                match reach.iter().find(|r| r.index == paper.index) {
-                    Some(r) if held_when_tried(held_rects.clone(), &r.rect()) => r.window(),
+                let reach = reach.iter().find(|r| r.index == paper.index).filter(|r| held(&r.rect()));
+                match (rule, reach) {
+                    (LabelRule::PaperOrReach, Some(r)) if !held(&paper.rect()) => r.window(),
+                    (LabelRule::ReachOrPaper, Some(r)) => r.window(),
                     _ => paper.window(),
                 }
             })

@@ -305,7 +305,7 @@ fn reach_labels_need_the_noise_free_depth_and_follow_it() {
 }
 
 #[test]
-fn paper_or_reach_takes_the_papers_label_where_it_held_else_the_reach_label_where_that_held() {
+fn paper_or_reach_and_reach_or_paper_take_the_first_label_that_held_in_their_order() {
     use ugrasp_data::training::sample_windows;
     use ugrasp_data::{finger_reach_m, label_objects_within_reach, GraspRect};
     let mut s = scene_sample("a");
@@ -323,18 +323,28 @@ fn paper_or_reach_takes_the_papers_label_where_it_held_else_the_reach_label_wher
     s.rects = vec![bar_paper, bar_reach, disc];
     let err = sample_windows(&s, 10, LabelRule::PaperOrReach).unwrap_err();
     assert!(err.contains("rect_held") && err.contains("--labels paper"), "{err}");
-    let bar_window = |s: &Sample, held: [bool; 3]| {
+    let windows_of = |s: &Sample, held: [bool; 3], rule: LabelRule| {
         let mut s = s.clone();
         s.rect_held = Some(held.to_vec());
-        let windows = sample_windows(&s, 10, LabelRule::PaperOrReach).unwrap();
+        let windows = sample_windows(&s, 10, rule).unwrap();
         assert_eq!(windows.len(), 2, "one window per object, whatever held: {windows:?}");
-        assert!((windows[1].x, windows[1].y) == (disc.x, disc.y), "the disc keeps the paper's: {windows:?}");
+        // The disc's reach label is its paper label drawn again (within the match's 1.5 px).
+        let on_disc = (windows[1].x - disc.x).hypot(windows[1].y - disc.y);
+        assert!(on_disc <= 1.5, "the disc keeps its label: {windows:?}");
         (windows[0].x, windows[0].y)
     };
+    let bar_window = |s: &Sample, held: [bool; 3]| windows_of(s, held, LabelRule::PaperOrReach);
     let (at_paper, at_reach) = ((bar_paper.x, bar_paper.y), (bar_reach.x, bar_reach.y));
     assert_eq!(bar_window(&s, [true, true, true]), at_paper, "the paper's label held: it is the window");
     assert_eq!(bar_window(&s, [false, true, false]), at_reach, "it failed and the reach label held");
     assert_eq!(bar_window(&s, [false, false, false]), at_paper, "neither held: the paper's");
+    // Reach first: the reach label wherever it held, else the paper's whether or not that held.
+    let reach_first = |held: [bool; 3]| windows_of(&s, held, LabelRule::ReachOrPaper);
+    assert_eq!(reach_first([true, true, true]), at_reach, "both held: the reach label");
+    assert_eq!(reach_first([true, false, true]), at_paper, "the reach label failed");
+    assert_eq!(reach_first([false, false, false]), at_paper, "neither held: the paper's");
+    let err = sample_windows(&s, 10, LabelRule::ReachOrPaper).unwrap_err();
+    assert!(err.contains("--labels reach-or-paper") && err.contains("rect_held"), "{err}");
     // The dataset's rectangle a pixel off the label drawn here (depth read back in millimetres)
     // is the same grasp; four pixels off is another.
     let mut moved = s.clone();

@@ -15,6 +15,11 @@ pub struct PostParams {
     pub width_sigma: f32,
     /// Smallest distance between two peaks (input px).
     pub min_distance: usize,
+    /// Peaks keep at least this far from the map's edge (input px). 5 by default: GG-CNN's
+    /// `peak_local_max` kept `min_distance` (20) away, which at 160² loses every grasp on an
+    /// object within an eighth of the image's side of its edge, and none at all let the weaker
+    /// models peak on the edge itself (chosen on a tuning set: `models/README.md`).
+    pub border: usize,
     /// Peaks must exceed this quality. 0.05 by default: the trained network's Q on a small
     /// object seen from the observation pose can stay near 0.1, and at 0.2 the loop then saw
     /// nothing to grasp for 20 frames (`docs/results.md`, "The loop's first scene").
@@ -46,6 +51,7 @@ impl Default for PostParams {
             angle_sigma: 2.0,
             width_sigma: 1.0,
             min_distance: 20,
+            border: 5,
             threshold: 0.05,
             top_k: 5,
             width_scale_px: 150.0,
@@ -149,20 +155,28 @@ pub fn decode_angle(cos: f32, sin: f32) -> f32 {
     0.5 * sin.atan2(cos)
 }
 
-/// Local maxima of `map` strictly above `threshold` and away from the border by
-/// `min_distance`: pixels that are the largest of their (2·min_distance + 1)² window, taken
-/// best first and each kept only if no kept peak lies within `min_distance` (so a plateau
-/// yields peaks at least that far apart), at most `top_k`.
-pub fn peaks(map: &[f32], size: usize, min_distance: usize, threshold: f32, top_k: usize) -> Vec<(usize, usize, f32)> {
+/// Local maxima of `map` strictly above `threshold` and at least `border` from its edge:
+/// pixels that are the largest of their (2·min_distance + 1)² window (clipped at the edge),
+/// taken best first and each kept only if no kept peak lies within `min_distance` (so a
+/// plateau yields peaks at least that far apart), at most `top_k`.
+pub fn peaks(
+    map: &[f32],
+    size: usize,
+    min_distance: usize,
+    border: usize,
+    threshold: f32,
+    top_k: usize,
+) -> Vec<(usize, usize, f32)> {
     let d = min_distance;
-    if size <= 2 * d {
+    if size <= 2 * border {
         return Vec::new();
     }
+    let window = |c: usize| c.saturating_sub(d)..=(c + d).min(size - 1);
     let mut maxima = Vec::new();
-    for y in d..size - d {
-        for x in d..size - d {
+    for y in border..size - border {
+        for x in border..size - border {
             let v = map[y * size + x];
-            if v > threshold && (y - d..=y + d).all(|yy| (x - d..=x + d).all(|xx| map[yy * size + xx] <= v)) {
+            if v > threshold && window(y).all(|yy| window(x).all(|xx| map[yy * size + xx] <= v)) {
                 maxima.push((x, y, v));
             }
         }
@@ -223,7 +237,7 @@ pub fn grasps(
     let width = gaussian_blur(&maps.width, n, params.width_sigma);
     let scale = prepared.crop.scale() as f32;
     let frame_height = raw_depth.len() / frame_width.max(1);
-    peaks(&q, n, params.min_distance, params.threshold, params.top_k)
+    peaks(&q, n, params.min_distance, params.border, params.threshold, params.top_k)
         .into_iter()
         .map(|(x, y, quality)| {
             let i = y * n + x;
@@ -236,7 +250,8 @@ pub fn grasps(
             let (depth_m, depth_estimated) =
                 if crate::preprocess::is_missing(raw) { (prepared.depth_m(maps.depth[i]), true) } else { (raw, false) };
             let shrink = if params.divides_width_by_q() { maps.q[i].clamp(0.1, 1.0) } else { 1.0 };
-            let width_px = width[i] / shrink * params.width_scale_px / scale;
+            // The width head can dip below 0 where Q is near 0; an opening cannot.
+            let width_px = width[i].max(0.0) / shrink * params.width_scale_px / scale;
             Grasp {
                 x,
                 y,

@@ -274,12 +274,31 @@ fn peaks_keep_their_distance_and_threshold() {
     q[30 * n + 30] = 0.5;
     q[40 * n + 20] = 0.15; // below the threshold
     q[n + 1] = 0.99; // on the border, at (1, 1)
-    let p = peaks(&q, n, 5, 0.2, 10);
+    let p = peaks(&q, n, 5, 5, 0.2, 10);
     assert_eq!(p.iter().map(|&(x, y, _)| (x, y)).collect::<Vec<_>>(), [(10, 10), (30, 30)]);
-    assert_eq!(peaks(&q, n, 5, 0.2, 1).len(), 1);
+    assert_eq!(peaks(&q, n, 5, 5, 0.2, 1).len(), 1);
+    // With a border of 0 or 1 the corner peak is found: its window is clipped at the edge.
+    for border in [0, 1] {
+        let p = peaks(&q, n, 5, border, 0.2, 10);
+        assert_eq!(p.iter().map(|&(x, y, _)| (x, y)).collect::<Vec<_>>(), [(1, 1), (10, 10), (30, 30)]);
+    }
+    // The default border keeps a peak at its distance from the edge and drops one closer.
+    let b = PostParams::default().border;
+    assert!(b > 0 && b < 20, "the default border is neither none nor GG-CNN's 20: {b}");
+    let mut near = vec![0.0f32; n * n];
+    near[b * n + b] = 0.6; // (b, b): b from the top and the left edge
+    near[40 * n + n - b] = 0.7; // (n - b, 40): b - 1 from the right edge
+    let p = peaks(&near, n, 5, b, 0.2, 10);
+    assert_eq!(p.iter().map(|&(x, y, _)| (x, y)).collect::<Vec<_>>(), [(b, b)]);
+    // A peak beside the edge still has to be the largest of its clipped window.
+    let mut edge = vec![0.0f32; n * n];
+    edge[3 * n] = 0.7; // (0, 3), at the edge
+    edge[5 * n + 2] = 0.9; // (2, 5), within its window
+    let p = peaks(&edge, n, 5, 0, 0.2, 10);
+    assert_eq!(p.iter().map(|&(x, y, _)| (x, y)).collect::<Vec<_>>(), [(2, 5)]);
     // A plateau yields peaks no closer than the distance.
     let flat = vec![0.5f32; n * n];
-    let p = peaks(&flat, n, 5, 0.2, 100);
+    let p = peaks(&flat, n, 5, 5, 0.2, 100);
     assert!(p.len() > 1);
     for (i, a) in p.iter().enumerate() {
         for b in &p[i + 1..] {

@@ -428,22 +428,20 @@ pub fn train(
     if options.labels != LabelRule::Paper {
         for set in std::iter::once(&dataset).chain(&extra) {
             let Some(first) = (0..set.len()).find_map(|i| set.load(i).ok()) else { continue };
-            let lacks = match options.labels {
-                LabelRule::Held => {
-                    first.rect_held.is_none().then_some(("held", "no grasp trials of its rectangles (rect_held)"))
-                }
-                LabelRule::PaperOrReach => {
-                    (first.mask.is_none() || first.ideal_depth.is_none() || first.rect_held.is_none()).then_some((
-                        "paper-or-reach",
-                        "no object masks, no noise-free depth (ideal_depth) or no grasp trials (rect_held)",
-                    ))
+            let rule = options.labels;
+            let lacks = match rule {
+                LabelRule::Held => first.rect_held.is_none().then_some("no grasp trials of its rectangles (rect_held)"),
+                LabelRule::PaperOrReach | LabelRule::ReachOrPaper => {
+                    (first.mask.is_none() || first.ideal_depth.is_none() || first.rect_held.is_none())
+                        .then_some("no object masks, no noise-free depth (ideal_depth) or no grasp trials (rect_held)")
                 }
                 _ => (first.mask.is_none() || first.ideal_depth.is_none())
-                    .then_some(("reach", "no object masks or no noise-free depth (ideal_depth)")),
+                    .then_some("no object masks or no noise-free depth (ideal_depth)"),
             };
-            if let Some((rule, what)) = lacks {
+            if let Some(what) = lacks {
                 return Err(TrainError::Options(format!(
-                    "--labels {rule}: {} ({}) has {what}; train with --labels paper, or make the data with `ugrasp synth`",
+                    "--labels {}: {} ({}) has {what}; train with --labels paper, or make the data with `ugrasp synth`",
+                    rule.flag(),
                     set.root().display(),
                     set.format()
                 )));

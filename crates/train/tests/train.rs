@@ -247,11 +247,13 @@ fn held_labels_need_a_dataset_that_records_its_grasp_trials() {
     assert!(text.contains("rect_held") && text.contains("--labels paper"), "{text}");
     assert!(text.contains(&data.display().to_string()), "names the dataset: {text}");
     // The paper's label or the reach label by the trials: refused alike, under its own name.
-    let options = TrainOptions { labels: LabelRule::PaperOrReach, ..small(Variant::Baseline, 1) };
-    let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&data).unwrap());
-    let err = train(dataset, &options, &dir.path().join("run"), false, &Device::Cpu, &mut |_| {}).unwrap_err();
-    let text = err.to_string();
-    assert!(text.contains("--labels paper-or-reach") && text.contains("rect_held"), "{text}");
+    for (labels, flag) in [(LabelRule::PaperOrReach, "paper-or-reach"), (LabelRule::ReachOrPaper, "reach-or-paper")] {
+        let options = TrainOptions { labels, ..small(Variant::Baseline, 1) };
+        let dataset: Arc<dyn Dataset> = Arc::from(ugrasp_data::open(&data).unwrap());
+        let err = train(dataset, &options, &dir.path().join("run"), false, &Device::Cpu, &mut |_| {}).unwrap_err();
+        let text = err.to_string();
+        assert!(text.contains(&format!("--labels {flag}:")) && text.contains("rect_held"), "{text}");
+    }
 }
 
 #[test]

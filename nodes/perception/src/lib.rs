@@ -67,6 +67,8 @@ pub struct Params {
     pub threshold: f32,
     /// Smallest distance between candidates (network input px).
     pub min_distance: usize,
+    /// Candidates keep at least this far from the network input's edge (px).
+    pub border: usize,
     /// Also publish the Q heat map and the mask for viewing.
     pub publish_maps: bool,
     /// Zero Q where the sensor has no depth; off, grasps on holes use the network's depth.
@@ -96,6 +98,7 @@ impl Default for Params {
             top_k: post.top_k,
             threshold: post.threshold,
             min_distance: post.min_distance,
+            border: post.border,
             publish_maps: false,
             zero_q_on_holes: post.zero_q_on_holes,
             width_over_q: post.width_over_q,
@@ -166,6 +169,7 @@ impl Params {
             top_k: self.top_k,
             threshold: self.threshold,
             min_distance: self.min_distance,
+            border: self.border,
             zero_q_on_holes: self.zero_q_on_holes,
             width_over_q: self.width_over_q,
             views: self.views,
