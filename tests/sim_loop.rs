@@ -327,9 +327,10 @@ kind = "planner"
     let bus = test_bus(port, &ns).await;
     let executions =
         bus.subscriber(ugrasp_interfaces::EXECUTION_STATUS, ugrasp_bus::Buffering::Queue(64)).await.unwrap();
+    wait_for_nodes(&bus, victims, Duration::from_secs(120)).await;
     let mut pids = Vec::new();
     for victim in victims {
-        pids.push(wait_status(&bus, victim, Duration::from_secs(120), |_| true).await.pid);
+        pids.push(status(&bus, victim).await.pid);
     }
     let running = async {
         while let Some(e) = executions.recv().await {

@@ -148,7 +148,7 @@ pub async fn status(bus: &Bus, node: &str) -> ugrasp_msgs::NodeStatus {
     .unwrap_or_else(|e| panic!("status of {node}: {e}"))
 }
 
-/// Polls a node's status until `pred` holds; a node that does not answer yet is asked again.
+/// Polls a node's status until `pred` holds.
 pub async fn wait_status(
     bus: &Bus,
     node: &str,
@@ -157,17 +157,11 @@ pub async fn wait_status(
 ) -> ugrasp_msgs::NodeStatus {
     let deadline = Instant::now() + timeout;
     loop {
-        let answer = bus
-            .query_at::<ugrasp_msgs::Empty, ugrasp_msgs::NodeStatus>(
-                bus.namespace().status_key(node),
-                &Default::default(),
-                Duration::from_secs(5),
-            )
-            .await;
-        match &answer {
-            Ok(s) if pred(s) => return answer.unwrap(),
-            _ => assert!(Instant::now() < deadline, "status of {node} never matched within {timeout:?}: {answer:?}"),
+        let s = status(bus, node).await;
+        if pred(&s) {
+            return s;
         }
+        assert!(Instant::now() < deadline, "status of {node} never matched within {timeout:?}: {s:?}");
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 }
