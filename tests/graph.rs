@@ -136,7 +136,7 @@ async fn with_the_arm_silent_the_camera_waits_rather_than_repeat_a_frames_stamp(
     };
     // Ahead of the frames stamped with the world's clock before it (an earlier stamp would be
     // one the camera had passed, shown never).
-    let first = ugrasp_bus::later(ugrasp_msgs::Time::now(), Duration::from_millis(300));
+    let first = ugrasp_msgs::Time::now().plus(Duration::from_millis(300));
     arm.put(&state(first)).await.unwrap();
     wait_status(&bus, "world", T, |s| counter(s, "frames_waiting_for_arm") >= 5).await;
     let second = ugrasp_msgs::Time::now();

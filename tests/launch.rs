@@ -26,42 +26,7 @@ fn is_alive(pid: u32) -> bool {
 async fn ctrl_c_stops_every_node_in_reverse_order() {
     let (port, ns) = (free_port(), unique_namespace("launch"));
     let dir = tempfile::tempdir().unwrap();
-    let file = write_launch(
-        dir.path(),
-        &format!(
-            r#"
-namespace = "{ns}"
-[zenoh]
-connect = ["tcp/127.0.0.1:{port}"]
-
-[[node]]
-name = "router"
-kind = "router"
-zenoh = {{ listen = ["tcp/127.0.0.1:{port}"] }}
-
-[[node]]
-name = "world"
-kind = "sim-world"
-params = {{ rate_hz = 5.0 }}
-
-[[node]]
-name = "arm"
-kind = "arm-driver"
-
-[[node]]
-name = "perception"
-kind = "perception"
-
-[[node]]
-name = "normals"
-kind = "normal-est"
-
-[[node]]
-name = "planner"
-kind = "planner"
-"#
-        ),
-    );
+    let file = TestGraph::new(&ns, port).params("world", "rate_hz = 5.0").write(dir.path());
     let mut cmd = ugrasp();
     cmd.arg("launch").arg(&file);
     let mut launcher = spawn(cmd, "launch");
@@ -140,10 +105,10 @@ fn a_wrong_launch_file_names_file_line_and_field() {
 #[test]
 fn the_shipped_launch_files_parse_and_split_by_host() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let sim = ugrasp::launch::LaunchFile::load(&root.join("launch/sim.toml")).unwrap();
+    let sim = ugrasp_launch::LaunchFile::load(&root.join("launch/sim.toml")).unwrap();
     let kinds: Vec<&str> = sim.nodes.iter().map(|n| n.kind.name()).collect();
     assert_eq!(kinds, ["router", "sim-world", "arm-driver", "perception", "normal-est", "planner"]);
-    let two = ugrasp::launch::LaunchFile::load(&root.join("launch/two-hosts.toml")).unwrap();
+    let two = ugrasp_launch::LaunchFile::load(&root.join("launch/two-hosts.toml")).unwrap();
     let compute = two.nodes_for_host(Some("compute")).unwrap();
     assert_eq!(compute.iter().map(|n| n.name.as_str()).collect::<Vec<_>>(), ["perception"]);
     assert_eq!(two.nodes_for_host(Some("robot")).unwrap().len(), 5);

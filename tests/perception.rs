@@ -23,11 +23,7 @@ struct CameraKeys {
 
 impl CameraKeys {
     /// Sends `frame` until perception's candidates for it (its stamp) arrive on `out`.
-    async fn until_candidates(
-        &self,
-        out: &Subscriber<GraspCandidates>,
-        frame: &ugrasp_sim_world::Frame,
-    ) -> GraspCandidates {
+    async fn until_candidates(&self, out: &Subscriber<GraspCandidates>, frame: &ugrasp_sim::Frame) -> GraspCandidates {
         let deadline = std::time::Instant::now() + T;
         loop {
             self.infos.put(&frame.info).await.unwrap();
@@ -78,7 +74,7 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
         "perception",
         port,
         &ns,
-        &["weights=random", "input_size=64", "threshold=-1e9", "top_k=3", "min_distance=4"],
+        &["weights=random", "input_size=64", "post.threshold=-1e9", "post.top_k=3", "post.min_distance=4"],
     );
     let bus = test_bus(port, &ns).await;
     wait_for_nodes(&bus, &["perception"], T).await;
@@ -100,10 +96,10 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
         max_depth_m: 1.5,
     };
     let table = |stamp| {
-        let scene = ugrasp_sim_world::Scene::empty(0.0, 0);
-        let pose = ugrasp_sim_world::looking_down(0.0, -0.5, 0.6);
+        let scene = ugrasp_sim::Scene::empty(0.0, 0);
+        let pose = ugrasp_sim::looking_down(0.0, -0.5, 0.6);
         let header = Header::new(stamp, "cam");
-        ugrasp_sim_world::camera_frame(&scene, &camera, &pose, &ugrasp_sim_world::DepthSensor::ideal(), 0, header, 1)
+        ugrasp_sim::camera_frame(&scene, &camera, &pose, &ugrasp_sim::DepthSensor::ideal(), 0, header, 1)
     };
 
     // A good frame: candidates with the frame's stamp, inside the image, with metres.

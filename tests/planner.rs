@@ -23,7 +23,7 @@ fn candidate(u: f32, v: f32, depth_m: f32) -> GraspCandidate {
 async fn candidates_become_a_trajectory_or_a_reasoned_refusal() {
     let (port, ns) = (free_port(), unique_namespace("planner"));
     let _router = spawn_router(port, &ns);
-    let _planner = spawn_node("planner", "planner", port, &ns, &["speed_scale=0.8"]);
+    let _planner = spawn_node("planner", "planner", port, &ns, &["plan.speed_scale=0.8"]);
     let bus = test_bus(port, &ns).await;
     wait_for_nodes(&bus, &["planner"], T).await;
     let trajectories = bus.subscriber(TRAJECTORY, Buffering::Queue(4)).await.unwrap();

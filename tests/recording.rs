@@ -11,8 +11,8 @@ use std::time::Duration;
 
 use common::*;
 use nix::sys::signal::Signal;
-use ugrasp::offline::{replay_offline, OfflineNode};
 use ugrasp_bus::Recording;
+use ugrasp_eval::offline::{replay_offline, OfflineNode};
 
 /// Payloads per key path, in order.
 fn by_path(file: &Path) -> BTreeMap<String, Vec<Vec<u8>>> {
@@ -32,7 +32,7 @@ fn record(port: u16, ns: &str, file: &Path, keys: &[&str]) -> Proc {
     spawn(cmd, "record")
 }
 
-const PERCEPTION: [&str; 3] = ["weights=random", "input_size=64", "threshold=0.0"];
+const PERCEPTION: [&str; 3] = ["weights=random", "input_size=64", "post.threshold=0.0"];
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_live_session_replays_byte_for_byte_and_offline_perception_reproduces_it() {
@@ -103,7 +103,7 @@ async fn a_live_session_replays_byte_for_byte_and_offline_perception_reproduces_
     assert_eq!((again.compared, &again.differences), (first.compared, &first.differences));
     // A changed parameter shows.
     let mut changed = params.clone();
-    changed.push("threshold=0.999".into());
+    changed.push("post.threshold=0.999".into());
     let report = replay_offline(&recording, OfflineNode::Perception, &changed).unwrap();
     // (A frame whose recorded output was empty already stays empty.)
     assert!(report.differing_outputs > 0 && report.differing_outputs * 2 >= report.compared, "{:#?}", report.lines());
@@ -121,7 +121,7 @@ async fn a_live_session_replays_byte_for_byte_and_offline_perception_reproduces_
             "--param",
             "input_size=64",
             "--param",
-            "threshold=0.0",
+            "post.threshold=0.0",
         ])
         .output()
         .unwrap();
@@ -232,7 +232,7 @@ fn offline_planner_replay_reproduces_plans_and_catches_a_changed_parameter() {
     assert_eq!((report.recorded_outputs, report.compared), (4, 4), "{:#?}", report.lines());
     assert!(report.differences.is_empty(), "{:#?}", report.lines());
     // Slower joints make longer plans.
-    let slower = replay_offline(&recording, OfflineNode::Planner, &["speed_scale=0.25".into()]).unwrap();
+    let slower = replay_offline(&recording, OfflineNode::Planner, &["plan.speed_scale=0.25".into()]).unwrap();
     assert_eq!(slower.differing_outputs, 4, "{:#?}", slower.lines());
     assert!(slower.differences.iter().all(|d| d.contains("plan duration")), "{:#?}", slower.lines());
     // Normals cannot be replayed offline: refused, with the reason.

@@ -1,6 +1,6 @@
 //! The shipped full model is what its card says: perception loads it by default, and on a
 //! held-out synthetic set it never saw (scenes of another seed) `ugrasp eval` reproduces the
-//! card's figure (`models/README.md`, "Held-out check").
+//! card's figure (`models/README.md`, "Results").
 
 use std::process::Command;
 

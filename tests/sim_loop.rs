@@ -42,45 +42,12 @@ fn a_short_closed_loop_of_grasp_attempts_completes() {
     let (port, ns) = (free_port(), unique_namespace("loop"));
     let dir = tempfile::tempdir().unwrap();
     // The shipped graph with a small network, so a test build keeps up.
-    let file = write_launch(
-        dir.path(),
-        &format!(
-            r#"
-namespace = "{ns}"
-[zenoh]
-connect = ["tcp/127.0.0.1:{port}"]
-
-[[node]]
-name = "router"
-kind = "router"
-zenoh = {{ listen = ["tcp/127.0.0.1:{port}"] }}
-
-[[node]]
-name = "world"
-kind = "sim-world"
-params = {{ rate_hz = 5.0, seed = 3 }}
-
-[[node]]
-name = "arm"
-kind = "arm-driver"
-params = {{ start = "observation" }}
-
-[[node]]
-name = "perception"
-kind = "perception"
-params = {{ weights = "random", input_size = 96, threshold = 0.0 }}
-
-[[node]]
-name = "normals"
-kind = "normal-est"
-
-[[node]]
-name = "planner"
-kind = "planner"
-params = {{ speed_scale = 1.0 }}
-"#
-        ),
-    );
+    let file = TestGraph::new(&ns, port)
+        .params("world", "rate_hz = 5.0, seed = 3")
+        .params("arm", "start = \"observation\"")
+        .params("perception", "weights = \"random\", input_size = 96, post = { threshold = 0.0 }")
+        .params("planner", "plan = { speed_scale = 1.0 }")
+        .write(dir.path());
     let (exit, out) = launch_attempts(&file, 2, 240);
     let tail: String =
         out.lines().filter(|l| l.starts_with("[attempts]") || l.contains("[world")).collect::<Vec<_>>().join("\n");
@@ -118,46 +85,22 @@ params = {{ speed_scale = 1.0 }}
 fn simulated_attempts(seed: u64, latency_ms: u64, attempts: u32) -> (Vec<String>, String) {
     let (port, ns) = (free_port(), unique_namespace("simtime"));
     let dir = tempfile::tempdir().unwrap();
-    let file = write_launch(
-        dir.path(),
-        &format!(
-            r#"
-namespace = "{ns}"
-sim_time = true
-[zenoh]
-connect = ["tcp/127.0.0.1:{port}"]
-
-[[node]]
-name = "router"
-kind = "router"
-zenoh = {{ listen = ["tcp/127.0.0.1:{port}"] }}
-
-[[node]]
-name = "world"
-kind = "sim-world"
-params = {{ rate_hz = 5.0, seed = {seed}, hold_for_plan = true, real_time_factor = 0.0, threads = 1, wait_for = ["camera/color/image_raw", "clock", "world/grasp_outcome", "perception/grasp_candidates"] }}
-
-[[node]]
-name = "arm"
-kind = "arm-driver"
-params = {{ start = "observation" }}
-
-[[node]]
-name = "perception"
-kind = "perception"
-params = {{ weights = "random", input_size = 96, threshold = 0.0, extra_latency_ms = {latency_ms} }}
-
-[[node]]
-name = "normals"
-kind = "normal-est"
-
-[[node]]
-name = "planner"
-kind = "planner"
-params = {{ speed_scale = 1.0 }}
-"#
-        ),
-    );
+    let file = TestGraph::new(&ns, port)
+        .sim_time()
+        .params(
+            "world",
+            &format!(
+                "rate_hz = 5.0, seed = {seed}, hold_for_plan = true, real_time_factor = 0.0, threads = 1, \
+                 wait_for = [\"camera/color/image_raw\", \"clock\", \"world/grasp_outcome\", \"perception/grasp_candidates\"]"
+            ),
+        )
+        .params("arm", "start = \"observation\"")
+        .params(
+            "perception",
+            &format!("weights = \"random\", input_size = 96, post = {{ threshold = 0.0 }}, extra_latency_ms = {latency_ms}"),
+        )
+        .params("planner", "plan = { speed_scale = 1.0 }")
+        .write(dir.path());
     let (exit, out) = launch_attempts(&file, attempts, 400);
     let tail: String =
         out.lines().filter(|l| l.starts_with("[attempts]") || l.contains("WARN")).collect::<Vec<_>>().join("\n");
@@ -278,49 +221,19 @@ async fn kill_mid_trajectory(test: &str, victims: &[&str]) -> String {
     let (port, ns) = (free_port(), unique_namespace(test));
     let dir = tempfile::tempdir().unwrap();
     let restart = r#"restart = { policy = "on-failure", max = 2, delay_s = 0.5 }"#;
-    let file = write_launch(
-        dir.path(),
-        &format!(
-            r#"
-namespace = "{ns}"
-sim_time = true
-[zenoh]
-connect = ["tcp/127.0.0.1:{port}"]
-
-[[node]]
-name = "router"
-kind = "router"
-zenoh = {{ listen = ["tcp/127.0.0.1:{port}"] }}
-
-[[node]]
-name = "world"
-kind = "sim-world"
-params = {{ rate_hz = 5.0, seed = 11, objects = [1, 1], kinds = ["box"], real_time_factor = 1.0, threads = 1 }}
-
-[[node]]
-name = "arm"
-kind = "arm-driver"
-params = {{ start = "observation" }}
-{restart}
-
-[[node]]
-name = "perception"
-kind = "perception"
-params = {{ weights = "oracle" }}
-{restart}
-
-[[node]]
-name = "normals"
-kind = "normal-est"
-{restart}
-
-[[node]]
-name = "planner"
-kind = "planner"
-{restart}
-"#
-        ),
-    );
+    let file = TestGraph::new(&ns, port)
+        .sim_time()
+        .params(
+            "world",
+            "rate_hz = 5.0, seed = 11, objects = [1, 1], kinds = [\"box\"], real_time_factor = 1.0, threads = 1",
+        )
+        .params("arm", "start = \"observation\"")
+        .params("perception", "weights = \"oracle\"")
+        .line("arm", restart)
+        .line("perception", restart)
+        .line("normals", restart)
+        .line("planner", restart)
+        .write(dir.path());
     let (mut launcher, reader) = start_attempts(&file, 2, 30);
     // Kill without warning as soon as the first grasp trajectory runs; the pids are asked first,
     // so that on a busy machine the kill still lands within that trajectory.
@@ -392,11 +305,15 @@ async fn perception_and_the_planner_killed_mid_trajectory_are_restarted_and_the_
 }
 
 #[test]
-fn the_closed_loop_evaluation_refuses_the_flags_perception_has_no_parameter_for() {
+fn the_closed_loop_evaluation_refuses_an_unknown_set_before_any_trial() {
     let dir = tempfile::tempdir().unwrap();
-    let out = ugrasp().args(["eval", "--model", "oracle", "--q-sigma", "3", "--out"]).arg(dir.path()).output().unwrap();
+    let out = ugrasp()
+        .args(["eval", "--model", "oracle", "--sets", "household,kitchen", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
     let text = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "the trials ran with a σ perception ignores: {text}");
-    assert!(text.contains("--q-sigma scores on a dataset only"), "{text}");
+    assert!(!out.status.success(), "the trials ran on an unknown set: {text}");
+    assert!(text.contains("--sets: unknown set `kitchen`; known: adversarial, household"), "{text}");
     assert!(!dir.path().join("trials.csv").exists(), "trials ran before the refusal");
 }

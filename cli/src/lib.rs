@@ -1,15 +1,9 @@
 //! The `ugrasp` command: launch graphs, run nodes, and look into a running graph.
 
 pub mod commands;
-pub mod display;
-pub mod launch;
 pub mod logging;
-pub mod node_kinds;
-pub mod offline;
 
 use clap::{Parser, Subcommand};
-
-use commands::bench::BenchArgs;
 use commands::data::{LabelArgs, SynthArgs};
 use commands::eval::EvalArgs;
 use commands::fuzz::FuzzArgs;
@@ -20,6 +14,7 @@ use commands::node::{NodeCommand, RouterCommand};
 use commands::record::{InfoArgs, RecordArgs, ReplayArgs};
 use commands::security::SecurityArgs;
 use commands::train::TrainArgs;
+use ugrasp_bench::BenchArgs;
 
 /// ugrasp: RGB-D grasping for the Kinova Jaco, distributed over Zenoh.
 #[derive(Debug, Parser)]
@@ -97,7 +92,19 @@ impl Command {
             Command::Train(c) => c.execute(),
             Command::Eval(c) => c.execute().await,
             Command::Fuzz(c) => c.execute().await,
-            Command::Bench(c) => c.execute().await,
+            Command::Bench(c) => {
+                let mut bar = None;
+                let result = c
+                    .execute(&mut |done, total| {
+                        bar.get_or_insert_with(|| commands::data::progress_bar(total, "bench"))
+                            .set_position(done as u64)
+                    })
+                    .await;
+                if let Some(b) = bar {
+                    b.finish_and_clear();
+                }
+                result
+            }
             Command::Model(c) => c.execute(),
             Command::Security(c) => c.execute(),
         }

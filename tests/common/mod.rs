@@ -8,6 +8,82 @@ use std::time::{Duration, Instant};
 
 use ugrasp_bus::{Bus, Namespace};
 
+/// The shipped graph's six nodes (router, world, arm, perception, normals, planner) as a launch
+/// file on a test's own router port and namespace: the one way the tests write a graph.
+#[derive(Debug, Clone)]
+pub struct TestGraph {
+    namespace: String,
+    port: u16,
+    sim_time: bool,
+    /// Per node, in start order: its name, kind and extra lines (`params = …`, `restart = …`).
+    nodes: Vec<(&'static str, &'static str, Vec<String>)>,
+}
+
+impl TestGraph {
+    /// The graph under `namespace`, its router listening on `port`, every node's parameters the
+    /// defaults.
+    pub fn new(namespace: &Namespace, port: u16) -> Self {
+        let nodes = [
+            ("router", "router"),
+            ("world", "sim-world"),
+            ("arm", "arm-driver"),
+            ("perception", "perception"),
+            ("normals", "normal-est"),
+            ("planner", "planner"),
+        ];
+        Self {
+            namespace: namespace.as_str().to_owned(),
+            port,
+            sim_time: false,
+            nodes: nodes.into_iter().map(|(n, k)| (n, k, Vec::new())).collect(),
+        }
+    }
+
+    /// On simulated time.
+    pub fn sim_time(mut self) -> Self {
+        self.sim_time = true;
+        self
+    }
+
+    /// Node `name`'s parameters, as the inside of an inline TOML table (`rate_hz = 5.0`).
+    pub fn params(self, name: &str, params: &str) -> Self {
+        self.line(name, &format!("params = {{ {params} }}"))
+    }
+
+    /// A line of node `name`'s table (`restart = { … }`).
+    pub fn line(mut self, name: &str, line: &str) -> Self {
+        let node = self.nodes.iter_mut().find(|(n, _, _)| *n == name).unwrap_or_else(|| panic!("no node {name}"));
+        node.2.push(line.to_owned());
+        self
+    }
+
+    /// The launch file's text.
+    pub fn text(&self) -> String {
+        let (ns, port) = (&self.namespace, self.port);
+        let mut text = format!("namespace = \"{ns}\"\n");
+        if self.sim_time {
+            text.push_str("sim_time = true\n");
+        }
+        text.push_str(&format!("[zenoh]\nconnect = [\"tcp/127.0.0.1:{port}\"]\n"));
+        for (name, kind, lines) in &self.nodes {
+            text.push_str(&format!("\n[[node]]\nname = \"{name}\"\nkind = \"{kind}\"\n"));
+            if *kind == "router" {
+                text.push_str(&format!("zenoh = {{ listen = [\"tcp/127.0.0.1:{port}\"] }}\n"));
+            }
+            for line in lines {
+                text.push_str(line);
+                text.push('\n');
+            }
+        }
+        text
+    }
+
+    /// Writes it as `graph.toml` into `dir` and returns its path.
+    pub fn write(&self, dir: &std::path::Path) -> std::path::PathBuf {
+        write_launch(dir, &self.text())
+    }
+}
+
 /// Writes a launch file `graph.toml` into `dir` and returns its path.
 pub fn write_launch(dir: &std::path::Path, text: &str) -> std::path::PathBuf {
     let path = dir.join("graph.toml");

@@ -9,7 +9,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use ugrasp_data::{codec, label_objects, overlay, LoadSummary, ObjectLabel};
-use ugrasp_sim_world::synth::{generate, Family, SynthConfig, SynthReport};
+use ugrasp_sim::synth::{generate, Family, SynthConfig, SynthReport};
 
 /// A progress bar with rate and time left (drawn only on a terminal).
 pub fn progress_bar(len: usize, what: &str) -> ProgressBar {

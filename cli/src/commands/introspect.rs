@@ -6,9 +6,8 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 use ugrasp_bus::{open_session, type_name_of, Bus, BusArgs, Namespace, Role};
+use ugrasp_msgs::display::{summarize, to_yaml};
 use ugrasp_msgs::{Empty, NodeStatus};
-
-use crate::display::{summarize, to_yaml};
 
 /// A key given on the command line: relative to the namespace, or absolute with a leading `/`.
 pub fn resolve_key(ns: &Namespace, key: &str) -> String {
@@ -424,7 +423,7 @@ fn registered(type_name: &str) -> anyhow::Result<&'static ugrasp_msgs::Registere
 /// `ugrasp pub planner/gripper_command '{"position": 0.1}'`, `ugrasp pub planner/trajectory @move.json`.
 #[derive(Debug, Args)]
 pub struct PubArgs {
-    /// The topic's path under the namespace (the README's topic table).
+    /// The topic's path under the namespace (the topic table in docs/graph.md).
     pub topic: String,
     /// The message as JSON, its fields over the type's defaults (default `{}`); `@FILE` reads it
     /// from a file.

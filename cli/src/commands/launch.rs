@@ -1,17 +1,13 @@
 //! `ugrasp launch FILE`: start a graph from a launch file.
 
 use std::path::PathBuf;
+use std::time::Duration;
 
 use anyhow::Context;
 use clap::Args;
 use ugrasp_bus::Shutdown;
-
-use std::time::Duration;
-
 use ugrasp_grasp_loop::{summary, CycleConfig, CycleReport};
-
-use crate::launch::{run_graph, run_graph_with_cycles, LaunchFile, SUPERVISOR_IDENTITY};
-use crate::node_kinds::NodeKind;
+use ugrasp_launch::{run_graph, run_graph_with_cycles, LaunchFile, NodeKind, SUPERVISOR_IDENTITY};
 
 /// Start the nodes of a launch file, each in its own process; Ctrl-C stops them in reverse order.
 #[derive(Debug, Args)]
@@ -62,7 +58,7 @@ impl LaunchArgs {
         );
         if self.dry_run {
             for spec in &nodes {
-                let cmd = crate::launch::node_command(spec, &file.namespace)?;
+                let cmd = ugrasp_launch::node_command(spec, &file.namespace)?;
                 let std = cmd.as_std();
                 let args: Vec<String> = std.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
                 println!("  {}: ugrasp {}", spec.name, args.join(" "));

@@ -1,6 +1,5 @@
 //! One file per subcommand group.
 
-pub mod bench;
 pub mod data;
 pub mod eval;
 pub mod fuzz;

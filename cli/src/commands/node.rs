@@ -1,9 +1,9 @@
 //! `ugrasp node KIND` and `ugrasp router`: run one node in this process.
 
 use clap::Args;
-use ugrasp_bus::NodeArgs;
-
-use crate::node_kinds::NodeKind;
+use serde::Deserialize;
+use ugrasp_bus::{run_node, Mode, NodeArgs, NodeContext, NodeParams};
+use ugrasp_launch::NodeKind;
 
 /// Run one node of the graph (what a launch file starts for each entry).
 #[derive(Debug, Args)]
@@ -19,7 +19,7 @@ pub struct NodeCommand {
 impl NodeCommand {
     /// Runs the node until SIGINT or SIGTERM.
     pub async fn execute(self) -> anyhow::Result<()> {
-        self.kind.run(self.args).await
+        run_kind(self.kind, self.args).await
     }
 }
 
@@ -34,6 +34,34 @@ pub struct RouterCommand {
 impl RouterCommand {
     /// Runs the router until SIGINT or SIGTERM.
     pub async fn execute(self) -> anyhow::Result<()> {
-        NodeKind::Router.run(self.args).await
+        run_kind(NodeKind::Router, self.args).await
     }
+}
+
+/// Runs a node of `kind` in this process until it is told to stop.
+async fn run_kind(kind: NodeKind, mut args: NodeArgs) -> anyhow::Result<()> {
+    let name = kind.name();
+    match kind {
+        NodeKind::Router => {
+            args.bus.mode.get_or_insert(Mode::Router);
+            run_node(name, args, run_router).await
+        }
+        NodeKind::SimWorld => run_node(name, args, ugrasp_sim_world::run).await,
+        NodeKind::ArmDriver => run_node(name, args, ugrasp_arm_driver::run).await,
+        NodeKind::Perception => run_node(name, args, ugrasp_perception::run).await,
+        NodeKind::NormalEst => run_node(name, args, ugrasp_normal_est::run).await,
+        NodeKind::Planner => run_node(name, args, ugrasp_planner::run).await,
+    }
+}
+
+/// The router takes no parameters.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RouterParams {}
+
+impl NodeParams for RouterParams {}
+
+async fn run_router(ctx: NodeContext, _params: RouterParams) -> anyhow::Result<NodeContext> {
+    ctx.shutdown.wait().await;
+    Ok(ctx)
 }

@@ -3,18 +3,15 @@
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use clap::Args;
 use ugrasp_bus::{
-    open_session, replay, type_name_of, BusArgs, RecordOptions, Recorder, Recording, ReplayOptions, Role, Sample,
-    Shutdown,
+    open_session, record, replay, BusArgs, RecordOptions, RecordProgress, Recording, ReplayOptions, Role, Shutdown,
 };
+use ugrasp_eval::offline::{replay_offline, OfflineNode};
 
 use crate::commands::introspect::resolve_key;
-use crate::offline::{replay_offline, OfflineNode};
 
 /// A size such as `500MB`, `2GiB` or `1048576` (bytes).
 pub fn parse_size(text: &str) -> Result<u64, String> {
@@ -33,10 +30,6 @@ pub fn parse_size(text: &str) -> Result<u64, String> {
         other => return Err(format!("unknown size unit `{other}` in `{text}` (B, KB, MB, GB, KiB, MiB, GiB)")),
     };
     Ok((value * scale) as u64)
-}
-
-fn now_ns() -> u64 {
-    ugrasp_msgs::Time::now().as_nanos()
 }
 
 /// Record topics to an MCAP file until Ctrl-C (or `--duration`).
@@ -67,7 +60,7 @@ pub struct RecordArgs {
 }
 
 impl RecordArgs {
-    /// Runs the command.
+    /// Runs the command: records until Ctrl-C, `--duration` or a write error, with a live line.
     pub async fn execute(self) -> anyhow::Result<()> {
         let ns = self.bus.namespace()?;
         let keys: Vec<String> = if self.keys.is_empty() {
@@ -78,135 +71,53 @@ impl RecordArgs {
         let mut options = RecordOptions::new(&self.output, ns.as_str());
         options.split_size = self.split_size;
         options.split_duration = self.split_duration.map(Duration::from_secs_f64);
-        let idle_flush = options.chunk_interval;
-        let recorder = Recorder::create(options)?;
         let shutdown = Shutdown::on_signals()?;
         let session = open_session(&self.bus, Role::Tool).await?;
-
-        // The network side only hands samples over; a thread of its own writes them.
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Sample>(self.queue.max(1));
-        let dropped = Arc::new(AtomicU64::new(0));
-        let received = Arc::new(AtomicU64::new(0));
-        let mut subscribers = Vec::new();
-        for key in &keys {
-            let (tx, dropped, received) = (tx.clone(), dropped.clone(), received.clone());
-            let subscriber = session
-                .declare_subscriber(key)
-                .callback(move |sample| {
-                    received.fetch_add(1, Ordering::Relaxed);
-                    let log_time = now_ns();
-                    let publish_time = sample
-                        .timestamp()
-                        .and_then(|t| t.get_time().to_system_time().duration_since(std::time::UNIX_EPOCH).ok())
-                        .map_or(log_time, |d| d.as_nanos() as u64);
-                    let sample = Sample {
-                        key: sample.key_expr().as_str().to_owned(),
-                        type_name: type_name_of(sample.encoding()),
-                        data: sample.payload().to_bytes().into_owned(),
-                        log_time,
-                        publish_time,
-                    };
-                    if tx.try_send(sample).is_err() {
-                        dropped.fetch_add(1, Ordering::Relaxed);
-                    }
-                })
-                .await
-                .map_err(|e| anyhow::anyhow!("subscribing to '{key}': {e}"))?;
-            subscribers.push(subscriber);
-        }
-        drop(tx);
-        let progress = Arc::new((AtomicU64::new(0), AtomicU64::new(0)));
-        let writer_progress = progress.clone();
-        // The first write error (a full disk, a removed drive) ends the recording: later writes
-        // would only fail too, and the file must stay readable up to it.
-        let (failed_tx, mut failed) = tokio::sync::mpsc::unbounded_channel::<String>();
-        let writer = std::thread::spawn(move || -> anyhow::Result<(Recorder, Option<String>)> {
-            let mut recorder = recorder;
-            loop {
-                let written = match rx.recv_timeout(idle_flush) {
-                    Ok(sample) => recorder.write(&sample),
-                    // Quiet topics: the open chunk still reaches the disk every interval.
-                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => recorder.flush(),
-                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
-                };
-                if let Err(e) = written {
-                    let _ = failed_tx.send(e.to_string());
-                    return Ok((recorder, Some(e.to_string())));
-                }
-                writer_progress.0.store(recorder.messages, Ordering::Relaxed);
-                writer_progress.1.store(recorder.bytes, Ordering::Relaxed);
-            }
-            Ok((recorder, None))
-        });
         eprintln!("[record] recording {} to {} (Ctrl-C to stop)", keys.join(", "), self.output.display());
-
-        let started = Instant::now();
         let tty = std::io::stderr().is_terminal();
-        let mut tick = tokio::time::interval(Duration::from_secs(1));
-        let (mut last_messages, mut last_bytes) = (0u64, 0u64);
-        let deadline = self.duration.map(|d| started + Duration::from_secs_f64(d));
-        loop {
-            tokio::select! {
-                _ = shutdown.wait() => break,
-                Some(_) = failed.recv() => break,
-                _ = async { match deadline { Some(d) => tokio::time::sleep_until(d.into()).await, None => std::future::pending().await } } => break,
-                _ = tick.tick() => {
-                    let (messages, bytes) = (progress.0.load(Ordering::Relaxed), progress.1.load(Ordering::Relaxed));
-                    let line = format!(
-                        "[record] {messages} messages, {:.1} MB, {} msg/s, {:.1} MB/s, {} dropped, {:.0} s",
-                        bytes as f64 / 1e6,
-                        messages - last_messages,
-                        (bytes - last_bytes) as f64 / 1e6,
-                        dropped.load(Ordering::Relaxed),
-                        started.elapsed().as_secs_f64()
-                    );
-                    (last_messages, last_bytes) = (messages, bytes);
-                    // A live line on a terminal; a line every ten seconds in a log.
-                    if tty {
-                        eprint!("\r{line}   ");
-                    } else if started.elapsed().as_secs().is_multiple_of(10) {
-                        eprintln!("{line}");
-                    }
-                }
+        let mut last = (0u64, 0u64);
+        let mut show = |p: &RecordProgress| {
+            let line = format!(
+                "[record] {} messages, {:.1} MB, {} msg/s, {:.1} MB/s, {} dropped, {:.0} s",
+                p.messages,
+                p.bytes as f64 / 1e6,
+                p.messages - last.0,
+                (p.bytes - last.1) as f64 / 1e6,
+                p.dropped,
+                p.elapsed.as_secs_f64()
+            );
+            last = (p.messages, p.bytes);
+            // A live line on a terminal; a line every ten seconds in a log.
+            if tty {
+                eprint!("\r{line}   ");
+            } else if p.elapsed.as_secs().is_multiple_of(10) {
+                eprintln!("{line}");
             }
-        }
+        };
+        let duration = self.duration.map(Duration::from_secs_f64);
+        let recorded = record(&session, &keys, options, self.queue, duration, &shutdown, &mut show).await;
         if tty {
             eprintln!();
         }
-        for subscriber in subscribers {
-            let _ = subscriber.undeclare().await;
-        }
         let _ = session.close().await;
-        let (recorder, failure) = writer.join().map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
-        let (messages, bytes, unknown) = (recorder.messages, recorder.bytes, recorder.unknown_types().to_vec());
-        let current = recorder.current_file().display().to_string();
-        if let Some(failure) = failure {
-            // The summary may not fit either; the chunks written before stay readable.
-            let summary = match recorder.finish() {
-                Ok(_) => "with its summary".to_owned(),
-                Err(e) => format!("without its summary ({e})"),
-            };
-            anyhow::bail!(
-                "recording stopped: {failure}\n  {current} keeps what was written before it (up to {messages} messages), {summary}; \
-                 `ugrasp info {current}` reads them"
-            );
+        let s = recorded?;
+        if !s.unknown_types.is_empty() {
+            eprintln!("[record] no schema for {}: recorded with an empty schema", s.unknown_types.join(", "));
         }
-        let files = recorder.finish()?;
-        if !unknown.is_empty() {
-            eprintln!("[record] no schema for {}: recorded with an empty schema", unknown.join(", "));
-        }
-        let dropped = dropped.load(Ordering::Relaxed);
-        let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+        let names: Vec<String> = s.files.iter().map(|f| f.display().to_string()).collect();
         eprintln!(
-            "[record] done: {messages} messages ({:.1} MB) of {} received in {:.1} s, {dropped} dropped (queue full), in {}",
-            bytes as f64 / 1e6,
-            received.load(Ordering::Relaxed),
-            started.elapsed().as_secs_f64(),
+            "[record] done: {} messages ({:.1} MB) of {} received in {:.1} s, {} dropped (queue full), in {}",
+            s.messages,
+            s.bytes as f64 / 1e6,
+            s.received,
+            s.elapsed.as_secs_f64(),
+            s.dropped,
             names.join(", ")
         );
-        if dropped > 0 {
+        if s.dropped > 0 {
             eprintln!(
-                "[record] {dropped} messages were dropped: the disk fell behind; raise --queue or record fewer keys"
+                "[record] {} messages were dropped: the disk fell behind; raise --queue or record fewer keys",
+                s.dropped
             );
         }
         Ok(())

@@ -8,7 +8,6 @@ use ugrasp_data::{Augment, Dataset, LabelRule, SplitBy};
 use ugrasp_model::Config;
 use ugrasp_train::{train, AdamConfig, AngleWeighting, Event, Lambdas, LrSchedule, Stage, TrainOptions, WidthRegion};
 
-use super::bench::parse_variant;
 use super::data::progress_bar;
 
 /// Which training step.
@@ -105,7 +104,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub data: PathBuf,
     /// baseline, confidence, background, full or depth-only.
-    #[arg(long, default_value = "full", value_parser = parse_variant)]
+    #[arg(long, default_value = "full")]
     pub variant: ugrasp_model::Variant,
     /// The run's folder: model.safetensors (+ .json), checkpoint.*, log.csv.
     #[arg(long)]

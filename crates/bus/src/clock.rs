@@ -68,7 +68,7 @@ impl Clock {
 
     /// `now` plus `d`.
     pub fn after(&self, d: Duration) -> Time {
-        later(self.now(), d)
+        self.now().plus(d)
     }
 
     /// Waits until the time is `t` or later. Under simulated time with its simulator gone this
@@ -121,16 +121,6 @@ impl Clock {
     }
 }
 
-/// `t` plus `d`.
-pub fn later(t: Time, d: Duration) -> Time {
-    Time::from_nanos(t.as_nanos().saturating_add(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)))
-}
-
-/// Seconds from `a` to `b` (negative when `b` is earlier).
-pub fn seconds_between(a: Time, b: Time) -> f64 {
-    (b.as_nanos() as i128 - a.as_nanos() as i128) as f64 * 1e-9
-}
-
 /// Periodic ticks on a [`Clock`].
 #[derive(Debug)]
 pub struct Interval {
@@ -152,9 +142,9 @@ impl Interval {
         }
         let now = self.clock.now();
         // The next tick is a whole number of periods after this one, past now.
-        let mut next = later(self.next.unwrap_or(now), self.period);
+        let mut next = self.next.unwrap_or(now).plus(self.period);
         while next <= now {
-            next = later(next, self.period);
+            next = next.plus(self.period);
         }
         self.next = Some(next);
         now
@@ -213,6 +203,6 @@ mod tests {
         let clock = Clock::wall();
         let before = Time::now();
         clock.sleep(Duration::from_millis(20)).await;
-        assert!(seconds_between(before, clock.now()) >= 0.019);
+        assert!(before.seconds_until(clock.now()) >= 0.019);
     }
 }

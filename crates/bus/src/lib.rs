@@ -9,6 +9,7 @@ mod node;
 mod params;
 mod pubsub;
 mod query;
+mod record;
 pub mod recorder;
 pub mod recording;
 mod replay;
@@ -17,7 +18,7 @@ mod stats;
 mod topic;
 
 pub use args::{open_session, BusArgs, Mode, Role, DEFAULT_ROUTER_ENDPOINT, SECURE_LINK};
-pub use clock::{later, seconds_between, Clock, ClockSetter, Interval};
+pub use clock::{Clock, ClockSetter, Interval};
 pub use error::{Error, Result};
 pub use keystore::Keystore;
 pub use logging::Throttle;
@@ -25,6 +26,7 @@ pub use node::{follow_clock, hostname, live_nodes, run_node, NodeArgs, NodeConte
 pub use params::{param_value, parse_params, NodeParams};
 pub use pubsub::{encoding_of, type_name_of, Buffering, Bus, Publisher, Received, Subscriber};
 pub use query::{Queryable, Request, Service};
+pub use record::{record, RecordProgress, RecordSummary};
 pub use recorder::{RecordOptions, Recorder, Sample};
 pub use recording::{Info, RecordedMessage, Recording};
 pub use replay::{replay, ReplayOptions, ReplayReport};

@@ -12,8 +12,9 @@ pub trait NodeParams: DeserializeOwned {
 }
 
 /// Parses `KEY=VALUE` pairs into `P`. A VALUE is read as TOML (`30`, `0.5`, `true`, `[1, 2]`,
-/// `"text"`), and as a plain string when it is not valid TOML. Unknown keys are an error when
-/// `P` denies unknown fields, which every node's parameters do.
+/// `"text"`, `{ border = 5 }`), and as a plain string when it is not valid TOML. A dotted KEY
+/// (`post.border=5`) sets a field of a nested table, merged with the table's other keys. Unknown
+/// keys are an error when `P` denies unknown fields, which every node's parameters do.
 pub fn parse_params<P: DeserializeOwned>(pairs: &[String]) -> anyhow::Result<P> {
     let mut table = toml::Table::new();
     for pair in pairs {
@@ -24,9 +25,34 @@ pub fn parse_params<P: DeserializeOwned>(pairs: &[String]) -> anyhow::Result<P> 
         if key.is_empty() {
             anyhow::bail!("--param '{pair}': empty key");
         }
-        table.insert(key.to_owned(), parse_value(value.trim()));
+        let path: Vec<&str> = key.split('.').map(str::trim).collect();
+        if path.iter().any(|p| p.is_empty()) {
+            anyhow::bail!("--param '{pair}': empty part in key '{key}'");
+        }
+        insert_at(&mut table, &path, parse_value(value.trim()))
+            .map_err(|e| anyhow::anyhow!("--param '{pair}': {e}"))?;
     }
     P::deserialize(table).map_err(|e| anyhow::anyhow!("parameters: {e}"))
+}
+
+/// Sets `path` in `table` to `value`, merging tables on the way (a table given whole, then a
+/// dotted key into it, keep both).
+fn insert_at(table: &mut toml::Table, path: &[&str], value: toml::Value) -> Result<(), String> {
+    let (first, rest) = path.split_first().expect("a key has at least one part");
+    if rest.is_empty() {
+        match (table.get_mut(*first), value) {
+            (Some(toml::Value::Table(old)), toml::Value::Table(new)) => old.extend(new),
+            (_, value) => {
+                table.insert((*first).to_owned(), value);
+            }
+        }
+        return Ok(());
+    }
+    let inner = table.entry((*first).to_owned()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    match inner {
+        toml::Value::Table(t) => insert_at(t, rest, value),
+        other => Err(format!("'{first}' is {}, not a table", other.type_str())),
+    }
 }
 
 fn parse_value(text: &str) -> toml::Value {
@@ -74,5 +100,30 @@ mod tests {
         let v = toml::Value::String("a b".into());
         let p: P = parse_params(&[format!("name={}", param_value(&v))]).unwrap();
         assert_eq!(p.name, "a b");
+    }
+
+    #[derive(Debug, serde::Deserialize, PartialEq, Default)]
+    #[serde(deny_unknown_fields, default)]
+    struct Outer {
+        rate_hz: f64,
+        inner: P,
+    }
+
+    #[test]
+    fn dotted_keys_set_nested_fields_and_merge_with_a_table_given_whole() {
+        let o: Outer = parse_params(&["inner.rate_hz=2.5".into(), "inner.on=true".into()]).unwrap();
+        assert_eq!(o.inner, P { rate_hz: 2.5, on: true, ..P::default() });
+        let o: Outer = parse_params(&["inner={ name = \"y\" }".into(), "inner.on=true".into()]).unwrap();
+        assert_eq!((o.inner.name.as_str(), o.inner.on), ("y", true));
+        // A table as the launcher writes it reads back whole.
+        let mut t = toml::Table::new();
+        t.insert("list".into(), toml::Value::Array(vec![3.into()]));
+        let o: Outer = parse_params(&[format!("inner={}", param_value(&toml::Value::Table(t)))]).unwrap();
+        assert_eq!(o.inner.list, vec![3]);
+        let err = parse_params::<Outer>(&["inner.rate=1".into()]).unwrap_err().to_string();
+        assert!(err.contains("unknown field `rate`"), "{err}");
+        let err = parse_params::<Outer>(&["rate_hz=1".into(), "rate_hz.x=2".into()]).unwrap_err().to_string();
+        assert!(err.contains("'rate_hz' is integer, not a table"), "{err}");
+        assert!(parse_params::<Outer>(&["inner..on=true".into()]).unwrap_err().to_string().contains("empty part"));
     }
 }

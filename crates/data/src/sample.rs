@@ -156,26 +156,6 @@ pub trait Dataset: Send + Sync {
     fn load(&self, i: usize) -> Result<Sample, SampleError>;
 }
 
-/// Opens the dataset in `path`, whatever its format: a folder with `dataset.json` (ours),
-/// Cornell's `01…10` folders, or Jacquard's `*_RGB.png` files.
-pub fn open(path: &Path) -> Result<Box<dyn Dataset>, DatasetError> {
-    if !path.is_dir() {
-        return Err(DatasetError::Read { path: path.into(), reason: "not a folder".into() });
-    }
-    if path.join(crate::folder::INDEX_FILE).is_file() {
-        return Ok(Box::new(crate::folder::FolderDataset::open(path)?));
-    }
-    let cornell = crate::cornell::CornellDataset::open(path)?;
-    if !cornell.is_empty() {
-        return Ok(Box::new(cornell));
-    }
-    let jacquard = crate::jacquard::JacquardDataset::open(path)?;
-    if !jacquard.is_empty() {
-        return Ok(Box::new(jacquard));
-    }
-    Err(DatasetError::Unknown(path.into()))
-}
-
 /// Several datasets read as one, in order: sample `i` of the second follows the first's last.
 /// The first names the whole (its format and folder); a later one's samples are named by their
 /// folder too, so that names stay unique.

@@ -4,7 +4,6 @@
 use std::collections::HashMap;
 use std::time::Duration;
 
-use ugrasp_bus::{later, seconds_between};
 use ugrasp_msgs::{
     ExecutionStatus, GraspCandidate, GraspCandidates, GraspOutcome, Header, JointState, JointTrajectory, PlanStatus,
     Time,
@@ -97,7 +96,7 @@ pub struct Cycle {
 impl Cycle {
     /// A cycle that starts at `now`.
     pub fn new(config: &CycleConfig, now: Time) -> Self {
-        let deadline = later(now, config.timeout);
+        let deadline = now.plus(config.timeout);
         Self {
             observation: config.observation,
             max_failed_plans: config.max_failed_plans,
@@ -136,7 +135,7 @@ impl Cycle {
         let action = self.step(event, now, arm);
         if let Action::Done(_) = action {
             self.stage = Stage::Done;
-            self.stages[5] = Some(seconds_between(self.started, now));
+            self.stages[5] = Some(self.started.seconds_until(now));
         }
         action
     }
@@ -166,18 +165,18 @@ impl Cycle {
                     let since = *still_since.get_or_insert(js.header.stamp);
                     let far = q.iter().zip(self.observation).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
                     if far <= 0.02 {
-                        self.stages[0] = Some(seconds_between(self.started, now));
+                        self.stages[0] = Some(self.started.seconds_until(now));
                         self.stage = Stage::Plan { failed_plans: 0 };
                         return Action::Wait;
                     }
                     // Still for longer than a grasp's close: nothing is running.
-                    if seconds_between(since, js.header.stamp) < 1.5 {
+                    if since.seconds_until(js.header.stamp) < 1.5 {
                         return Action::Wait;
                     }
                     tracing::info!("the arm rests {far:.2} rad from the observation pose: moving it there");
                     let limits = MotionLimits::for_arm(arm, 1.0, 0.5, 0.01);
                     let points = time_path(&[q, self.observation.to_vec()], &limits, 0.0);
-                    let start = later(js.header.stamp, Duration::from_millis(200));
+                    let start = js.header.stamp.plus(Duration::from_millis(200));
                     let trajectory = to_joint_trajectory(Header::new(start, BASE_LINK), arm.joint_names(), &points);
                     *moving_to = Some(trajectory.header.stamp.as_nanos());
                     Action::Move(trajectory)
@@ -193,7 +192,7 @@ impl Cycle {
                 // The planner planned where the arm rested before we saw it rest (it plans only
                 // on a resting arm): its trajectory runs whatever we do, so it is this attempt.
                 Event::Plan(p) if p.success && p.header.stamp >= self.frames_from => {
-                    self.stages[0] = Some(seconds_between(self.started, now));
+                    self.stages[0] = Some(self.started.seconds_until(now));
                     self.stage = Stage::Plan { failed_plans: 0 };
                     self.step(Event::Plan(p), now, arm)
                 }
@@ -222,7 +221,7 @@ impl Cycle {
                     }
                     let frame = p.header.stamp;
                     let moved = self.stages[0].unwrap_or(0.0);
-                    self.stages[1] = Some((seconds_between(self.started, frame) - moved).max(0.0));
+                    self.stages[1] = Some((self.started.seconds_until(frame) - moved).max(0.0));
                     let candidates = self.perceived.get(&frame.as_nanos());
                     self.stages[2] = candidates.map(|c| c.planning_time.as_secs_f64());
                     self.chosen = candidates
@@ -269,10 +268,10 @@ impl Cycle {
                             if e.state == ExecutionStatus::ACCEPTED {
                                 *accepted_at = Some(now);
                             } else if e.is_final() {
-                                self.stages[4] = accepted_at.map(|t| seconds_between(t, now));
+                                self.stages[4] = accepted_at.map(|t| t.seconds_until(now));
                                 // The outcome comes at the lift, before the end; allow a little
                                 // for it.
-                                self.until = self.deadline.min(later(now, Duration::from_secs(2)));
+                                self.until = self.deadline.min(now.plus(Duration::from_secs(2)));
                                 *ended = Some(e);
                             }
                         }

@@ -74,7 +74,7 @@ pub async fn run_cycles(
                 Action::Move(trajectory) => {
                     if let Err(e) = moves.put(&trajectory).await {
                         let why = format!("sending the move to the observation pose: {e}");
-                        cycle.stages[5] = Some(ugrasp_bus::seconds_between(cycle.started(), clock.now()));
+                        cycle.stages[5] = Some(cycle.started().seconds_until(clock.now()));
                         break Err(why);
                     }
                 }

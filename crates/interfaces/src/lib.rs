@@ -2,7 +2,7 @@
 //! with its message types in its Rust type. Nodes, tools and tests take their keys from here; the
 //! bus crate stays a generic library of typed topics and services.
 //!
-//! The README's tables of topics and services are checked against [`all_topics`] and
+//! The tables of topics and services in `docs/graph.md` are checked against [`all_topics`] and
 //! [`all_services`].
 
 use ugrasp_bus::{Delivery, Service, Topic};
@@ -98,7 +98,7 @@ impl<Req: Message, Resp: Message> From<Service<Req, Resp>> for ServiceInfo {
     }
 }
 
-/// Every fixed topic of the system, for tools and the README's table.
+/// Every fixed topic of the system, for tools and the table in `docs/graph.md`.
 pub fn all_topics() -> Vec<TopicInfo> {
     vec![
         COLOR_IMAGE.into(),
@@ -122,7 +122,7 @@ pub fn all_topics() -> Vec<TopicInfo> {
     ]
 }
 
-/// Every fixed service of the system, for tools and the README's table.
+/// Every fixed service of the system, for tools and the table in `docs/graph.md`.
 pub fn all_services() -> Vec<ServiceInfo> {
     vec![
         NORMAL_SERVICE.into(),
@@ -143,10 +143,10 @@ mod tests {
     use super::*;
 
     fn readme_row(path: &str) -> &'static str {
-        include_str!("../../../README.md")
+        include_str!("../../../docs/graph.md")
             .lines()
             .find(|l| l.starts_with(&format!("| `{path}` |")))
-            .unwrap_or_else(|| panic!("README has no row for {path}"))
+            .unwrap_or_else(|| panic!("docs/graph.md has no row for {path}"))
     }
 
     #[test]
@@ -155,7 +155,7 @@ mod tests {
             let row = readme_row(t.path);
             assert!(
                 row.contains(&format!("`{}`", t.type_name)),
-                "README row of {} lacks {}: {row}",
+                "docs/graph.md row of {} lacks {}: {row}",
                 t.path,
                 t.type_name
             );
@@ -164,15 +164,15 @@ mod tests {
 
     #[test]
     fn the_readme_service_table_names_every_service_with_its_types() {
-        let readme = include_str!("../../../README.md");
+        let readme = include_str!("../../../docs/graph.md");
         for s in all_services() {
             let row = readme
                 .lines()
                 .filter(|l| l.starts_with(&format!("| `{}` |", s.path)))
                 .find(|l| l.contains(" → "))
-                .unwrap_or_else(|| panic!("README has no service row for {}", s.path));
+                .unwrap_or_else(|| panic!("docs/graph.md has no service row for {}", s.path));
             let types = format!("`{}` → `{}`", s.request, s.response);
-            assert!(row.contains(&types), "README row of {} lacks {types}: {row}", s.path);
+            assert!(row.contains(&types), "docs/graph.md row of {} lacks {types}: {row}", s.path);
         }
     }
 

@@ -6,7 +6,6 @@ use candle_core::{Module, Result, Tensor};
 use candle_nn::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, VarBuilder};
 
 use crate::nhwc::{FastConv, FastUp};
-use crate::ops::Ops;
 
 /// What a layer costs at a given resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -132,37 +131,5 @@ impl Up {
 impl Module for Up {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
         self.conv.forward(x)?.relu()
-    }
-}
-
-/// Two 3×3 convolutions with ReLU: U-Net's basic block.
-#[derive(Debug, Clone)]
-pub struct DoubleConv {
-    /// First convolution.
-    pub a: Conv,
-    /// Second convolution; absent where a block was cut short.
-    pub b: Option<Conv>,
-}
-
-impl DoubleConv {
-    /// `cin` → `cout` → `cout` at `level`; with `second = false`, only the first convolution.
-    pub fn new(cin: usize, cout: usize, second: bool, level: u32, vb: VarBuilder) -> Result<Self> {
-        let a = Conv::new(cin, cout, 3, true, level, vb.pp("0"))?;
-        let b = if second { Some(Conv::new(cout, cout, 3, true, level, vb.pp("1"))?) } else { None };
-        Ok(Self { a, b })
-    }
-
-    /// Costs of its layers.
-    pub fn costs(&self) -> Vec<LayerCost> {
-        std::iter::once(self.a.cost()).chain(self.b.as_ref().map(Conv::cost)).collect()
-    }
-
-    /// The block on the channel concatenation of `parts`.
-    pub fn run<'n, B: Ops<'n>>(&'n self, ops: &mut B, parts: &[&B::Map]) -> Result<B::Map> {
-        let y = ops.conv(&self.a, parts)?;
-        match &self.b {
-            Some(b) => ops.conv(b, &[&y]),
-            None => Ok(y),
-        }
     }
 }

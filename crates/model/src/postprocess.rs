@@ -2,6 +2,7 @@
 //! decoding, and the way back to original pixels and metres.
 
 use crate::preprocess::Prepared;
+use crate::ugnet::Maps;
 
 /// How maps become grasps (defaults after GG-CNN).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -77,25 +78,6 @@ impl PostParams {
     pub fn divides_width_by_q(&self) -> bool {
         self.width_over_q.unwrap_or(crate::WidthHead::default().divide_by_q())
     }
-}
-
-/// The network's output maps of one frame, size × size each, row-major (square inputs).
-#[derive(Debug, Clone)]
-pub struct Maps {
-    /// Side (px).
-    pub size: usize,
-    /// Grasp quality.
-    pub q: Vec<f32>,
-    /// cos 2φ.
-    pub cos: Vec<f32>,
-    /// sin 2φ.
-    pub sin: Vec<f32>,
-    /// Width in network units.
-    pub width: Vec<f32>,
-    /// Depth estimate, scaled like the input depth.
-    pub depth: Vec<f32>,
-    /// Object mask (background module only).
-    pub mask: Option<Vec<f32>>,
 }
 
 /// A grasp in the original image.

@@ -11,10 +11,9 @@ use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
-use crate::layers::{Conv, DoubleConv, LayerCost, Up};
+use crate::layers::{Conv, LayerCost, Up};
 use crate::nhwc::Nhwc;
 use crate::ops::{CandleOps, FastOps, Ops};
-use crate::postprocess::Maps;
 
 /// Which modules the network has: the paper's four ablation variants and a depth-only net.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -64,6 +63,16 @@ impl Variant {
     }
 }
 
+impl std::str::FromStr for Variant {
+    type Err = String;
+
+    /// A variant by name (`full`, `depth-only`, …), for flags.
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        Self::from_name(s)
+            .ok_or_else(|| format!("unknown variant '{s}'; one of {}", Self::ALL.map(Variant::name).join(", ")))
+    }
+}
+
 /// The network's configuration, as saved next to its weights.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -110,6 +119,38 @@ impl Config {
     fn channels(&self) -> [usize; 5] {
         let c = self.base_channels;
         [c, 2 * c, 4 * c, 8 * c, 16 * c]
+    }
+}
+
+/// Two 3×3 convolutions with ReLU: U-Net's basic block.
+#[derive(Debug, Clone)]
+pub struct DoubleConv {
+    /// First convolution.
+    pub a: Conv,
+    /// Second convolution; absent where a block was cut short.
+    pub b: Option<Conv>,
+}
+
+impl DoubleConv {
+    /// `cin` → `cout` → `cout` at `level`; with `second = false`, only the first convolution.
+    pub fn new(cin: usize, cout: usize, second: bool, level: u32, vb: VarBuilder) -> Result<Self> {
+        let a = Conv::new(cin, cout, 3, true, level, vb.pp("0"))?;
+        let b = if second { Some(Conv::new(cout, cout, 3, true, level, vb.pp("1"))?) } else { None };
+        Ok(Self { a, b })
+    }
+
+    /// Costs of its layers.
+    pub fn costs(&self) -> Vec<LayerCost> {
+        std::iter::once(self.a.cost()).chain(self.b.as_ref().map(Conv::cost)).collect()
+    }
+
+    /// The block on the channel concatenation of `parts`.
+    pub fn run<'n, B: Ops<'n>>(&'n self, ops: &mut B, parts: &[&B::Map]) -> Result<B::Map> {
+        let y = ops.conv(&self.a, parts)?;
+        match &self.b {
+            Some(b) => ops.conv(b, &[&y]),
+            None => Ok(y),
+        }
     }
 }
 
@@ -381,6 +422,25 @@ impl<M> Outputs<M> {
         v.extend(self.mask.as_ref().map(|m| ("mask", m)));
         v
     }
+}
+
+/// The network's output maps of one frame, size × size each, row-major (square inputs).
+#[derive(Debug, Clone)]
+pub struct Maps {
+    /// Side (px).
+    pub size: usize,
+    /// Grasp quality.
+    pub q: Vec<f32>,
+    /// cos 2φ.
+    pub cos: Vec<f32>,
+    /// sin 2φ.
+    pub sin: Vec<f32>,
+    /// Width in network units.
+    pub width: Vec<f32>,
+    /// Depth estimate, scaled like the input depth.
+    pub depth: Vec<f32>,
+    /// Object mask (background module only).
+    pub mask: Option<Vec<f32>>,
 }
 
 /// UG-Net V3 and its variants.

@@ -1,9 +1,8 @@
 //! Test-time views: the network also sees the frame flipped and transposed, and each view's
 //! maps come back into the frame's pixels, the angle maps turned with them, to be averaged.
 
-use crate::postprocess::Maps;
 use crate::preprocess::Prepared;
-use crate::ugnet::UgNet;
+use crate::ugnet::{Maps, UgNet};
 
 /// Which views of a frame the network sees; their maps are averaged.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -19,6 +18,18 @@ pub enum Views {
 }
 
 impl Views {
+    /// Every choice, as flags and parameters name them.
+    pub const ALL: [Views; 3] = [Views::One, Views::Flips, Views::Dihedral];
+
+    /// The choice's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Views::One => "one",
+            Views::Flips => "flips",
+            Views::Dihedral => "dihedral",
+        }
+    }
+
     /// The views, the frame itself first.
     fn list(self) -> &'static [View] {
         const ALL: [View; 8] = [
@@ -41,6 +52,18 @@ impl Views {
     /// Runs of the network per frame.
     pub fn count(self) -> usize {
         self.list().len()
+    }
+}
+
+impl std::str::FromStr for Views {
+    type Err = String;
+
+    /// A choice by name (`one`, `flips`, `dihedral`), for flags.
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|v| v.name() == s)
+            .ok_or_else(|| format!("unknown views '{s}'; one of {}", Self::ALL.map(Views::name).join(", ")))
     }
 }
 
@@ -99,13 +122,13 @@ impl View {
 /// frame's own pixels (one run, the paper's, for [`Views::One`]).
 pub fn run(net: &UgNet, prepared: &Prepared, device: &candle_core::Device, views: Views) -> candle_core::Result<Maps> {
     if views == Views::One {
-        return crate::run_once(net, prepared, device);
+        return run_once(net, prepared, device);
     }
     let n = prepared.size;
     let mut sum: Option<Maps> = None;
     for &view in views.list() {
         let sources = view.sources(n);
-        let maps = crate::run_once(net, &view.input(prepared, &sources), device)?;
+        let maps = run_once(net, &view.input(prepared, &sources), device)?;
         let (cs, ss) = view.angle_signs();
         let acc = sum.get_or_insert_with(|| Maps {
             size: n,
@@ -136,4 +159,35 @@ pub fn run(net: &UgNet, prepared: &Prepared, device: &candle_core::Device, views
         map.iter_mut().for_each(|v| *v *= k);
     }
     Ok(maps)
+}
+
+/// Runs the network once on prepared input and returns its maps (batch of one): on the CPU
+/// through the channels-last fast path, elsewhere through candle's layers.
+fn run_once(net: &UgNet, prepared: &Prepared, device: &candle_core::Device) -> candle_core::Result<Maps> {
+    use candle_core::Tensor;
+    let n = prepared.size;
+    if device.is_cpu() {
+        let [rgb, depth, conf] = prepared.nhwc();
+        return net.forward_nhwc(&rgb, &depth, &conf);
+    }
+    let rgb = Tensor::from_slice(&prepared.rgb, (1, 3, n, n), device)?;
+    let depth = Tensor::from_slice(&prepared.depth, (1, 1, n, n), device)?;
+    let mut conf = prepared.raw_depth.clone();
+    conf.extend_from_slice(&prepared.valid);
+    let conf = Tensor::from_vec(conf, (1, 2, n, n), device)?;
+    let out = net.forward(&rgb, &depth, &conf)?;
+    let flat = |t: &Tensor| t.flatten_all()?.to_vec1::<f32>();
+    let mask = match &out.mask {
+        Some(m) => Some(flat(m)?),
+        None => None,
+    };
+    Ok(Maps {
+        size: n,
+        q: flat(&out.q)?,
+        cos: flat(&out.cos)?,
+        sin: flat(&out.sin)?,
+        width: flat(&out.width)?,
+        depth: flat(&out.depth)?,
+        mask,
+    })
 }

@@ -38,6 +38,16 @@ impl Time {
     pub fn as_secs_f64(&self) -> f64 {
         f64::from(self.sec) + f64::from(self.nanosec) * 1e-9
     }
+
+    /// This time plus `d` (saturating).
+    pub fn plus(self, d: std::time::Duration) -> Self {
+        Self::from_nanos(self.as_nanos().saturating_add(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)))
+    }
+
+    /// Seconds from this time to `later` (negative when `later` is earlier).
+    pub fn seconds_until(self, later: Self) -> f64 {
+        (later.as_nanos() as i128 - self.as_nanos() as i128) as f64 * 1e-9
+    }
 }
 
 /// A span of time: seconds and nanoseconds.
@@ -83,5 +93,15 @@ mod tests {
         let d = Duration::from_secs_f64(-1.25);
         assert_eq!((d.sec, d.nanosec), (-2, 750_000_000));
         assert!((d.as_secs_f64() + 1.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn time_arithmetic_carries_the_second_and_saturates() {
+        let t = Time { sec: 10, nanosec: 900_000_000 };
+        let u = t.plus(std::time::Duration::from_millis(250));
+        assert_eq!((u.sec, u.nanosec), (11, 150_000_000));
+        assert!((t.seconds_until(u) - 0.25).abs() < 1e-12);
+        assert!((u.seconds_until(t) + 0.25).abs() < 1e-12);
+        assert_eq!(t.plus(std::time::Duration::MAX).sec, i32::MAX);
     }
 }

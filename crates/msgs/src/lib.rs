@@ -3,6 +3,7 @@
 mod builtin_interfaces;
 mod cdr;
 mod definition;
+pub mod display;
 mod error;
 mod geometry_msgs;
 mod registry;

@@ -2,14 +2,14 @@
 //! a straight approach, close, lift, retreat; timed within the arm's limits.
 
 use k::nalgebra::{Isometry3, Translation3, Vector3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::arm::Jaco;
 use crate::error::{Error, Result};
 use crate::trajectory::{cartesian_line, check_points, time_path, MotionLimits, TimedPoint};
 
 /// How deep past the seen surface point the fingertips go.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum GraspDepth {
     /// `grasp_depth_offset_m`, whatever the grasp.
@@ -23,7 +23,7 @@ pub enum GraspDepth {
 }
 
 /// How grasps are planned.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlanConfig {
     /// Pre-grasp distance back along the approach axis (m).

@@ -4,7 +4,7 @@
 //! (joint states, a checked trajectory that replaces the running one, stop, step) and
 //! [`Gripper`]. The driver reaches a backend only through the safety layer
 //! ([`crate::Guarded`]), so a real Kinova backend slots in where [`SimJaco`] is today (see the
-//! README's "Adding a hardware backend") and gets the same checks.
+//! docs/nodes.md, "Adding a hardware backend") and gets the same checks.
 
 use ugrasp_robot::DOF;
 

@@ -2,7 +2,6 @@
 //! backend, pure and synchronous — events in, statuses out, the time passed in — so it runs
 //! the same on the wall clock and on simulated time, and is tested without a bus.
 
-use ugrasp_bus::seconds_between;
 use ugrasp_msgs::{ExecutionStatus, GripperCommand, Header, JointState, JointTrajectory, Time};
 use ugrasp_robot::{Jaco, DOF, GRIPPER_JOINT};
 
@@ -134,7 +133,7 @@ impl Executor {
                 ));
             }
             out.push(status(now, goal_id, ExecutionStatus::EXECUTING, ExecutionStatus::SUCCESSFUL, ""));
-            if let Progress::Succeeded { goal_id } = self.backend.step(seconds_between(start, now)) {
+            if let Progress::Succeeded { goal_id } = self.backend.step(start.seconds_until(now)) {
                 out.push(status(
                     now,
                     goal_id,
@@ -204,7 +203,7 @@ impl Executor {
     /// after the last halts the arm rather than jump ahead), gripper commands due, a pending
     /// start, the backend's advance, and the joint state.
     pub fn step(&mut self, now: Time) -> Step {
-        let dt = self.last_step.map_or(0.0, |last| seconds_between(last, now).max(0.0));
+        let dt = self.last_step.map_or(0.0, |last| last.seconds_until(now).max(0.0));
         self.last_step = Some(now);
         let limit = self.config.watchdog_periods * self.config.period_s;
         let mut statuses = Vec::new();

@@ -21,7 +21,7 @@ impl Lifecycle for KinovaJaco {
     fn connect(&mut self) -> Result<(), String> {
         Err(format!(
             "cannot open Kinova arm '{}': this build has the kinova backend's interface but no Kinova SDK binding; \
-             link the SDK and fill in nodes/arm-driver/src/kinova.rs (README: \"Adding a hardware backend\")",
+             link the SDK and fill in nodes/arm-driver/src/kinova.rs (docs/nodes.md: \"Adding a hardware backend\")",
             self.device
         ))
     }

@@ -3,6 +3,9 @@
 //! executes trajectories (a new one replaces the running one), applies gripper commands at
 //! their stamps, stops on request or latched emergency stop, and halts the arm when a control
 //! step falls behind or a node it needs goes silent (`halt_without`). It reports execution in the ros2_control manner on `arm/execution_status`.
+//!
+//! Use: `ugrasp node arm-driver --param start=observation`, or a launch file's `kind =
+//! "arm-driver"`; the core, [`Executor`], runs without a bus (its tests pass the time in).
 
 mod backend;
 mod checks;
@@ -14,7 +17,7 @@ mod safety;
 
 use std::time::Duration;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use tracing::warn;
 use ugrasp_bus::{Buffering, NodeContext, NodeParams};
 use ugrasp_interfaces::{
@@ -33,11 +36,8 @@ pub use kinova::KinovaJaco;
 pub use safety::{Guarded, MAX_OPENING_M};
 pub use ugrasp_robot::{GRIPPER_JOINT, HOME, JOINT_NAMES, OBSERVATION};
 
-/// The node kind, as `ugrasp node arm-driver` names it.
-pub const KIND: &str = "arm-driver";
-
 /// Parameters of the arm driver.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Params {
     /// Control and joint-state rate (Hz).
@@ -104,7 +104,7 @@ impl NodeParams for Params {
 }
 
 /// A named pose or joint positions.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(untagged)]
 pub enum StartPose {
     /// `home` (Kinova's Home) or `observation` (the camera looking down at the table).

@@ -4,6 +4,9 @@
 //! `normal_est/query` ([`ugrasp_interfaces::NORMAL_SERVICE`]) queries (one or several pixels, the newest frame or one by stamp) with
 //! the normal, its fit quality and the approach rotation. Optionally it publishes a normal map
 //! for viewing.
+//!
+//! Use: `ugrasp node normal-est`, or a launch file's `kind = "normal-est"`; the planner queries
+//! it for the paper's surface-normal pose option.
 
 mod normals;
 #[cfg(any(test, feature = "fixtures"))]
@@ -20,9 +23,6 @@ pub use normals::{
     approach_rotation, estimate_normal, shortest_arc, DepthView, NormalError, NormalEstimate, NormalParams, Pinhole,
 };
 pub use service::{DepthFrame, NormalService};
-
-/// The node kind.
-pub const KIND: &str = "normal-est";
 
 /// Parameters of the normal estimator.
 #[derive(Debug, Clone, Deserialize)]

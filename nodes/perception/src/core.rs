@@ -6,34 +6,10 @@
 use std::collections::VecDeque;
 use std::sync::Arc;
 
-use ugrasp_msgs::{encodings, CameraInfo, GraspCandidate, Image, Time};
+use ugrasp_msgs::{CameraInfo, GraspCandidate, Image, Time};
 
-use crate::detector::{to_candidate, Detection, Detector};
+use crate::detector::{check_pair, to_candidate, Detection, Detector};
 use crate::oracle::oracle_candidates;
-
-/// Why a color/depth pair cannot be used.
-pub fn check_pair(color: &Image, depth: &Image) -> Result<(), String> {
-    color.validate().map_err(|e| format!("color: {e}"))?;
-    depth.validate().map_err(|e| format!("depth: {e}"))?;
-    if ![encodings::RGB8, encodings::BGR8].contains(&color.encoding.as_str()) {
-        return Err(format!("color encoding '{}' is not rgb8 or bgr8", color.encoding));
-    }
-    if (color.width, color.height) != (depth.width, depth.height) {
-        return Err(format!("color is {}×{} but depth is {}×{}", color.width, color.height, depth.width, depth.height));
-    }
-    let any_depth = match depth.encoding.as_str() {
-        encodings::DEPTH_32FC1 => depth.data.chunks_exact(4).any(|b| {
-            let d = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-            d.is_finite() && d > 0.0
-        }),
-        encodings::DEPTH_16UC1 => depth.data.chunks_exact(2).any(|b| u16::from_le_bytes([b[0], b[1]]) > 0),
-        other => return Err(format!("depth encoding '{other}' is not 32FC1 or 16UC1")),
-    };
-    if !any_depth {
-        return Err("every depth pixel is missing".into());
-    }
-    Ok(())
-}
 
 /// One input of the core. `A` is when a frame arrived, in whatever clock the caller keeps
 /// (the live node: `Instant`; offline replay: nothing).

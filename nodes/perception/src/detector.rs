@@ -8,7 +8,29 @@ use candle_core::Device;
 use ugrasp_model::{grasps, prepare, random_weights, Config, Frame, Grasp, Maps, PostParams, Prepared, UgNet};
 use ugrasp_msgs::{encodings, CameraInfo, GraspCandidate, Image};
 
-use crate::core::check_pair;
+/// Why a color/depth pair cannot be used.
+pub fn check_pair(color: &Image, depth: &Image) -> Result<(), String> {
+    color.validate().map_err(|e| format!("color: {e}"))?;
+    depth.validate().map_err(|e| format!("depth: {e}"))?;
+    if ![encodings::RGB8, encodings::BGR8].contains(&color.encoding.as_str()) {
+        return Err(format!("color encoding '{}' is not rgb8 or bgr8", color.encoding));
+    }
+    if (color.width, color.height) != (depth.width, depth.height) {
+        return Err(format!("color is {}×{} but depth is {}×{}", color.width, color.height, depth.width, depth.height));
+    }
+    let any_depth = match depth.encoding.as_str() {
+        encodings::DEPTH_32FC1 => depth.data.chunks_exact(4).any(|b| {
+            let d = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            d.is_finite() && d > 0.0
+        }),
+        encodings::DEPTH_16UC1 => depth.data.chunks_exact(2).any(|b| u16::from_le_bytes([b[0], b[1]]) > 0),
+        other => return Err(format!("depth encoding '{other}' is not 32FC1 or 16UC1")),
+    };
+    if !any_depth {
+        return Err("every depth pixel is missing".into());
+    }
+    Ok(())
+}
 
 /// Where the network's weights come from.
 #[derive(Debug, Clone, PartialEq)]

@@ -5,6 +5,10 @@
 //! each pair (sizes, encodings, depth present) and refuses bad ones with a reason and a count,
 //! and publishes the grasps of each good pair with the time from the frame's arrival to
 //! publication. With `publish_maps`, it also publishes the Q heat map and the object mask.
+//! publication. With `publish_maps`, it also publishes the Q heat map and the object mask.
+//!
+//! Use: `ugrasp node perception --param post.border=5`, or a launch file's `kind =
+//! "perception"`; the core (`Pairing`, `Source`) runs without a bus, as offline replay does.
 
 mod core;
 mod detector;
@@ -13,17 +17,17 @@ mod oracle;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use tracing::{info, warn};
 use ugrasp_bus::{Buffering, NodeContext, NodeParams};
 use ugrasp_interfaces::{
     CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, MASK_IMAGE, OBJECT_MASK, QUALITY_IMAGE,
 };
-use ugrasp_model::{Config, PostParams, Variant, Views};
+use ugrasp_model::{Config, PostParams, Variant};
 use ugrasp_msgs::{GraspCandidates, Time};
 
-pub use core::{check_pair, Found, Input, Next, Pair, Pairing, Source};
-pub use detector::{map_image, to_candidate, Detection, Detector, StageTimes, Weights};
+pub use core::{Found, Input, Next, Pair, Pairing, Source};
+pub use detector::{check_pair, map_image, to_candidate, Detection, Detector, StageTimes, Weights};
 pub use oracle::oracle_candidates;
 
 /// The `weights` value that asks for untrained random weights.
@@ -42,11 +46,8 @@ pub fn is_oracle(weights: &str) -> bool {
     weights == ORACLE || weights == ORACLE_REACH
 }
 
-/// The node kind.
-pub const KIND: &str = "perception";
-
 /// Parameters of the perception node.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Params {
     /// Largest stamp difference between a color and a depth frame of one pair (s).
@@ -61,24 +62,11 @@ pub struct Params {
     pub input_size: usize,
     /// Seed of the random weights.
     pub seed: u64,
-    /// Most candidates published per frame.
-    pub top_k: usize,
-    /// Peaks must exceed this quality.
-    pub threshold: f32,
-    /// Smallest distance between candidates (network input px).
-    pub min_distance: usize,
-    /// Candidates keep at least this far from the network input's edge (px).
-    pub border: usize,
+    /// How the network's maps become candidates (`post.top_k`, `post.threshold`,
+    /// `post.border`, …: `ugrasp_model::PostParams`, its defaults GG-CNN's but where measured).
+    pub post: PostParams,
     /// Also publish the Q heat map and the mask for viewing.
     pub publish_maps: bool,
-    /// Zero Q where the sensor has no depth; off, grasps on holes use the network's depth.
-    pub zero_q_on_holes: bool,
-    /// Divide each candidate's width by its Q (the width head's shortfall where it is unsure);
-    /// unset, as the model's width head says (its .json's `width_head`).
-    pub width_over_q: Option<bool>,
-    /// The views of each frame whose maps are averaged: `one` (the paper), `flips` (4 runs)
-    /// or `dihedral` (8 runs).
-    pub views: Views,
     /// Where the network runs: `auto` (the first GPU of a CUDA build, else the CPU), `cpu`,
     /// `cuda` or `cuda:N`.
     pub device: String,
@@ -88,21 +76,14 @@ pub struct Params {
 
 impl Default for Params {
     fn default() -> Self {
-        let post = PostParams::default();
         Self {
             pair_tolerance_s: 0.02,
             weights: ugrasp_model::DEFAULT_MODEL.into(),
             variant: Variant::Full,
             input_size: 336,
             seed: 2026,
-            top_k: post.top_k,
-            threshold: post.threshold,
-            min_distance: post.min_distance,
-            border: post.border,
+            post: PostParams::default(),
             publish_maps: false,
-            zero_q_on_holes: post.zero_q_on_holes,
-            width_over_q: post.width_over_q,
-            views: post.views,
             device: "auto".into(),
             extra_latency_ms: 0,
         }
@@ -121,7 +102,7 @@ impl NodeParams for Params {
             "input_size must be a positive multiple of 16, got {}",
             self.input_size
         );
-        anyhow::ensure!(self.top_k >= 1, "top_k must be at least 1");
+        anyhow::ensure!(self.post.top_k >= 1, "post.top_k must be at least 1");
         ugrasp_model::DeviceChoice::parse(&self.device)?.check(&self.device)?;
         if self.weights != RANDOM && !is_oracle(&self.weights) {
             anyhow::ensure!(
@@ -165,16 +146,7 @@ impl Params {
 
     /// The post-processing these parameters give.
     pub fn post(&self) -> PostParams {
-        PostParams {
-            top_k: self.top_k,
-            threshold: self.threshold,
-            min_distance: self.min_distance,
-            border: self.border,
-            zero_q_on_holes: self.zero_q_on_holes,
-            width_over_q: self.width_over_q,
-            views: self.views,
-            ..PostParams::default()
-        }
+        self.post
     }
 }
 
@@ -331,7 +303,10 @@ mod tests {
         use ugrasp_model::WidthHead::{Opening, QTimesOpening};
         assert_eq!(divides(QTimesOpening, &[]), Some(true));
         assert_eq!(divides(Opening, &[]), Some(false));
-        assert_eq!(divides(Opening, &["width_over_q=true"]), Some(true));
-        assert_eq!(divides(QTimesOpening, &["width_over_q=false"]), Some(false));
+        assert_eq!(divides(Opening, &["post.width_over_q=true"]), Some(true));
+        assert_eq!(divides(QTimesOpening, &["post.width_over_q=false"]), Some(false));
+        // The old flat spelling is refused, naming the key.
+        let flat = ugrasp_bus::parse_params::<Params>(&["width_over_q=true".into()]).unwrap_err().to_string();
+        assert!(flat.contains("width_over_q"), "{flat}");
     }
 }

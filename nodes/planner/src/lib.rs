@@ -5,13 +5,16 @@
 //! frame's stamp (the paper's Eq. 3), oriented by the camera's viewpoint or along the surface
 //! normal that the normal-estimation node returns, and planned as the paper's Algorithm 1:
 //! pre-grasp, straight approach, close, lift, retreat.
+//!
+//! Use: `ugrasp node planner --param plan.speed_scale=0.5`, or a launch file's `kind =
+//! "planner"`; the core (`PlanInputs`, `Planner`) runs without a bus, as offline replay does.
 
 mod gate;
 mod planning;
 
 use std::time::Duration;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use tracing::{info, warn};
 use ugrasp_bus::{Buffering, NodeContext, NodeParams};
 use ugrasp_interfaces::NORMAL_SERVICE;
@@ -20,38 +23,21 @@ use ugrasp_interfaces::{
 };
 use ugrasp_msgs::{NormalQuery, Pixel};
 use ugrasp_robot::nalgebra::UnitQuaternion;
-use ugrasp_robot::{Camera, CameraMount, GraspDepth, IkConfig, Jaco, Orientation, PlanConfig, DOF};
+use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, Orientation, PlanConfig, DOF};
 
 pub use gate::{PlanGate, Skip};
 pub use planning::{camera_from_info, FrameInputs, JointHistory, PlanInputs, PlanOutcome, PlanRequest, Planner};
-
-/// The node kind.
-pub const KIND: &str = "planner";
 
 /// How long a trajectory the planner did not send keeps it waiting, if its end is never seen.
 const FOREIGN_TRAJECTORY_WAIT: Duration = Duration::from_secs(30);
 
 /// Parameters of the planner.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Params {
-    /// Pre-grasp distance back along the approach axis (m).
-    pub approach_distance_m: f64,
-    /// How far past the seen surface point the fingertips go, at least (m).
-    pub grasp_depth_offset_m: f64,
-    /// `half-width` (the closing line at a round object's centre, the palm and the table
-    /// permitting) or `fixed`.
-    pub grasp_depth: GraspDepth,
-    /// The table top's height in the base frame (m).
-    pub table_height_m: f64,
-    /// Opening beyond the grasp width while approaching (m).
-    pub open_margin_m: f64,
-    /// Lift after closing (m).
-    pub lift_height_m: f64,
-    /// Fraction of the joint velocity limits used, in (0, 1].
-    pub speed_scale: f64,
-    /// Joint acceleration limit (rad/s²).
-    pub acceleration: f64,
+    /// How grasps are planned (`plan.approach_distance_m`, `plan.grasp_depth`,
+    /// `plan.open_margin_m`, …: `ugrasp_robot::PlanConfig`).
+    pub plan: PlanConfig,
     /// `viewpoint` (the paper's default) or `surface-normal`.
     pub orientation: Orientation,
     /// Candidates tried at most, in rank order.
@@ -66,16 +52,8 @@ pub struct Params {
 
 impl Default for Params {
     fn default() -> Self {
-        let plan = PlanConfig::default();
         Self {
-            approach_distance_m: plan.approach_distance_m,
-            grasp_depth_offset_m: plan.grasp_depth_offset_m,
-            grasp_depth: plan.grasp_depth,
-            table_height_m: plan.table_height_m,
-            open_margin_m: plan.open_margin_m,
-            lift_height_m: plan.lift_height_m,
-            speed_scale: plan.speed_scale,
-            acceleration: plan.acceleration,
+            plan: PlanConfig::default(),
             orientation: Orientation::Viewpoint,
             max_candidates: 5,
             joint_state_tolerance_s: 0.1,
@@ -88,17 +66,7 @@ impl Default for Params {
 impl Params {
     /// The plan settings these parameters give.
     pub fn plan_config(&self) -> PlanConfig {
-        PlanConfig {
-            approach_distance_m: self.approach_distance_m,
-            grasp_depth_offset_m: self.grasp_depth_offset_m,
-            grasp_depth: self.grasp_depth,
-            table_height_m: self.table_height_m,
-            open_margin_m: self.open_margin_m,
-            lift_height_m: self.lift_height_m,
-            speed_scale: self.speed_scale,
-            acceleration: self.acceleration,
-            ..PlanConfig::default()
-        }
+        self.plan.clone()
     }
 }
 

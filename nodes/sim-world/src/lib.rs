@@ -1,5 +1,7 @@
 //! Simulated world node: the table, its objects and the eye-in-hand camera, standing in for the
-//! hardware so the grasp loop closes on one machine.
+//! hardware so the grasp loop closes on one machine. The world itself (scenes, rendering, the
+//! sensor models, the judge) is the `ugrasp-sim` library; this crate steps it and is its bus
+//! adapter.
 //!
 //! It renders what the camera sees from the arm's joint states (forward kinematics and the
 //! shipped camera mount) by ray casting, with an SR300-like depth sensor, and publishes color,
@@ -7,40 +9,34 @@
 //! and gripper commands, judges the grasp when the fingers close, publishes the outcome when the
 //! arm lifts, carries a held object with the hand, and resets the scene after each attempt or
 //! on `world/reset`.
+//!
+//! Use: `ugrasp node sim-world --param seed=3`, or a launch file's `kind = "sim-world"` (with
+//! `sim_time = true` it makes the graph's clock); its lockstep core, [`Lockstep`], is unit-tested
+//! without a bus.
 
-pub mod attempt;
-pub mod judge;
 mod lockstep;
-pub mod raycast;
-pub mod render;
-pub mod scene;
-pub mod synth;
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use tracing::{info, warn};
-use ugrasp_bus::{later, Buffering, Delivery, NodeContext, NodeParams, CLOCK};
+use ugrasp_bus::{Buffering, Delivery, NodeContext, NodeParams, CLOCK};
 use ugrasp_interfaces::{
     CAMERA_INFO, COLOR_IMAGE, DEPTH_IMAGE, GRASP_CANDIDATES, GRASP_OUTCOME, GRIPPER_COMMAND, JOINT_STATES, OBJECT_MASK,
     PLAN_STATUS, SCENE, WORLD_RESET_SERVICE,
 };
-use ugrasp_msgs::{CameraInfo, GraspOutcome, Header, Image, SceneDescription, SceneObject, Time};
-use ugrasp_robot::nalgebra::{Isometry3, Vector3 as V3};
+use ugrasp_msgs::{GraspOutcome, Header, SceneDescription, Time};
 use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, SplitMix, BASE_LINK, GRIPPER_JOINT, OBSERVATION};
 
-pub use attempt::{AttemptTracker, FingerCommand, Outcome};
-pub use judge::{judge, judge_image_grasp, Failure, Gripper, Judgement};
 pub use lockstep::{Lockstep, LockstepConfig, Phase, Wake};
-pub use render::{look_at, looking_down, render, render_lit, DepthSensor, Lighting, View};
-pub use scene::{Material, Object, ObjectKind, Part, Scene, SceneConfig, Shape, Texture};
-
-/// The node kind.
-pub const KIND: &str = "sim-world";
+use ugrasp_sim::{
+    camera_frame, describe, AttemptTracker, DepthSensor, FingerCommand, Gripper, ObjectKind, Outcome, Scene,
+    SceneConfig,
+};
 
 /// Parameters of the simulated world.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Params {
     /// Frame rate (Hz).
@@ -187,82 +183,6 @@ impl Params {
     }
 }
 
-/// One camera frame: color, depth, calibration and object mask with the same stamp.
-#[derive(Debug, Clone)]
-pub struct Frame {
-    /// rgb8 color.
-    pub color: Image,
-    /// 32FC1 depth (m), 0 where missing.
-    pub depth: Image,
-    /// Calibration.
-    pub info: CameraInfo,
-    /// mono8 object mask: 0 for the table, else the object's index + 1.
-    pub mask: Image,
-}
-
-/// Renders the frame `camera` takes of `scene` from `base_t_camera`, through `sensor` with
-/// noise drawn from `noise_seed`, on `threads` threads.
-pub fn camera_frame(
-    scene: &Scene,
-    camera: &Camera,
-    base_t_camera: &Isometry3<f64>,
-    sensor: &DepthSensor,
-    noise_seed: u64,
-    header: Header,
-    threads: usize,
-) -> Frame {
-    let view = render(scene, camera, base_t_camera, threads);
-    let depth = sensor.measure(&view, noise_seed);
-    let (w, h) = (camera.width, camera.height);
-    Frame {
-        color: Image::from_rgb8(header.clone(), w, h, view.color),
-        depth: Image::from_depth_m(header.clone(), w, h, &depth),
-        mask: Image::from_mono8(header.clone(), w, h, view.mask),
-        info: CameraInfo::pinhole(header, w, h, camera.fx, camera.fy, camera.cx, camera.cy),
-    }
-}
-
-/// The camera's optical frame in the base frame at the observation pose (shipped arm and mount).
-pub fn observation_camera_pose() -> anyhow::Result<Isometry3<f64>> {
-    Ok(Jaco::new(IkConfig::default())?.forward(&OBSERVATION)? * CameraMount::shipped()?.ee_t_camera())
-}
-
-/// A frame of the random scene `seed` taken by `camera` from the observation pose through the
-/// SR300 model: the frame tests and benchmarks use.
-#[cfg(feature = "fixtures")]
-pub fn observation_frame(camera: &Camera, seed: u64, stamp: Time) -> anyhow::Result<Frame> {
-    let base_t_camera = observation_camera_pose()?;
-    let scene = Scene::random(&SceneConfig::default(), seed);
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    Ok(camera_frame(
-        &scene,
-        camera,
-        &base_t_camera,
-        &DepthSensor::default(),
-        seed,
-        Header::new(stamp, &CameraMount::shipped()?.frame),
-        threads,
-    ))
-}
-
-/// The scene as a message.
-pub fn describe(scene: &Scene, attempts: u32, stamp: Time) -> SceneDescription {
-    let objects = scene
-        .objects
-        .iter()
-        .map(|o| {
-            let extent = |d: V3<f64>| o.support(&d) + o.support(&-d);
-            SceneObject {
-                name: o.name.clone(),
-                kind: o.kind.name().into(),
-                pose: ugrasp_robot::pose_msg(&o.pose),
-                size: ugrasp_robot::vector_msg(&V3::new(extent(V3::x()), extent(V3::y()), extent(V3::z()))),
-            }
-        })
-        .collect();
-    SceneDescription { header: Header::new(stamp, BASE_LINK), seed: scene.seed, attempts, objects }
-}
-
 /// The world's state: the scene, the attempt in progress, and the arm as last seen.
 struct World {
     params: Params,
@@ -304,7 +224,7 @@ impl World {
         self.latest = Some((q, js.header.stamp, at_rest));
         let outcome = self.tracker.update(&mut self.scene, js.header.stamp.as_secs_f64(), &hand, opening);
         if outcome.is_some() && self.params.reset_after_attempt {
-            self.reset_at = Some(later(js.header.stamp, Duration::from_secs_f64(self.params.reset_delay_s)));
+            self.reset_at = Some(js.header.stamp.plus(Duration::from_secs_f64(self.params.reset_delay_s)));
         }
         Ok(outcome)
     }

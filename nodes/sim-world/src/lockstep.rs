@@ -4,7 +4,6 @@
 
 use std::time::{Duration, Instant};
 
-use ugrasp_bus::{later, seconds_between};
 use ugrasp_msgs::Time;
 
 /// How the lockstep runs.
@@ -107,7 +106,7 @@ impl Lockstep {
         if self.config.real_time_factor <= 0.0 {
             return wall_now;
         }
-        let elapsed = seconds_between(self.sim_start, sim).max(0.0);
+        let elapsed = self.sim_start.seconds_until(sim).max(0.0);
         self.wall_start + Duration::from_secs_f64(elapsed / self.config.real_time_factor)
     }
 
@@ -115,7 +114,7 @@ impl Lockstep {
     pub fn wake(&mut self, sim_now: Time, wall_now: Instant) -> Wake {
         match self.phase {
             Phase::Advance => {
-                let t = later(sim_now, self.config.step);
+                let t = sim_now.plus(self.config.step);
                 self.phase = Phase::WaitArm { t };
                 // A silent arm is not waited for step after step.
                 self.wake = if self.arm_absent { wall_now } else { wall_now + self.config.arm_timeout };
@@ -169,7 +168,7 @@ impl Lockstep {
         self.phase = Phase::Advance;
         self.wake = self.paced(sim_now, wall_now);
         if sim_now >= self.next_frame {
-            self.next_frame = later(self.next_frame, self.config.frame_period);
+            self.next_frame = self.next_frame.plus(self.config.frame_period);
             true
         } else {
             false

@@ -1,0 +1,36 @@
+//! The simulated world as a library: scenes of objects on a table, their geometry and ray
+//! casting, the camera's renderer and depth sensor models, the geometric grasp judge, attempt
+//! tracking, and the synthetic dataset generator.
+//!
+//! Nothing here touches the bus or a clock: `ugrasp-sim-world` (the node) steps it in lockstep
+//! with the arm and publishes its frames; `ugrasp synth` and the evaluation call it directly.
+//!
+//! ```no_run
+//! use ugrasp_sim::{camera_frame, observation_camera_pose, DepthSensor, Scene, SceneConfig};
+//! # fn main() -> anyhow::Result<()> {
+//! let scene = Scene::random(&SceneConfig::default(), 7);
+//! let camera = ugrasp_robot::Camera::shipped()?;
+//! let header = ugrasp_msgs::Header::new(ugrasp_msgs::Time::default(), "camera");
+//! let frame = camera_frame(&scene, &camera, &observation_camera_pose()?, &DepthSensor::default(), 7, header, 2);
+//! assert_eq!(frame.color.width, camera.width);
+//! # Ok(())
+//! # }
+//! ```
+
+pub mod attempt;
+mod frame;
+pub mod judge;
+pub mod raycast;
+pub mod render;
+pub mod scene;
+pub mod sensor;
+pub mod synth;
+
+pub use attempt::{AttemptTracker, FingerCommand, Outcome};
+#[cfg(feature = "fixtures")]
+pub use frame::observation_frame;
+pub use frame::{camera_frame, describe, observation_camera_pose, Frame};
+pub use judge::{judge, judge_image_grasp, Failure, Gripper, Judgement};
+pub use render::{look_at, looking_down, render, render_lit, Lighting, View};
+pub use scene::{Material, Object, ObjectKind, Part, Scene, SceneConfig, Shape, Texture};
+pub use sensor::DepthSensor;

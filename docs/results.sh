@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Makes docs/results.md: every table in it, each section headed by the command, the machine and
+# the time that made it (`ugrasp eval … --report docs/results.md`). About an hour on 2 cores.
+# Usage: docs/results.sh [UGRASP]   (default: target/release/ugrasp, built if missing)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+UGRASP=${1:-target/release/ugrasp}
+[ -x "$UGRASP" ] || cargo build --release -p ugrasp
+out=docs/results.md
+models=models/full.safetensors,models/baseline.safetensors,models/confidence.safetensors,models/background.safetensors,models/depth-only.safetensors
+cat > "$out" <<'HEAD'
+# Results
+
+The current figures of the shipped models (`models/README.md`), made by `docs/results.sh`: each
+section is one `ugrasp eval` run, headed by its command, the machine and the minutes it took.
+Every scene here comes from the project's own renderer and depth model, and "held" is the
+world's geometric judge (contacts in a friction cone, no physics): the figures compare models
+with each other on this world, not with the paper's real arm. On an independent renderer's
+scenes the full model scores 47.5 % by rectangles (`models/README.md`, "Limitations").
+HEAD
+[ -f data/synth/dataset.json ] || "$UGRASP" synth --n 2000 --seed 1 --out data/synth
+[ -f data/heldout/dataset.json ] || "$UGRASP" synth --n 40 --seed 77 --out data/heldout
+"$UGRASP" eval --data data/synth --samples val --model "$models" --report "$out" \
+    --title "The dataset metric on the validation split (400 samples)"
+"$UGRASP" eval --data data/heldout --samples all --model "$models" --report "$out" \
+    --title "The dataset metric on 40 scenes of another seed"
+"$UGRASP" eval --model models/full.safetensors,oracle,oracle-reach --sets adversarial,household,bottles \
+    --trials 10 --orientation viewpoint,surface-normal --generations 50 --out runs/eval-table2 --report "$out" \
+    --title "Closed loop: the full model against the oracles, both pose options (Table II)"
+"$UGRASP" eval --model "$models" --sets adversarial,household,bottles --trials 10 --orientation viewpoint \
+    --generations 50 --out runs/eval-table1 --report "$out" \
+    --title "Closed loop: the ablation (Table I)"
