@@ -137,7 +137,9 @@ impl EvalArgs {
     /// Scores the models on the dataset, or runs the closed loop without `--data`.
     pub async fn execute(self) -> anyhow::Result<()> {
         // The command as a reader would type it, whatever path ran the binary.
-        let command: Vec<String> = std::iter::once("ugrasp".to_owned()).chain(std::env::args().skip(1)).collect();
+        let quoted = |a: String| if a.contains(char::is_whitespace) { format!("\"{a}\"") } else { a };
+        let command: Vec<String> =
+            std::iter::once("ugrasp".to_owned()).chain(std::env::args().skip(1).map(quoted)).collect();
         let command = command.join(" ");
         let started = std::time::Instant::now();
         let (title, body) = match &self.data {

@@ -360,7 +360,7 @@ pub fn score(
         samples: indices.len(),
         which: eval.samples,
         metric: "top-1 rectangle: IoU > 0.25 and angle within 30°",
-        post: post.clone(),
+        post: *post,
         grasp_trials: match &source {
             Ok(_) => "the top grasp tried by the world's grasp judge on the sample's scene".to_owned(),
             Err(why) => format!("none: {why}"),
@@ -417,7 +417,6 @@ impl DatasetReport {
                 );
             }
             if let Some(p) = &r.paired {
-                let p_text = |p: f64| if p < 0.001 { "p < 0.001".to_owned() } else { format!("p = {p:.3}") };
                 let _ = writeln!(
                     out,
                     "  against {} on the same {} samples: rectangles +{} −{} (sign test {}), trials +{} −{} ({})",
@@ -491,23 +490,34 @@ impl DatasetReport {
         }
         let compared: Vec<&Row> = self.rows.iter().filter(|r| r.paired.is_some()).collect();
         if !compared.is_empty() {
-            out.push_str("\n| model | against | rectangles +/− (sign test p) | trials +/− (p) |\n|---|---|---|---|\n");
+            out.push_str(
+                "\n| model | against | rectangles +/− (sign test) | trials +/− (sign test) |\n|---|---|---|---|\n",
+            );
             for r in compared {
                 let p = r.paired.as_ref().expect("filtered on paired");
                 let _ = writeln!(
                     out,
-                    "| {} | {} | +{} −{} ({:.3}) | +{} −{} ({:.3}) |",
+                    "| {} | {} | +{} −{} ({}) | +{} −{} ({}) |",
                     model_name(&r.model),
                     model_name(&p.against),
                     p.rect_gained,
                     p.rect_lost,
-                    p.rect_p,
+                    p_text(p.rect_p),
                     p.trials_gained,
                     p.trials_lost,
-                    p.trials_p
+                    p_text(p.trials_p)
                 );
             }
         }
         out
+    }
+}
+
+/// A sign test's p for people.
+fn p_text(p: f64) -> String {
+    if p < 0.001 {
+        "p < 0.001".to_owned()
+    } else {
+        format!("p = {p:.3}")
     }
 }

@@ -8,7 +8,8 @@ use ugrasp_data::{label_objects, Dataset, GraspRect, LabelRule, LoaderConfig, Re
 use ugrasp_model::{grasps, CropResize, Grasp, Maps, Outputs, PostParams, UgNet};
 
 use crate::loss::{stage_loss, BatchTensors, Lambdas};
-use crate::options::{candle, Stage, TrainError};
+use crate::options::{candle, TrainError};
+use crate::stage::Stage;
 
 /// The network's maps as 1×1×n×n tensors, for the loss.
 pub(crate) fn outputs_of(maps: &Maps, device: &Device) -> candle_core::Result<Outputs> {

@@ -20,6 +20,7 @@ mod evaluate;
 mod files;
 mod options;
 mod run;
+mod stage;
 mod step;
 
 pub use adam::{Adam, AdamConfig, LrSchedule};
@@ -28,6 +29,7 @@ pub use files::RunFiles;
 pub use loss::{
     background_loss, depth_loss, main_loss, stage_loss, AngleWeighting, BatchTensors, Lambdas, Loss, WidthRegion,
 };
-pub use options::{EpochLog, Event, Progress, Stage, TrainError, TrainOptions};
+pub use options::{EpochLog, Event, Progress, TrainError, TrainOptions};
 pub use run::train;
+pub use stage::Stage;
 pub use step::{fast_gradients, optimizer, step, trainable, trains};

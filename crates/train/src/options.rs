@@ -1,4 +1,4 @@
-//! What a run is made of (`TrainOptions`, `Stage`), what it reports as it goes (`Event`) and
+//! What a run is made of (`TrainOptions`), what it reports as it goes (`Event`) and
 //! why it stops (`TrainError`).
 
 use std::path::{Path, PathBuf};
@@ -9,16 +9,7 @@ use ugrasp_model::{Config, Variant};
 
 use crate::adam::{AdamConfig, LrSchedule};
 use crate::loss::Lambdas;
-
-/// Which of the paper's two steps.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Stage {
-    /// Pretrain the background module on object masks.
-    Background,
-    /// Train the main network, the background module frozen but for its last decoder layer.
-    Main,
-}
+use crate::stage::Stage;
 
 /// Everything a run is made of; saved in its checkpoint so that a resume continues the same run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -162,7 +153,7 @@ pub struct Progress {
     pub samples_per_s: f64,
 }
 
-/// What [`train`] reports as it goes.
+/// What [`train`](crate::train) reports as it goes.
 #[derive(Debug, Clone, Copy)]
 pub enum Event<'a> {
     /// A batch is done.

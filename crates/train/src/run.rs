@@ -12,7 +12,8 @@ use ugrasp_model::{Config, PostParams, Variant};
 
 use crate::evaluate::evaluate;
 use crate::files::{save_checkpoint, write_report, CheckpointInfo, RunFiles};
-use crate::options::{candle, file_err, EpochLog, Event, Progress, Stage, TrainError, TrainOptions};
+use crate::options::{candle, file_err, EpochLog, Event, Progress, TrainError, TrainOptions};
+use crate::stage::Stage;
 use crate::step::{optimizer, snapshot, step, trainable, with_width_head};
 
 /// Trains on `dataset` into `dir` (created): `model.safetensors`, `checkpoint.*`, `log.csv`.

@@ -10,7 +10,8 @@ use ugrasp_model::{Config, Gradients, Nhwc, Outputs, Tape, UgNet, Value};
 
 use crate::adam::Adam;
 use crate::loss::{background_loss, main_loss, stage_loss, BatchTensors, Loss};
-use crate::options::{candle, Stage, TrainError, TrainOptions};
+use crate::options::{candle, TrainError, TrainOptions};
+use crate::stage::Stage;
 
 /// Whether a variable trains at this stage: the background step trains only the background
 /// module; the main step everything else plus the module's last decoder layer.

@@ -65,7 +65,7 @@ pub struct FastConv {
 }
 
 impl FastConv {
-    /// From candle's [cout, cin, k, k] weight and [cout] bias.
+    /// From candle's `[cout, cin, k, k]` weight and `[cout]` bias.
     pub fn new(weight: &Tensor, bias: &Tensor, relu: bool) -> Result<Self> {
         let (cout, cin, k, k2) = weight.dims4()?;
         // The kernels index the bias and the packed weight by these sizes without checks.

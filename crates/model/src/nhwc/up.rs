@@ -17,7 +17,7 @@ pub struct FastUp {
 }
 
 impl FastUp {
-    /// From candle's [cin, cout, 2, 2] weight and [cout] bias.
+    /// From candle's `[cin, cout, 2, 2]` weight and `[cout]` bias.
     pub fn new(weight: &Tensor, bias: &Tensor) -> Result<Self> {
         let (cin, cout, kh, kw) = weight.dims4()?;
         if (kh, kw) != (2, 2) || cin == 0 || cout == 0 {
