@@ -13,6 +13,7 @@ mod record;
 pub mod recorder;
 pub mod recording;
 mod replay;
+pub mod ros2;
 mod shutdown;
 mod stats;
 mod topic;

@@ -12,6 +12,7 @@ mod sensor_msgs;
 mod std_msgs;
 mod tf2_msgs;
 mod trajectory_msgs;
+mod type_hash;
 mod ugrasp_msgs;
 
 pub use builtin_interfaces::{Duration, Time, DURATION, TIME};
@@ -30,6 +31,7 @@ pub use sensor_msgs::{
 pub use std_msgs::{Empty, Header, EMPTY, HEADER};
 pub use tf2_msgs::{TFMessage, TF_MESSAGE};
 pub use trajectory_msgs::{JointTrajectory, JointTrajectoryPoint, JOINT_TRAJECTORY, JOINT_TRAJECTORY_POINT};
+pub use type_hash::TypeHashError;
 pub use ugrasp_msgs::{
     Counter, ExecutionStatus, GraspCandidate, GraspCandidates, GraspOutcome, GripperCommand, NodeStatus, NormalQuery,
     NormalResponse, Pixel, PlanStatus, ResetWorld, SceneDescription, SceneObject, SurfaceNormal, COUNTER,
