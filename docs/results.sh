@@ -16,7 +16,9 @@ section is one `ugrasp eval` run, headed by its command, the machine and the min
 Every scene here comes from the project's own renderer and depth model, and "held" is the
 world's geometric judge (contacts in a friction cone, no physics): the figures compare models
 with each other on this world, not with the paper's real arm. On an independent renderer's
-scenes the full model scores 47.5 % by rectangles (`models/README.md`, "Limitations").
+scenes the full model scores 47.5 % by rectangles (`models/README.md`, "Limitations"). Under
+simulated time the trials repeat for a seed whatever the machine's load; PT (perception's
+wall-clock time per frame) does not, and grows on a machine doing other work.
 HEAD
 [ -f data/synth/dataset.json ] || "$UGRASP" synth --n 2000 --seed 1 --out data/synth
 [ -f data/heldout/dataset.json ] || "$UGRASP" synth --n 40 --seed 77 --out data/heldout
