@@ -32,7 +32,7 @@ pub struct PostArgs {
     /// Divide each peak's width by its Q (perception's `post.width_over_q`); unset, as each model's width head says (its .json's `width_head`).
     #[arg(long, action = clap::ArgAction::Set)]
     pub width_over_q: Option<bool>,
-    /// The views of each frame whose maps are averaged (perception's `post.views`).
+    /// The views of each frame whose maps are averaged: one, flips or dihedral (perception's `post.views`).
     #[arg(long, default_value = "one")]
     pub views: ugrasp_model::Views,
     /// Peaks keep at least this far from the network input's edge (input px; perception's

@@ -11,7 +11,7 @@ use crate::Machine;
 /// Perception latency per variant.
 #[derive(Debug, Args)]
 pub struct PerceptionBench {
-    /// One variant (default: all five).
+    /// One variant: baseline, confidence, background, full or depth-only (default: all five).
     #[arg(long)]
     pub variant: Option<ugrasp_model::Variant>,
     /// Timed frames per variant (after warm-up).
@@ -26,7 +26,7 @@ pub struct PerceptionBench {
     /// Where the network runs: auto, cpu, cuda, cuda:N (a GPU needs `--features cuda`).
     #[arg(long, default_value = "auto")]
     pub device: String,
-    /// The views of each frame whose maps are averaged (perception's `views`).
+    /// The views of each frame whose maps are averaged: one, flips or dihedral (perception's `post.views`).
     #[arg(long, default_value = "one")]
     pub views: ugrasp_model::Views,
     /// Print JSON.

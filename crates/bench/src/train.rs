@@ -10,7 +10,7 @@ use crate::Machine;
 /// Speed and memory of a training step.
 #[derive(Debug, Args)]
 pub struct TrainBench {
-    /// Variants, comma-separated (default: all five).
+    /// Variants, comma-separated: baseline, confidence, background, full, depth-only (default: all five).
     #[arg(long, value_delimiter = ',')]
     pub variant: Vec<ugrasp_model::Variant>,
     /// Network input side (px).
