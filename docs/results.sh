@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Makes docs/results.md: every table in it, each section headed by the command, the machine and
-# the time that made it (`ugrasp eval … --report docs/results.md`). About an hour on 2 cores.
+# the time that made it (`ugrasp eval … --report docs/results.md`). About 70 minutes on 2 cores.
 # Usage: docs/results.sh [UGRASP]   (default: target/release/ugrasp, built if missing)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,6 +29,9 @@ HEAD
 "$UGRASP" eval --model models/full.safetensors,oracle,oracle-reach --sets adversarial,household,bottles \
     --trials 10 --orientation viewpoint,surface-normal --generations 50 --out runs/eval-table2 --report "$out" \
     --title "Closed loop: the full model against the oracles, both pose options (Table II)"
+"$UGRASP" eval --model models/full.safetensors,oracle,oracle-reach --sets bottles-22.5,bottles-45 \
+    --trials 10 --orientation viewpoint,surface-normal --generations 50 --out runs/eval-pitched --report "$out" \
+    --title "Closed loop: the bottles seen pitched 22.5° and 45°, both pose options"
 "$UGRASP" eval --model "$models" --sets adversarial,household,bottles --trials 10 --orientation viewpoint \
     --generations 50 --out runs/eval-table1 --report "$out" \
     --title "Closed loop: the ablation (Table I)"
