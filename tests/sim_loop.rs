@@ -317,3 +317,14 @@ fn the_closed_loop_evaluation_refuses_an_unknown_set_before_any_trial() {
     assert!(text.contains("--sets: unknown set `kitchen`; known: adversarial, household"), "{text}");
     assert!(!dir.path().join("trials.csv").exists(), "trials ran before the refusal");
 }
+
+#[test]
+fn the_closed_loop_evaluation_refuses_a_filter_that_is_not_a_sigma_before_any_trial() {
+    let dir = tempfile::tempdir().unwrap();
+    let out =
+        ugrasp().args(["eval", "--model", "oracle", "--q-sigma", "inf", "--out"]).arg(dir.path()).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "the trials ran with an infinite σ: {text}");
+    assert!(text.contains("--q-sigma: inf is not a σ"), "{text}");
+    assert!(!dir.path().join("trials.csv").exists(), "trials ran before the refusal");
+}

@@ -141,6 +141,9 @@ impl EvalArgs {
         let command: Vec<String> =
             std::iter::once("ugrasp".to_owned()).chain(std::env::args().skip(1).map(quoted)).collect();
         let command = command.join(" ");
+        // The post-processing is checked before any work, each field named by its flag.
+        let post = PostParams::from(&self.post);
+        post.validate().map_err(|e| anyhow::anyhow!(e.named(&format!("--{}", e.field.replace('_', "-")))))?;
         let started = std::time::Instant::now();
         let (title, body) = match &self.data {
             Some(data) => {
@@ -155,7 +158,7 @@ impl EvalArgs {
                             seed: self.split.seed,
                         },
                     },
-                    post: PostParams::from(&self.post),
+                    post,
                     max: self.max,
                     figures: self.figures.clone(),
                     figures_max: self.figures_max,
@@ -206,7 +209,7 @@ impl EvalArgs {
                     generations,
                     out: self.out.clone(),
                     seed: self.split.seed,
-                    post: PostParams::from(&self.post),
+                    post,
                     command: command.clone(),
                 };
                 let shutdown = ugrasp_bus::Shutdown::on_signals()?;

@@ -11,7 +11,7 @@ use ugrasp_model::PostParams;
 
 use crate::report::{outputs, report, success_chart, write_rows};
 use crate::stats::repeatability;
-use crate::trials::{grasp_generations, model_name, run_trials, TestSet, TrialPlan, TrialRow, TEST_SETS};
+use crate::trials::{grasp_generations, model_name, pose_option, run_trials, TestSet, TrialPlan, TrialRow, TEST_SETS};
 
 /// What a closed-loop evaluation tries.
 #[derive(Debug, Clone)]
@@ -75,11 +75,9 @@ pub async fn closed_loop(
     log: &mut dyn FnMut(&str),
 ) -> anyhow::Result<ClosedLoopReport> {
     let sets = eval.test_sets()?;
+    eval.post.validate()?;
     for o in &eval.orientations {
-        anyhow::ensure!(
-            o == "viewpoint" || o == "surface-normal",
-            "--orientation: `{o}` is not viewpoint or surface-normal"
-        );
+        pose_option(o).map_err(|e| anyhow::anyhow!("--orientation: {e}"))?;
     }
     for m in eval.models.iter().filter(|m| !ugrasp_perception::is_oracle(&m.to_string_lossy())) {
         anyhow::ensure!(

@@ -73,9 +73,6 @@ pub struct DatasetReport {
     pub which: Samples,
     /// The metric.
     pub metric: &'static str,
-    /// Perception's post-processing.
-    #[serde(skip)]
-    pub post: PostParams,
     /// How the top grasps were tried, or why they were not.
     pub grasp_trials: String,
     /// Whether they were.
@@ -236,14 +233,7 @@ pub fn score(
     }
     anyhow::ensure!(!indices.is_empty(), "{}: no samples to score", data.display());
     let post = &eval.post;
-    for (flag, sigma) in
-        [("--q-sigma", post.q_sigma), ("--angle-sigma", post.angle_sigma), ("--width-sigma", post.width_sigma)]
-    {
-        anyhow::ensure!(
-            sigma.is_finite() && sigma >= 0.0,
-            "{flag}: {sigma} is not a σ (a finite number ≥ 0, 0 for none)"
-        );
-    }
+    post.validate()?;
     // The top grasps are tried by the judge where the scenes can be made again.
     let folder = FolderDataset::open(data).ok();
     let source = match &folder {
@@ -360,7 +350,6 @@ pub fn score(
         samples: indices.len(),
         which: eval.samples,
         metric: "top-1 rectangle: IoU > 0.25 and angle within 30°",
-        post: *post,
         grasp_trials: match &source {
             Ok(_) => "the top grasp tried by the world's grasp judge on the sample's scene".to_owned(),
             Err(why) => format!("none: {why}"),

@@ -193,6 +193,11 @@ fn perception_params(plan: &TrialPlan) -> ugrasp_perception::Params {
     ugrasp_perception::Params { weights: plan.weights.clone(), post: plan.post, ..Default::default() }
 }
 
+/// The planner's pose option of a name, as its parameters spell it (`viewpoint`, `surface-normal`).
+pub(crate) fn pose_option(name: &str) -> anyhow::Result<ugrasp_robot::Orientation> {
+    toml::Value::String(name.to_owned()).try_into().map_err(|e| anyhow::anyhow!("pose option `{name}`: {e}"))
+}
+
 /// A node's typed parameters as the launch table its process reads back (`--param` each key).
 fn table<P: Serialize>(params: &P) -> anyhow::Result<toml::Table> {
     toml::Table::try_from(params).map_err(|e| anyhow::anyhow!("the evaluation's node parameters: {e}"))
@@ -215,10 +220,7 @@ fn graph(plan: &TrialPlan, observation: &[f64; ugrasp_robot::DOF], port: u16) ->
         start: ugrasp_arm_driver::StartPose::Joints(observation.to_vec()),
         ..Default::default()
     };
-    let orientation = toml::Value::String(plan.orientation.clone())
-        .try_into()
-        .map_err(|e| anyhow::anyhow!("pose option `{}`: {e}", plan.orientation))?;
-    let planner = ugrasp_planner::Params { orientation, ..Default::default() };
+    let planner = ugrasp_planner::Params { orientation: pose_option(&plan.orientation)?, ..Default::default() };
     Ok(vec![
         node("router", NodeKind::Router, toml::Table::new()),
         node("world", NodeKind::SimWorld, table(&world)?),

@@ -15,7 +15,7 @@ pub use device::{device_name, open_device, DeviceChoice, DeviceError};
 pub use layers::{max_pool2, upsample2, Conv, LayerCost, Up};
 pub use nhwc::{force_kernel, FastConv, FastUp, Kernel, LayerGrads, Nhwc};
 pub use ops::{CandleOps, FastOps, Ops};
-pub use postprocess::{decode_angle, gaussian_blur, grasps, peaks, wrap_angle, Grasp, PostParams};
+pub use postprocess::{decode_angle, gaussian_blur, grasps, peaks, wrap_angle, Grasp, InvalidPost, PostParams};
 pub use preprocess::{
     inpaint, is_missing, on_image, prepare, prepare_with, resize_bilinear, resize_nearest, CropResize, CropSteps,
     Frame, PrepareError, Prepared,

@@ -45,6 +45,31 @@ pub struct PostParams {
     pub views: crate::views::Views,
 }
 
+/// A post-processing parameter that cannot work: which field, and why. Each layer names the
+/// field its own way (`--q-sigma`, `post.q_sigma`) with [`InvalidPost::named`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InvalidPost {
+    /// The field of [`PostParams`].
+    pub field: &'static str,
+    /// What is wrong with its value.
+    pub problem: String,
+}
+
+impl InvalidPost {
+    /// The message, the field called `name`.
+    pub fn named(&self, name: &str) -> String {
+        format!("{name}: {}", self.problem)
+    }
+}
+
+impl std::fmt::Display for InvalidPost {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.named(self.field))
+    }
+}
+
+impl std::error::Error for InvalidPost {}
+
 impl Default for PostParams {
     fn default() -> Self {
         Self {
@@ -72,6 +97,25 @@ impl PostParams {
             width_over_q: Some(self.width_over_q.unwrap_or(config.width_head.divide_by_q())),
             ..self
         }
+    }
+
+    /// Checks the values that deserialize but cannot work: a Gaussian σ that is not finite or is
+    /// negative (an infinite one would size its kernel to the whole address space), no grasps.
+    pub fn validate(&self) -> Result<(), InvalidPost> {
+        for (field, sigma) in
+            [("q_sigma", self.q_sigma), ("angle_sigma", self.angle_sigma), ("width_sigma", self.width_sigma)]
+        {
+            if !(sigma.is_finite() && sigma >= 0.0) {
+                return Err(InvalidPost {
+                    field,
+                    problem: format!("{sigma} is not a σ (a finite number ≥ 0, 0 for none)"),
+                });
+            }
+        }
+        if self.top_k == 0 {
+            return Err(InvalidPost { field: "top_k", problem: "must be at least 1, got 0".into() });
+        }
+        Ok(())
     }
 
     /// Whether widths are divided by Q: as set, else as the paper's width term needs.

@@ -326,3 +326,17 @@ fn a_turned_zoomed_crop_maps_back_and_forth_and_its_steps_agree() {
     let s = crop.scale() * 100.0;
     assert!((rx - (63.5 + s * 0.7f64.cos())).abs() < 1e-9 && (ry - (63.5 - s * 0.7f64.sin())).abs() < 1e-9);
 }
+
+#[test]
+fn post_processing_that_cannot_work_is_refused_naming_the_field() {
+    assert_eq!(PostParams::default().validate(), Ok(()));
+    let zero = PostParams { q_sigma: 0.0, ..PostParams::default() };
+    assert_eq!(zero.validate(), Ok(()), "0 is no blur");
+    for bad in [f32::NAN, f32::INFINITY, -1.0] {
+        let e = PostParams { angle_sigma: bad, ..PostParams::default() }.validate().unwrap_err();
+        assert_eq!(e.field, "angle_sigma");
+        assert!(e.named("--angle-sigma").starts_with("--angle-sigma: ") && e.problem.contains("not a σ"), "{e}");
+    }
+    let e = PostParams { top_k: 0, ..PostParams::default() }.validate().unwrap_err();
+    assert_eq!(e.to_string(), "top_k: must be at least 1, got 0");
+}

@@ -102,7 +102,7 @@ impl NodeParams for Params {
             "input_size must be a positive multiple of 16, got {}",
             self.input_size
         );
-        anyhow::ensure!(self.post.top_k >= 1, "post.top_k must be at least 1");
+        self.post.validate().map_err(|e| anyhow::anyhow!(e.named(&format!("post.{}", e.field))))?;
         ugrasp_model::DeviceChoice::parse(&self.device)?.check(&self.device)?;
         if self.weights != RANDOM && !is_oracle(&self.weights) {
             anyhow::ensure!(
@@ -276,6 +276,10 @@ mod tests {
         assert_eq!(Params::default().device, "auto");
         assert!(with("cpu").unwrap().open_device().unwrap().is_cpu());
         assert!(with("auto").is_ok());
+        // Post-processing that cannot work is refused before the node starts, named as a parameter.
+        let sigma: Params = ugrasp_bus::parse_params(&["post.q_sigma=inf".into()]).unwrap();
+        let e = sigma.validate().unwrap_err().to_string();
+        assert!(e.starts_with("post.q_sigma: inf is not a σ"), "{e}");
         let unknown = with("tpu").unwrap_err().to_string();
         assert!(unknown.contains("unknown device 'tpu'"), "{unknown}");
         if !candle_core::utils::cuda_is_available() {
