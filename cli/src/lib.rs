@@ -93,16 +93,9 @@ impl Command {
             Command::Eval(c) => c.execute().await,
             Command::Fuzz(c) => c.execute().await,
             Command::Bench(c) => {
-                let mut bar = None;
-                let result = c
-                    .execute(&mut |done, total| {
-                        bar.get_or_insert_with(|| commands::data::progress_bar(total, "bench"))
-                            .set_position(done as u64)
-                    })
-                    .await;
-                if let Some(b) = bar {
-                    b.finish_and_clear();
-                }
+                let mut bars = commands::data::StageBars::default();
+                let result = c.execute(&mut |done, total| bars.bar("bench", total).set_position(done as u64)).await;
+                bars.finish();
                 result
             }
             Command::Model(c) => c.execute(),

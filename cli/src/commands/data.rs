@@ -23,6 +23,29 @@ pub fn progress_bar(len: usize, what: &str) -> ProgressBar {
     bar
 }
 
+/// A progress bar per stage of a long run (an epoch, a model): a stage's first report makes its
+/// bar and clears the previous stage's.
+#[derive(Debug, Default)]
+pub struct StageBars(Option<(String, ProgressBar)>);
+
+impl StageBars {
+    /// The bar of `stage`, `total` steps long.
+    pub fn bar(&mut self, stage: &str, total: usize) -> &ProgressBar {
+        if self.0.as_ref().is_none_or(|(s, _)| s != stage) {
+            self.finish();
+            self.0 = Some((stage.to_owned(), progress_bar(total, stage)));
+        }
+        &self.0.as_ref().expect("the stage's bar was just made").1
+    }
+
+    /// Clears the current stage's bar.
+    pub fn finish(&mut self) {
+        if let Some((_, b)) = self.0.take() {
+            b.finish_and_clear();
+        }
+    }
+}
+
 /// Render a synthetic dataset with the simulated world's scenes, ray caster and SR300 model.
 #[derive(Debug, Args)]
 pub struct SynthArgs {

@@ -9,7 +9,7 @@ use clap::{Args, ValueEnum};
 use ugrasp_eval::{closed_loop, results, score, ClosedLoopEval, DatasetEval};
 use ugrasp_model::PostParams;
 
-use super::data::progress_bar;
+use super::data::StageBars;
 use super::train::SplitArgs;
 
 /// Which samples of the dataset are scored.
@@ -165,18 +165,11 @@ impl EvalArgs {
                     csv: self.csv.clone(),
                     device: self.device.clone(),
                 };
-                let mut bar = None;
+                let mut bars = StageBars::default();
                 let mut progress = |model: &std::path::Path, done: usize, total: usize| {
-                    if self.json {
-                        return;
+                    if !self.json {
+                        bars.bar(&model.display().to_string(), total).set_position(done as u64);
                     }
-                    let b = bar
-                        .get_or_insert_with(|| (model.to_owned(), progress_bar(total, &model.display().to_string())));
-                    if b.0 != model {
-                        b.1.finish_and_clear();
-                        *b = (model.to_owned(), progress_bar(total, &model.display().to_string()));
-                    }
-                    b.1.set_position(done as u64);
                 };
                 let json = self.json;
                 let report = score(&eval, &mut progress, &mut |w| {
@@ -184,9 +177,7 @@ impl EvalArgs {
                         eprintln!("[eval] {w}");
                     }
                 })?;
-                if let Some((_, b)) = bar {
-                    b.finish_and_clear();
-                }
+                bars.finish();
                 if self.json {
                     println!("{}", serde_json::to_string_pretty(&report)?);
                 } else {

@@ -8,7 +8,7 @@ use ugrasp_data::{Augment, Dataset, LabelRule, SplitBy};
 use ugrasp_model::Config;
 use ugrasp_train::{train, AdamConfig, AngleWeighting, Event, Lambdas, LrSchedule, Stage, TrainOptions, WidthRegion};
 
-use super::data::progress_bar;
+use super::data::StageBars;
 
 /// Which training step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -258,20 +258,13 @@ impl TrainArgs {
         }
         // On a terminal a bar per epoch; in a log (a background run) a line per tenth of one.
         let terminal = std::io::IsTerminal::is_terminal(&std::io::stderr());
-        let mut bar: Option<(usize, indicatif::ProgressBar)> = None;
+        let mut bars = StageBars::default();
         let started = std::time::Instant::now();
         train(dataset, &options, &self.out, self.resume, &device, &mut |event| match event {
             Event::Batch(p) if terminal => {
-                if bar.as_ref().is_none_or(|(e, _)| *e != p.epoch) {
-                    if let Some((_, b)) = bar.take() {
-                        b.finish_and_clear();
-                    }
-                    bar = Some((p.epoch, progress_bar(p.batches, &format!("epoch {}/{}", p.epoch, options.epochs))));
-                }
-                if let Some((_, b)) = &bar {
-                    b.set_position(p.batch as u64);
-                    b.set_message(format!("loss {:.4}, {:.2} samples/s", p.loss, p.samples_per_s));
-                }
+                let b = bars.bar(&format!("epoch {}/{}", p.epoch, options.epochs), p.batches);
+                b.set_position(p.batch as u64);
+                b.set_message(format!("loss {:.4}, {:.2} samples/s", p.loss, p.samples_per_s));
             }
             Event::Batch(p) => {
                 if p.batch == p.batches || p.batch % (p.batches / 10).max(1) == 0 {
@@ -290,9 +283,7 @@ impl TrainArgs {
                 }
             }
             Event::Epoch(l) => {
-                if let Some((_, b)) = bar.take() {
-                    b.finish_and_clear();
-                }
+                bars.finish();
                 let acc = l.val_accuracy.map_or("–".to_owned(), |a| format!("{:.1} %", 100.0 * a));
                 println!(
                     "epoch {:>3}: train loss {:.5}, val loss {:.5}, val accuracy {acc}, {:.2} samples/s, {:.0} s, lr {:.2e}{}",
