@@ -68,14 +68,7 @@ impl CameraKeys {
 async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
     let (port, ns) = (free_port(), unique_namespace("perception"));
     let _router = spawn_router(port, &ns);
-    // A small random network, and no threshold, so every frame yields candidates.
-    let _perception = spawn_node(
-        "perception",
-        "perception",
-        port,
-        &ns,
-        &["weights=random", "input_size=64", "post.threshold=-1e9", "post.top_k=3", "post.min_distance=4"],
-    );
+    let _perception = spawn_random_perception(port, &ns);
     let bus = test_bus(port, &ns).await;
     wait_for_nodes(&bus, &["perception"], T).await;
     let out = bus.subscriber(GRASP_CANDIDATES, Buffering::Queue(8)).await.unwrap();
@@ -84,27 +77,9 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
         colors: bus.publisher(COLOR_IMAGE).await.unwrap(),
         depths: bus.publisher(DEPTH_IMAGE).await.unwrap(),
     };
-    // An empty table 0.6 m below a small camera, with perfect depth.
-    let camera = ugrasp_robot::Camera {
-        width: 160,
-        height: 120,
-        fx: 150.0,
-        fy: 150.0,
-        cx: 80.0,
-        cy: 60.0,
-        min_depth_m: 0.2,
-        max_depth_m: 1.5,
-    };
-    let table = |stamp| {
-        let scene = ugrasp_sim::Scene::empty(0.0, 0);
-        let pose = ugrasp_sim::looking_down(0.0, -0.5, 0.6);
-        let header = Header::new(stamp, "cam");
-        ugrasp_sim::camera_frame(&scene, &camera, &pose, &ugrasp_sim::DepthSensor::ideal(), 0, header, 1)
-    };
-
     // A good frame: candidates with the frame's stamp, inside the image, with metres.
     let stamp = Time { sec: 42, nanosec: 7 };
-    let frame = table(stamp);
+    let frame = table_frame(stamp);
     let got = cam.until_candidates(&out, &frame).await;
     assert_eq!(got.header.stamp, stamp);
     assert_eq!(got.candidates.len(), 3);
@@ -132,7 +107,7 @@ async fn frames_become_ranked_candidates_and_bad_frames_are_counted() {
     let s = cam.until_refused(&bus, &color, &empty, s.rejected, "every depth pixel is missing").await;
     assert!(s.last_error.contains("44.000"), "the refusal names the frame: {}", s.last_error);
 
-    cam.until_candidates(&out, &table(Time { sec: 45, nanosec: 0 })).await;
+    cam.until_candidates(&out, &table_frame(Time { sec: 45, nanosec: 0 })).await;
     bus.session().close().await.unwrap();
 }
 

@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use common::*;
 use ugrasp_arm_driver::HOME;
-use ugrasp_bus::{open_session, Buffering, Bus, BusArgs, Namespace, Role, Subscriber};
+use ugrasp_bus::{open_session, Buffering, Bus, BusArgs, KeyLayout, Namespace, Role, Subscriber};
 use ugrasp_interfaces::{ARM_EMERGENCY_STOP_SERVICE, ARM_RESET_SERVICE, EXECUTION_STATUS, TRAJECTORY};
 use ugrasp_msgs::{Empty, ExecutionStatus, Header, JointTrajectory, Time};
 use ugrasp_robot::{time_path, to_joint_trajectory, IkConfig, Jaco, MotionLimits};
@@ -24,6 +24,8 @@ const QUIET: Duration = Duration::from_millis(1500);
 async fn member(port: u16, ns: &Namespace, keystore: &Path, identity: &str) -> anyhow::Result<Bus> {
     let args = BusArgs {
         namespace: ns.as_str().to_owned(),
+        key_layout: ns.layout().name().to_owned(),
+        domain_id: ns.layout().domain_id().unwrap_or_default(),
         connect: vec![format!("quic/127.0.0.1:{port}")],
         keystore: Some(keystore.to_owned()),
         identity: Some(identity.to_owned()),
@@ -52,6 +54,17 @@ async fn nothing_arrives(statuses: &Subscriber<ExecutionStatus>, what: &str) {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn only_authorized_identities_command_and_reset_the_arm() {
+    secured_graph(unique_namespace("security")).await;
+}
+
+/// The same rules hold on ROS 2's keys (domain 0, as the shipped config grants them).
+#[tokio::test(flavor = "multi_thread")]
+async fn only_authorized_identities_command_and_reset_the_arm_in_the_ros_2_layout() {
+    secured_graph(unique_namespace("security_ros2").with_layout(KeyLayout::Ros2 { domain_id: 0 })).await;
+}
+
+/// The secured graph's rules, in `ns`'s key layout.
+async fn secured_graph(ns: Namespace) {
     let dir = tempfile::tempdir().unwrap();
     let (keystore, rogue) = (dir.path().join("keystore"), dir.path().join("rogue"));
     let out = ugrasp().args(["security", "create-keystore"]).arg(&keystore).output().unwrap();
@@ -61,7 +74,12 @@ async fn only_authorized_identities_command_and_reset_the_arm() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 
     // The shipped router config, for this test's namespace.
-    let (port, ns) = (free_port(), unique_namespace("security"));
+    let port = free_port();
+    // Wildcards over the planner's and the arm's keys, in the graph's layout.
+    let wildcard = |path: &str| match ns.layout() {
+        KeyLayout::Ugrasp => format!("{}/{path}/*", ns.as_str()),
+        KeyLayout::Ros2 { domain_id } => format!("{domain_id}/{}/{path}/*/*/*", ns.as_str()),
+    };
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let shipped = std::fs::read_to_string(root.join("config/zenoh/secure-router.json5")).unwrap();
     let router_config = dir.path().join("router.json5");
@@ -69,11 +87,11 @@ async fn only_authorized_identities_command_and_reset_the_arm() {
     let endpoint = format!("quic/127.0.0.1:{port}");
     let mut router = ugrasp();
     router.args(["router", "--name", "router", "--namespace", ns.as_str(), "--listen", &endpoint]);
-    router.arg("-c").arg(&router_config).arg("--keystore").arg(&keystore);
+    router.arg("-c").arg(&router_config).arg("--keystore").arg(&keystore).args(layout_args(&ns));
     let _router = spawn(router, "router");
     let mut arm_node = ugrasp();
     arm_node.args(["node", "arm-driver", "--name", "arm", "--namespace", ns.as_str(), "--connect", &endpoint]);
-    arm_node.args(["--param", "watchdog_periods=500", "--keystore"]).arg(&keystore);
+    arm_node.args(["--param", "watchdog_periods=500", "--keystore"]).arg(&keystore).args(layout_args(&ns));
     let _arm = spawn(arm_node, "arm");
 
     let operator = member(port, &ns, &keystore, "operator").await.expect("the operator joins");
@@ -85,6 +103,7 @@ async fn only_authorized_identities_command_and_reset_the_arm() {
     let out = ugrasp()
         .args(["nodes", "--json", "--namespace", ns.as_str(), "--connect", &endpoint, "--keystore"])
         .arg(&keystore)
+        .args(layout_args(&ns))
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
@@ -95,7 +114,7 @@ async fn only_authorized_identities_command_and_reset_the_arm() {
     perception.publisher(TRAJECTORY).await.unwrap().put(&nudge(&arm, &HOME, 1)).await.unwrap();
     nothing_arrives(&statuses, "perception's trajectory").await;
     let bytes = ugrasp_msgs::encode(&nudge(&arm, &HOME, 2)).unwrap();
-    perception.session().put(format!("{}/planner/*", ns.as_str()), bytes).await.unwrap();
+    perception.session().put(wildcard("planner"), bytes).await.unwrap();
     nothing_arrives(&statuses, "perception's wildcard put").await;
 
     // The planner may.
@@ -120,9 +139,8 @@ async fn only_authorized_identities_command_and_reset_the_arm() {
     assert!(s.message.starts_with("emergency stop"), "{s:?}");
     let refused = perception.query(ARM_RESET_SERVICE, &Empty::default(), Duration::from_secs(2)).await;
     assert!(refused.is_err(), "perception released the emergency stop: {refused:?}");
-    let wildcard = perception
-        .query_at::<Empty, ExecutionStatus>(format!("{}/arm/*", ns.as_str()), &Empty::default(), Duration::from_secs(2))
-        .await;
+    let wildcard =
+        perception.query_at::<Empty, ExecutionStatus>(wildcard("arm"), &Empty::default(), Duration::from_secs(2)).await;
     assert!(wildcard.is_err(), "a wildcard query reached the arm's services: {wildcard:?}");
     let refused = planner.query(ARM_RESET_SERVICE, &Empty::default(), Duration::from_secs(2)).await;
     assert!(refused.is_err(), "the planner released the emergency stop: {refused:?}");

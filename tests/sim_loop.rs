@@ -8,6 +8,7 @@ use std::io::Read;
 use std::time::Duration;
 
 use common::*;
+use ugrasp_bus::KeyLayout;
 
 /// Starts `ugrasp launch FILE --attempts N --attempt-timeout T`; the launcher and a reader of
 /// everything it prints.
@@ -82,8 +83,9 @@ fn a_short_closed_loop_of_grasp_attempts_completes() {
 /// One run of the evaluation's mode: simulated time as fast as the nodes allow, the world
 /// holding time while the frame it showed is planned on, perception slowed by `latency_ms`.
 /// Returns each attempt's line without its stage times (wall-clock parts), and the output.
-fn simulated_attempts(seed: u64, latency_ms: u64, attempts: u32) -> (Vec<String>, String) {
-    let (port, ns) = (free_port(), unique_namespace("simtime"));
+/// `layout` is the graph's key layout.
+fn simulated_attempts(seed: u64, latency_ms: u64, attempts: u32, layout: KeyLayout) -> (Vec<String>, String) {
+    let (port, ns) = (free_port(), unique_namespace("simtime").with_layout(layout));
     let dir = tempfile::tempdir().unwrap();
     let file = TestGraph::new(&ns, port)
         .sim_time()
@@ -141,9 +143,9 @@ impl Drop for BusyCores {
 }
 
 #[test]
-fn under_simulated_time_a_slow_perception_and_busy_cores_abort_nothing_and_a_seed_repeats() {
+fn under_simulated_time_a_slow_perception_and_busy_cores_abort_nothing_and_a_seed_repeats_in_either_layout() {
     let busy = BusyCores::start();
-    let (first, out) = simulated_attempts(3, 400, 2);
+    let (first, out) = simulated_attempts(3, 400, 2, KeyLayout::Ugrasp);
     drop(busy);
     // No attempt ran into the watchdog, however slow perception and busy the machine.
     assert!(!out.contains("fell behind"), "the watchdog fired under simulated time:\n{out}");
@@ -151,9 +153,11 @@ fn under_simulated_time_a_slow_perception_and_busy_cores_abort_nothing_and_a_see
         assert!(line.contains("HELD") || line.contains("FAILED"), "{line}");
         assert!(!line.contains("timed out"), "{line}");
     }
-    // The same seed again, unloaded and without the delay: the same outcomes, object by object.
-    let (second, _) = simulated_attempts(3, 0, 2);
+    // The same seed again, unloaded, without the delay and in ROS 2's key layout (rmw_zenoh's
+    // keys, tokens and attachments): the same outcomes, object by object.
+    let (second, out) = simulated_attempts(3, 0, 2, KeyLayout::Ros2 { domain_id: 4 });
     assert_eq!(first, second, "two runs of seed 3 differ");
+    assert!(!out.contains("attachment"), "a sample went without rmw_zenoh's attachment:\n{out}");
 }
 
 #[test]

@@ -13,6 +13,7 @@ use ugrasp_bus::{Bus, Namespace};
 #[derive(Debug, Clone)]
 pub struct TestGraph {
     namespace: String,
+    layout: ugrasp_bus::KeyLayout,
     port: u16,
     sim_time: bool,
     /// Per node, in start order: its name, kind and extra lines (`params = …`, `restart = …`).
@@ -20,8 +21,8 @@ pub struct TestGraph {
 }
 
 impl TestGraph {
-    /// The graph under `namespace`, its router listening on `port`, every node's parameters the
-    /// defaults.
+    /// The graph under `namespace` (in its key layout), its router listening on `port`, every
+    /// node's parameters the defaults.
     pub fn new(namespace: &Namespace, port: u16) -> Self {
         let nodes = [
             ("router", "router"),
@@ -33,6 +34,7 @@ impl TestGraph {
         ];
         Self {
             namespace: namespace.as_str().to_owned(),
+            layout: namespace.layout(),
             port,
             sim_time: false,
             nodes: nodes.into_iter().map(|(n, k)| (n, k, Vec::new())).collect(),
@@ -61,6 +63,9 @@ impl TestGraph {
     pub fn text(&self) -> String {
         let (ns, port) = (&self.namespace, self.port);
         let mut text = format!("namespace = \"{ns}\"\n");
+        if let Some(domain) = self.layout.domain_id() {
+            text.push_str(&format!("key_layout = \"ros2\"\ndomain_id = {domain}\n"));
+        }
         if self.sim_time {
             text.push_str("sim_time = true\n");
         }
@@ -153,17 +158,34 @@ pub fn spawn(mut cmd: Command, label: &str) -> Proc {
     Proc { child, label: label.to_owned() }
 }
 
+/// The flags of `ns`'s key layout (`--key-layout`, and the domain in ROS 2's).
+pub fn layout_args(ns: &Namespace) -> Vec<String> {
+    let mut args = vec!["--key-layout".to_owned(), ns.layout().name().to_owned()];
+    if let Some(domain) = ns.layout().domain_id() {
+        args.extend(["--domain-id".to_owned(), domain.to_string()]);
+    }
+    args
+}
+
 /// Starts a router listening on loopback at `port`.
 pub fn spawn_router(port: u16, ns: &Namespace) -> Proc {
     let mut cmd = ugrasp();
     cmd.args(["router", "--name", "router", "--namespace", ns.as_str(), "--listen", &format!("tcp/127.0.0.1:{port}")]);
+    cmd.args(layout_args(ns));
     spawn(cmd, "router")
 }
 
 /// Starts a node of `kind` named `name`, a client of the router at `port`.
 pub fn spawn_node(kind: &str, name: &str, port: u16, ns: &Namespace, params: &[&str]) -> Proc {
+    spawn_node_with(kind, name, port, ns, params, &[])
+}
+
+/// [`spawn_node`] with more flags (`--remap FROM:=TO`, say).
+pub fn spawn_node_with(kind: &str, name: &str, port: u16, ns: &Namespace, params: &[&str], flags: &[&str]) -> Proc {
     let mut cmd = ugrasp();
     cmd.args(["node", kind, "--name", name, "--namespace", ns.as_str(), "--connect", &format!("tcp/127.0.0.1:{port}")]);
+    cmd.args(layout_args(ns));
+    cmd.args(flags);
     for p in params {
         cmd.args(["--param", p]);
     }
@@ -245,4 +267,33 @@ pub async fn wait_status(
 /// A counter of a status, 0 when absent.
 pub fn counter(s: &ugrasp_msgs::NodeStatus, name: &str) -> u64 {
     s.counters.iter().find(|c| c.name == name).map_or(0, |c| c.value)
+}
+
+/// A perception node with a small random network and no threshold, so every frame yields
+/// `top_k = 3` candidates.
+pub fn spawn_random_perception(port: u16, ns: &Namespace) -> Proc {
+    let params = ["weights=random", "input_size=64", "post.threshold=-1e9", "post.top_k=3", "post.min_distance=4"];
+    spawn_node("perception", "perception", port, ns, &params)
+}
+
+/// A small camera (160×120, f = 150 px).
+pub fn small_camera() -> ugrasp_robot::Camera {
+    ugrasp_robot::Camera {
+        width: 160,
+        height: 120,
+        fx: 150.0,
+        fy: 150.0,
+        cx: 80.0,
+        cy: 60.0,
+        min_depth_m: 0.2,
+        max_depth_m: 1.5,
+    }
+}
+
+/// An empty table 0.6 m below [`small_camera`], with perfect depth, stamped `stamp`.
+pub fn table_frame(stamp: ugrasp_msgs::Time) -> ugrasp_sim::Frame {
+    let scene = ugrasp_sim::Scene::empty(0.0, 0);
+    let pose = ugrasp_sim::looking_down(0.0, -0.5, 0.6);
+    let header = ugrasp_msgs::Header::new(stamp, "cam");
+    ugrasp_sim::camera_frame(&scene, &small_camera(), &pose, &ugrasp_sim::DepthSensor::ideal(), 0, header, 1)
 }

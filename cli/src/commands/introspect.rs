@@ -5,16 +5,23 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use clap::Args;
-use ugrasp_bus::{open_session, type_name_of, Bus, BusArgs, Namespace, Role};
+use ugrasp_bus::{open_session, type_name_of, Bus, BusArgs, Delivery, Error as BusError, KeyLayout, Namespace, Role};
 use ugrasp_msgs::display::{summarize, to_yaml};
 use ugrasp_msgs::{Empty, NodeStatus};
 
-/// A key given on the command line: relative to the namespace, or absolute with a leading `/`.
+/// A key given on the command line: relative to the namespace, or absolute with a leading `/`
+/// (in ROS 2's layout an absolute ROS name, of any type).
 pub fn resolve_key(ns: &Namespace, key: &str) -> String {
-    match key.strip_prefix('/') {
-        Some(absolute) => absolute.to_owned(),
-        None => ns.key(key),
+    match (key.strip_prefix('/'), ns.layout()) {
+        (Some(absolute), KeyLayout::Ugrasp) => absolute.to_owned(),
+        (Some(_), KeyLayout::Ros2 { domain_id }) => format!("{domain_id}{key}/*/*"),
+        (None, _) => ns.key(key),
     }
+}
+
+/// The ROS 2 type of a sample: the name its key carries (ROS 2's layout), else its encoding's.
+fn type_of_sample(ns: &Namespace, sample: &zenoh::sample::Sample) -> Option<String> {
+    ns.type_of_key(sample.key_expr().as_str()).or_else(|| type_name_of(sample.encoding()))
 }
 
 /// List the live nodes of the namespace and their status.
@@ -108,26 +115,38 @@ impl TopicsArgs {
         let ns = self.bus.namespace()?;
         let session = open_session(&self.bus, Role::Tool).await?;
         let seen: Arc<Mutex<BTreeMap<String, KeyStats>>> = Arc::default();
-        let sink = seen.clone();
-        let subscriber = session
-            .declare_subscriber(ns.all())
-            .callback(move |sample| {
-                if let Ok(mut seen) = sink.lock() {
-                    let entry = seen.entry(sample.key_expr().as_str().to_owned()).or_default();
-                    entry.count += 1;
-                    entry.bytes += sample.payload().len() as u64;
-                    if entry.type_name.is_empty() {
-                        entry.type_name =
-                            type_name_of(sample.encoding()).unwrap_or_else(|| sample.encoding().to_string());
+        let mut subscribers = Vec::new();
+        for key in ns.all() {
+            let (sink, names) = (seen.clone(), ns.clone());
+            let subscriber = session
+                .declare_subscriber(&key)
+                .callback(move |sample| {
+                    let key = sample.key_expr().as_str();
+                    // ROS 2's layout: the ROS name, as `ros2 topic list` shows it.
+                    let shown = match names.layout() {
+                        KeyLayout::Ugrasp => key.to_owned(),
+                        KeyLayout::Ros2 { .. } => names.name_of_key(key).unwrap_or_else(|| key.to_owned()),
+                    };
+                    if let Ok(mut seen) = sink.lock() {
+                        let entry = seen.entry(shown).or_default();
+                        entry.count += 1;
+                        entry.bytes += sample.payload().len() as u64;
+                        if entry.type_name.is_empty() {
+                            entry.type_name =
+                                type_of_sample(&names, &sample).unwrap_or_else(|| sample.encoding().to_string());
+                        }
                     }
-                }
-            })
-            .await
-            .map_err(|e| anyhow::anyhow!("subscribing to '{}': {e}", ns.all()))?;
+                })
+                .await
+                .map_err(|e| anyhow::anyhow!("subscribing to '{key}': {e}"))?;
+            subscribers.push(subscriber);
+        }
         let started = Instant::now();
         tokio::time::sleep(Duration::from_secs_f64(self.duration_s)).await;
         let elapsed = started.elapsed().as_secs_f64();
-        subscriber.undeclare().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        for subscriber in subscribers {
+            subscriber.undeclare().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
         let table = std::mem::take(&mut *seen.lock().map_err(|_| anyhow::anyhow!("topic table poisoned"))?);
         if table.is_empty() {
             println!("nothing published in namespace '{ns}' during {elapsed:.1} s");
@@ -189,7 +208,7 @@ impl EchoArgs {
                 _ = shutdown.wait() => break,
                 s = subscriber.recv_async() => match s { Ok(s) => s, Err(_) => break },
             };
-            let type_name = self.type_name.clone().or_else(|| type_name_of(sample.encoding()));
+            let type_name = self.type_name.clone().or_else(|| type_of_sample(&ns, &sample));
             let bytes = sample.payload().to_bytes();
             let sample_key = sample.key_expr().as_str();
             let decoded = match type_name.as_deref().map(|t| (t, ugrasp_msgs::lookup(t))) {
@@ -329,6 +348,9 @@ mod tests {
         let ns = Namespace::new("ugrasp/jaco").unwrap();
         assert_eq!(resolve_key(&ns, "joint_states"), "ugrasp/jaco/joint_states");
         assert_eq!(resolve_key(&ns, "/other/robot/tf"), "other/robot/tf");
+        let ros = ns.with_layout(KeyLayout::Ros2 { domain_id: 5 });
+        assert_eq!(resolve_key(&ros, "joint_states"), "5/ugrasp/jaco/joint_states/*/*");
+        assert_eq!(resolve_key(&ros, "/other/robot/tf"), "5/other/robot/tf/*/*");
     }
 }
 
@@ -376,31 +398,20 @@ impl CallArgs {
             .map_err(|e| anyhow::anyhow!("request: not JSON: {e}"))?;
         let payload = (request_type.from_json)(&request).map_err(|e| anyhow::anyhow!("request: {e}"))?;
         let ns = self.bus.namespace()?;
-        let key = ns.key(service.path);
+        let key = ns.service_key(service.path, service.definition);
         let session = open_session(&self.bus, Role::Tool).await?;
-        let encoding = zenoh::bytes::Encoding::APPLICATION_CDR.with_schema(service.request);
         let timeout = Duration::from_secs_f64(self.timeout_s.max(0.0));
         let answer = async {
-            let replies = session
-                .get(&key)
-                .payload(payload)
-                .encoding(encoding)
-                .timeout(timeout)
-                .await
-                .map_err(|e| anyhow::anyhow!("calling '{key}': {e}"))?;
-            let reply = replies.recv_async().await.map_err(|_| {
-                anyhow::anyhow!(
+            let client = Bus::new(session.clone(), ns.clone()).raw_client(key.clone()).await?;
+            match client.call_bytes(payload, service.request, timeout).await {
+                Ok((_, bytes)) => (response_type.to_json)(&bytes)
+                    .map_err(|e| anyhow::anyhow!("'{key}': the answer does not decode as {}: {e}", service.response)),
+                Err(BusError::NoReply { .. }) => Err(anyhow::anyhow!(
                     "'{key}': no answer within {:.1} s (is the node up, and may this identity call it?)",
                     timeout.as_secs_f64()
-                )
-            })?;
-            match reply.result() {
-                Ok(sample) => (response_type.to_json)(&sample.payload().to_bytes())
-                    .map_err(|e| anyhow::anyhow!("'{key}': the answer does not decode as {}: {e}", service.response)),
-                Err(err) => {
-                    let reason = err.payload().try_to_string().map(|s| s.into_owned()).unwrap_or_default();
-                    Err(anyhow::anyhow!("'{key}' refused the request: {reason}"))
-                }
+                )),
+                Err(BusError::Refused { reason, .. }) => Err(anyhow::anyhow!("'{key}' refused the request: {reason}")),
+                Err(e) => Err(anyhow::anyhow!("calling '{key}': {e}")),
             }
         }
         .await;
@@ -460,25 +471,23 @@ impl PubArgs {
         };
         let value: serde_json::Value =
             serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("message: not JSON: {e}"))?;
-        let payload = (registered(topic.type_name)?.from_json)(&value).map_err(|e| anyhow::anyhow!("message: {e}"))?;
+        let registered = registered(topic.type_name)?;
+        let payload = (registered.from_json)(&value).map_err(|e| anyhow::anyhow!("message: {e}"))?;
         anyhow::ensure!(self.rate_hz > 0.0 && self.rate_hz.is_finite(), "--rate-hz must be positive");
-        let key = self.bus.namespace()?.key(topic.path);
+        let ns = self.bus.namespace()?;
+        let key = ns.data_key(topic.path, registered.definition);
         let session = open_session(&self.bus, Role::Tool).await?;
         let published = async {
-            let publisher = session
-                .declare_publisher(key.clone())
-                .encoding(zenoh::bytes::Encoding::APPLICATION_CDR.with_schema(topic.type_name))
-                .congestion_control(zenoh::qos::CongestionControl::Block)
-                .await
-                .map_err(|e| anyhow::anyhow!("declaring a publisher on '{key}': {e}"))?;
+            let bus = Bus::new(session.clone(), ns.clone());
+            let publisher = bus.raw_publisher(key.clone(), topic.type_name, Delivery::Block).await?;
             let deadline = Instant::now() + Duration::from_secs_f64(self.wait_s.max(0.0));
-            while !publisher.matching_status().await.is_ok_and(|s| s.matching()) && Instant::now() < deadline {
+            while !publisher.has_subscribers().await && Instant::now() < deadline {
                 tokio::time::sleep(Duration::from_millis(50)).await;
             }
             let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / self.rate_hz));
             for _ in 0..self.times {
                 tick.tick().await;
-                publisher.put(payload.clone()).await.map_err(|e| anyhow::anyhow!("publishing on '{key}': {e}"))?;
+                publisher.put_bytes(payload.clone()).await?;
             }
             println!("published {} × {} on '{key}'", self.times, topic.type_name);
             anyhow::Ok(())

@@ -63,12 +63,10 @@ impl RecordArgs {
     /// Runs the command: records until Ctrl-C, `--duration` or a write error, with a live line.
     pub async fn execute(self) -> anyhow::Result<()> {
         let ns = self.bus.namespace()?;
-        let keys: Vec<String> = if self.keys.is_empty() {
-            vec![ns.key("**")]
-        } else {
-            self.keys.iter().map(|k| resolve_key(&ns, k)).collect()
-        };
+        let keys: Vec<String> =
+            if self.keys.is_empty() { ns.all() } else { self.keys.iter().map(|k| resolve_key(&ns, k)).collect() };
         let mut options = RecordOptions::new(&self.output, ns.as_str());
+        options.layout = ns.layout();
         options.split_size = self.split_size;
         options.split_duration = self.split_duration.map(Duration::from_secs_f64);
         let shutdown = Shutdown::on_signals()?;

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 
 use crate::keystore::{Keystore, TOOL_IDENTITY};
-use crate::topic::{Namespace, DEFAULT_NAMESPACE};
+use crate::topic::{KeyLayout, Namespace, DEFAULT_NAMESPACE};
 
 /// The endpoint of the router that `launch/sim.toml` starts, which tools connect to by default.
 pub const DEFAULT_ROUTER_ENDPOINT: &str = "tcp/127.0.0.1:7447";
@@ -40,6 +40,17 @@ pub struct BusArgs {
     /// Namespace of the graph: every key is `<namespace>/<topic>`.
     #[cfg_attr(feature = "clap", arg(long, env = "UGRASP_NAMESPACE", default_value = DEFAULT_NAMESPACE))]
     pub namespace: String,
+    /// Key layout: `ugrasp` (`<namespace>/<topic>`) or `ros2` (rmw_zenoh's keys, liveliness
+    /// tokens and attachments, so ROS 2 nodes and tools on rmw_zenoh share the graph).
+    #[cfg_attr(feature = "clap", arg(long, env = "UGRASP_KEY_LAYOUT", default_value = "ugrasp"))]
+    pub key_layout: String,
+    /// ROS 2 domain (`ROS_DOMAIN_ID`): the first chunk of every key in the `ros2` layout.
+    #[cfg_attr(feature = "clap", arg(long, env = "ROS_DOMAIN_ID", default_value_t = 0))]
+    pub domain_id: u32,
+    /// A topic or service published and read under another absolute ROS name, as ROS 2's
+    /// `-r FROM:=TO` (repeatable), e.g. `camera/color/image_raw:=/camera/color/image_raw`.
+    #[cfg_attr(feature = "clap", arg(long = "remap", value_name = "FROM:=TO"))]
+    pub remaps: Vec<String>,
     /// Zenoh configuration file (JSON5), e.g. config/zenoh/client.json5.
     #[cfg_attr(feature = "clap", arg(short = 'c', long = "zenoh-config", env = "UGRASP_ZENOH_CONFIG"))]
     pub config: Option<PathBuf>,
@@ -81,6 +92,9 @@ impl Default for BusArgs {
     fn default() -> Self {
         Self {
             namespace: DEFAULT_NAMESPACE.to_owned(),
+            key_layout: KeyLayout::Ugrasp.name().to_owned(),
+            domain_id: 0,
+            remaps: Vec::new(),
             config: None,
             mode: None,
             connect: Vec::new(),
@@ -94,9 +108,15 @@ impl Default for BusArgs {
 }
 
 impl BusArgs {
-    /// The namespace, checked.
+    /// The namespace in its key layout with its remaps, checked.
     pub fn namespace(&self) -> anyhow::Result<Namespace> {
-        Namespace::new(&self.namespace).map_err(|e| anyhow::anyhow!("--namespace: {e}"))
+        let layout =
+            KeyLayout::parse(&self.key_layout, self.domain_id).map_err(|e| anyhow::anyhow!("--key-layout: {e}"))?;
+        Namespace::new(&self.namespace)
+            .map_err(|e| anyhow::anyhow!("--namespace: {e}"))?
+            .with_layout(layout)
+            .with_remaps(self.remaps.iter().map(String::as_str))
+            .map_err(|e| anyhow::anyhow!("--remap: {e}"))
     }
 
     /// The Zenoh configuration these flags describe.

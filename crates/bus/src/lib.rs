@@ -25,12 +25,14 @@ pub use keystore::Keystore;
 pub use logging::Throttle;
 pub use node::{follow_clock, hostname, live_nodes, run_node, NodeArgs, NodeContext, STATUS_PERIOD};
 pub use params::{param_value, parse_params, NodeParams};
-pub use pubsub::{encoding_of, type_name_of, Buffering, Bus, Publisher, Received, Subscriber};
-pub use query::{Queryable, Request, Service};
+pub use pubsub::{encoding_of, type_name_of, Buffering, Bus, Publisher, RawPublisher, Received, Subscriber};
+pub use query::{Client, Queryable, RawClient, Request, Service};
 pub use record::{record, RecordProgress, RecordSummary};
 pub use recorder::{RecordOptions, Recorder, Sample};
 pub use recording::{Info, RecordedMessage, Recording};
 pub use replay::{replay, ReplayOptions, ReplayReport};
 pub use shutdown::{Shutdown, ShutdownTrigger};
 pub use stats::{NodeStats, StatsSnapshot};
-pub use topic::{status_topic, Delivery, Namespace, Topic, CLOCK, DEFAULT_NAMESPACE, NODE_PREFIX, STATUS_DELIVERY};
+pub use topic::{
+    status_topic, Delivery, KeyLayout, Namespace, Topic, CLOCK, DEFAULT_NAMESPACE, NODE_PREFIX, STATUS_DELIVERY,
+};

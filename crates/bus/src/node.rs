@@ -14,8 +14,9 @@ use crate::clock::{Clock, ClockSetter};
 use crate::params::{parse_params, NodeParams};
 use crate::pubsub::Buffering;
 use crate::pubsub::Bus;
+use crate::ros2::{self, EntityKind, Token};
 use crate::shutdown::Shutdown;
-use crate::topic::{CLOCK, STATUS_DELIVERY};
+use crate::topic::{KeyLayout, CLOCK, STATUS_DELIVERY};
 
 /// Sets `setter` from every message on the `clock` topic, until the session closes.
 pub async fn follow_clock(bus: &Bus, setter: Arc<ClockSetter>) -> anyhow::Result<tokio::task::JoinHandle<()>> {
@@ -79,6 +80,7 @@ impl NodeContext {
         shutdown: Shutdown,
         sim_time: bool,
     ) -> anyhow::Result<Self> {
+        let bus = bus.for_node(&name);
         let ns = bus.namespace().clone();
         let (clock, clock_follower) = if sim_time {
             let (clock, setter) = Clock::simulated(Time::default());
@@ -88,7 +90,10 @@ impl NodeContext {
         } else {
             (Clock::wall(), None)
         };
-        let token_key = ns.node_key(&name);
+        let token_key = match bus.token(EntityKind::Node, None) {
+            Some(ros2_token) => ros2_token.key(),
+            None => ns.node_key(&name),
+        };
         let token = bus
             .session()
             .liveliness()
@@ -210,13 +215,17 @@ where
     Ok(())
 }
 
-/// Names of the nodes whose liveliness tokens are up in the namespace.
+/// Names of the nodes whose liveliness tokens are up in the namespace (in ROS 2's layout,
+/// the node tokens of the domain whose namespace is this one's).
 pub async fn live_nodes(
     session: &zenoh::Session,
     ns: &crate::topic::Namespace,
     timeout: Duration,
 ) -> anyhow::Result<Vec<String>> {
-    let pattern = ns.node_key("*");
+    let pattern = match ns.layout() {
+        KeyLayout::Ugrasp => ns.node_key("*"),
+        KeyLayout::Ros2 { domain_id } => format!("{}/{domain_id}/**", ros2::LIVELINESS_PREFIX),
+    };
     let replies = session
         .liveliness()
         .get(&pattern)
@@ -225,11 +234,16 @@ pub async fn live_nodes(
         .map_err(|e| anyhow::anyhow!("liveliness query '{pattern}': {e}"))?;
     let mut names = Vec::new();
     while let Ok(reply) = replies.recv_async().await {
-        if let Ok(sample) = reply.result() {
-            if let Some(name) = ns.strip(sample.key_expr().as_str()).and_then(|p| p.strip_prefix("node/")) {
-                names.push(name.to_owned());
-            }
-        }
+        let Ok(sample) = reply.result() else { continue };
+        let key = sample.key_expr().as_str();
+        let name = match ns.layout() {
+            KeyLayout::Ugrasp => ns.strip(key).and_then(|p| p.strip_prefix("node/").map(str::to_owned)),
+            KeyLayout::Ros2 { .. } => Token::parse(key)
+                .ok()
+                .filter(|t| t.kind == EntityKind::Node && t.namespace == ns.ros_namespace())
+                .map(|t| t.node),
+        };
+        names.extend(name);
     }
     names.sort();
     names.dedup();

@@ -9,6 +9,9 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use crate::ros2;
+use crate::topic::KeyLayout;
+
 /// A sample to record.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sample {
@@ -40,6 +43,10 @@ pub struct RecordOptions {
     pub chunk_interval: Duration,
     /// The namespace the keys were recorded from, kept in the file's metadata for remapping.
     pub namespace: String,
+    /// The key layout they were recorded in: in ROS 2's a channel's topic is the ROS name (as
+    /// rosbag2 and Foxglove name it) and its type comes from the key when the sample's
+    /// encoding names none.
+    pub layout: KeyLayout,
 }
 
 impl RecordOptions {
@@ -52,6 +59,7 @@ impl RecordOptions {
             chunk_size: 4 << 20,
             chunk_interval: Duration::from_secs(1),
             namespace: namespace.into(),
+            layout: KeyLayout::Ugrasp,
         }
     }
 
@@ -238,8 +246,13 @@ impl Recorder {
 
     fn add_channel(&mut self, sample: &Sample) -> mcap::McapResult<u16> {
         let writer = self.writer.as_mut().expect("a file is open while recording");
-        let registered = sample.type_name.as_deref().and_then(ugrasp_msgs::lookup);
-        let schema = match (registered, &sample.type_name) {
+        let read = match self.options.layout {
+            KeyLayout::Ros2 { domain_id } => ros2::parse_data_key(domain_id, &sample.key),
+            KeyLayout::Ugrasp => None,
+        };
+        let type_name = sample.type_name.clone().or_else(|| read.as_ref().map(|k| k.type_name.clone()));
+        let registered = type_name.as_deref().and_then(ugrasp_msgs::lookup);
+        let schema = match (registered, &type_name) {
             (Some(t), _) => writer.add_schema(t.definition.name, "ros2msg", t.definition.schema_text().as_bytes())?,
             (None, Some(name)) => {
                 if !self.unknown_types.contains(name) {
@@ -252,8 +265,10 @@ impl Recorder {
         let metadata = BTreeMap::from([
             ("key".to_owned(), sample.key.clone()),
             ("namespace".to_owned(), self.options.namespace.clone()),
+            ("layout".to_owned(), self.options.layout.name().to_owned()),
         ]);
-        writer.add_channel(schema, &format!("/{}", sample.key), "cdr", &metadata)
+        let topic = read.map_or_else(|| format!("/{}", sample.key), |k| k.name);
+        writer.add_channel(schema, &topic, "cdr", &metadata)
     }
 
     /// Finishes the last file (summary, indexes, footer) and returns every file written.

@@ -16,6 +16,8 @@ pub struct RecordedMessage {
     pub key: String,
     /// The namespace it was recorded in, if the file says.
     pub namespace: Option<String>,
+    /// True when it was recorded in ROS 2's key layout (its topic is then its ROS name).
+    pub ros2: bool,
     /// ROS 2 type name (the schema's name).
     pub type_name: String,
     /// Arrival time at the recorder (ns since the epoch).
@@ -27,11 +29,13 @@ pub struct RecordedMessage {
 }
 
 impl RecordedMessage {
-    /// The key's path under its recorded namespace (the whole key if there is none).
+    /// The topic's path under its recorded namespace (the whole key, or ROS name without its
+    /// leading `/`, if there is none).
     pub fn path(&self) -> &str {
+        let name = if self.ros2 { self.topic.trim_start_matches('/') } else { self.key.as_str() };
         match &self.namespace {
-            Some(ns) => self.key.strip_prefix(ns.as_str()).and_then(|p| p.strip_prefix('/')).unwrap_or(&self.key),
-            None => &self.key,
+            Some(ns) => name.strip_prefix(ns.as_str()).and_then(|p| p.strip_prefix('/')).unwrap_or(name),
+            None => name,
         }
     }
 }
@@ -176,6 +180,7 @@ impl Iterator for Messages {
                 Some(RecordedMessage {
                     topic: m.channel.topic.clone(),
                     namespace: m.channel.metadata.get("namespace").cloned(),
+                    ros2: m.channel.metadata.get("layout").is_some_and(|l| l == "ros2"),
                     key,
                     type_name: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
                     log_time: m.log_time,

@@ -6,11 +6,11 @@ use std::time::{Duration, Instant};
 
 use tracing::warn;
 use zenoh::key_expr::{keyexpr, OwnedKeyExpr};
-use zenoh::qos::CongestionControl;
 
+use crate::pubsub::{Bus, RawPublisher};
 use crate::recording::{RecordedMessage, Recording};
 use crate::shutdown::Shutdown;
-use crate::topic::Namespace;
+use crate::topic::{Delivery, Namespace};
 
 /// How to replay.
 #[derive(Debug, Clone)]
@@ -77,7 +77,8 @@ pub async fn replay(
     let selected = |m: &RecordedMessage| {
         filters.is_empty() || keyexpr::new(m.path()).is_ok_and(|path| filters.iter().any(|f| f.intersects(path)))
     };
-    let mut publishers: HashMap<String, zenoh::pubsub::Publisher<'static>> = HashMap::new();
+    let bus = Bus::new(session.clone(), ns.clone());
+    let mut publishers: HashMap<String, RawPublisher> = HashMap::new();
     let mut played = 0u64;
     let mut first_pass = true;
     'passes: loop {
@@ -97,15 +98,13 @@ pub async fn replay(
             if options.duration_s.is_some_and(|d| offset_s > options.start_s + d) {
                 break;
             }
-            let key = ns.key(m.path());
+            // The replayed namespace's key for the recorded type (ROS 2's layout names it).
+            let key = match ugrasp_msgs::lookup(&m.type_name) {
+                Some(t) => ns.data_key(m.path(), t.definition),
+                None => ns.key(m.path()),
+            };
             if !publishers.contains_key(&key) {
-                let encoding = zenoh::bytes::Encoding::APPLICATION_CDR.with_schema(m.type_name.clone());
-                let publisher = session
-                    .declare_publisher(key.clone())
-                    .encoding(encoding)
-                    .congestion_control(CongestionControl::Block)
-                    .await
-                    .map_err(|e| anyhow::anyhow!("declaring publisher on '{key}': {e}"))?;
+                let publisher = bus.raw_publisher(key.clone(), &m.type_name, Delivery::Block).await?;
                 if first_pass && publishers.is_empty() {
                     ready_for_subscribers(&publisher, &key, options, shutdown).await;
                 }
@@ -117,7 +116,7 @@ pub async fn replay(
                 _ = shutdown.wait() => break 'passes,
                 _ = tokio::time::sleep_until(due.into()) => {}
             }
-            publishers[&key].put(m.data).await.map_err(|e| anyhow::anyhow!("publishing on '{key}': {e}"))?;
+            publishers[&key].put_bytes(m.data).await?;
             played += 1;
         }
         if let Some(damage) = messages.damage() {
@@ -129,19 +128,12 @@ pub async fn replay(
         }
     }
     let report = ReplayReport { played, keys: publishers.len() };
-    for (_, p) in publishers {
-        let _ = p.undeclare().await;
-    }
+    drop(publishers);
     Ok(report)
 }
 
 /// Waits for the delay, or until a subscriber matches `publisher` (at most the wait).
-async fn ready_for_subscribers(
-    publisher: &zenoh::pubsub::Publisher<'static>,
-    key: &str,
-    options: &ReplayOptions,
-    shutdown: &Shutdown,
-) {
+async fn ready_for_subscribers(publisher: &RawPublisher, key: &str, options: &ReplayOptions, shutdown: &Shutdown) {
     if let Some(d) = options.delay_s {
         tokio::select! { _ = shutdown.wait() => {}, _ = tokio::time::sleep(Duration::from_secs_f64(d)) => {} }
         return;
@@ -149,7 +141,7 @@ async fn ready_for_subscribers(
     let wait_s = options.wait_for_subscribers_s;
     let deadline = Instant::now() + Duration::from_secs_f64(wait_s);
     while Instant::now() < deadline && !shutdown.is_fired() {
-        if publisher.matching_status().await.is_ok_and(|s| s.matching()) {
+        if publisher.has_subscribers().await {
             return;
         }
         tokio::time::sleep(Duration::from_millis(50)).await;

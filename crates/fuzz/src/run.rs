@@ -5,10 +5,9 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
-use ugrasp_bus::{encoding_of, live_nodes, Bus, Service, Shutdown, Topic};
+use ugrasp_bus::{live_nodes, Bus, Delivery, Error as BusError, Service, Shutdown, Topic};
 use ugrasp_interfaces as names;
 use ugrasp_msgs::{Empty, Message, NodeStatus};
-use zenoh::qos::CongestionControl;
 
 use crate::payloads::{payloads, Payload};
 
@@ -131,24 +130,16 @@ async fn on_topic<M: Message + Default + 'static>(
     deadline: Instant,
     stop: &Shutdown,
 ) -> anyhow::Result<KeyReport> {
-    let key = bus.namespace().key(topic.path);
-    let publisher = bus
-        .session()
-        .declare_publisher(key.clone())
-        .encoding(encoding_of::<M>())
-        .congestion_control(CongestionControl::Block)
-        .await
-        .map_err(|e| anyhow::anyhow!("declaring a publisher on '{key}': {e}"))?;
+    let publisher = bus.raw_publisher(bus.namespace().topic_key(&topic), M::DEFINITION.name, Delivery::Block).await?;
     let mut report = report_of::<M>(topic.path);
     for p in payloads::<M>(options.per_key, options.seed ^ hash(topic.path)) {
         if Instant::now() >= deadline || stop.is_fired() {
             break;
         }
-        publisher.put(p.bytes.clone()).await.map_err(|e| anyhow::anyhow!("publishing on '{key}': {e}"))?;
+        publisher.put_bytes(p.bytes.clone()).await?;
         count(&mut report, &p);
         tokio::time::sleep(options.pause).await;
     }
-    let _ = publisher.undeclare().await;
     Ok(report)
 }
 
@@ -162,7 +153,7 @@ async fn to_service<Req: Message + Default + 'static, Resp: Message>(
     deadline: Instant,
     stop: &Shutdown,
 ) -> anyhow::Result<KeyReport> {
-    let key = bus.namespace().key(service.path);
+    let client = bus.raw_client(bus.namespace().service_key(service.path, service.definition)).await?;
     let mut report = report_of::<Req>(service.path);
     let mut answered = 0;
     let all = payloads::<Req>(options.per_key, options.seed ^ hash(service.path));
@@ -170,16 +161,11 @@ async fn to_service<Req: Message + Default + 'static, Resp: Message>(
         if Instant::now() >= deadline || stop.is_fired() {
             break;
         }
-        let replies = bus
-            .session()
-            .get(key.clone())
-            .payload(p.bytes.clone())
-            .encoding(encoding_of::<Req>())
-            .timeout(options.answer_timeout)
-            .await
-            .map_err(|e| anyhow::anyhow!("querying '{key}': {e}"))?;
-        if replies.recv_async().await.is_ok() {
-            answered += 1;
+        // An answer is a reply or a refusal; silence is what a crash or a hang looks like.
+        match client.call_bytes(p.bytes.clone(), Req::DEFINITION.name, options.answer_timeout).await {
+            Ok(_) | Err(BusError::Refused { .. }) => answered += 1,
+            Err(BusError::NoReply { .. }) => {}
+            Err(e) => return Err(e.into()),
         }
         count(&mut report, &p);
     }

@@ -9,7 +9,7 @@ use ugrasp_bus::{Delivery, Service, Topic};
 use ugrasp_msgs::{
     CameraInfo, Empty, ExecutionStatus, GraspCandidates, GraspOutcome, GripperCommand, Image, JointState,
     JointTrajectory, Message, NodeStatus, NormalQuery, NormalResponse, PlanStatus, ResetWorld, SceneDescription,
-    TFMessage,
+    ServiceDefinition, TFMessage, COMMAND_ARM, GET_NODE_STATUS, QUERY_NORMALS, RESET_WORLD_SERVICE,
 };
 
 pub use ugrasp_bus::{status_topic, CLOCK};
@@ -53,16 +53,26 @@ pub const SCENE: Topic<SceneDescription> = Topic::new("world/scene", Delivery::B
 /// The normal map for viewing (rgb8: (n + 1) / 2 per axis; black where no estimate), on request.
 pub const NORMAL_MAP: Topic<Image> = Topic::new("normal_est/normal_map", Delivery::Drop, 0.0);
 
+/// Trajectories for a ros2_control `joint_trajectory_controller` (arm-driver's `ros2-control`
+/// backend); a launch file remaps it onto the controller's `/<controller>/joint_trajectory`.
+pub const CONTROLLER_COMMAND: Topic<JointTrajectory> =
+    Topic::new("ros2_control/joint_trajectory", Delivery::Block, 0.0);
+/// The arm's joint states as ros2_control publishes them (the `ros2-control` backend's input);
+/// remapped onto `/joint_states`.
+pub const CONTROLLER_STATE: Topic<JointState> = Topic::new("ros2_control/joint_states", Delivery::Drop, 100.0);
+
 /// Surface normals at pixels of a frame (normal-est).
-pub const NORMAL_SERVICE: Service<NormalQuery, NormalResponse> = Service::new("normal_est/query");
+pub const NORMAL_SERVICE: Service<NormalQuery, NormalResponse> = Service::new("normal_est/query", &QUERY_NORMALS);
 /// Stop the running trajectory and hold (arm-driver).
-pub const ARM_STOP_SERVICE: Service<Empty, ExecutionStatus> = Service::new("arm/stop");
+pub const ARM_STOP_SERVICE: Service<Empty, ExecutionStatus> = Service::new("arm/stop", &COMMAND_ARM);
 /// Stop, and refuse trajectories until `arm/reset` (arm-driver).
-pub const ARM_EMERGENCY_STOP_SERVICE: Service<Empty, ExecutionStatus> = Service::new("arm/emergency_stop");
+pub const ARM_EMERGENCY_STOP_SERVICE: Service<Empty, ExecutionStatus> =
+    Service::new("arm/emergency_stop", &COMMAND_ARM);
 /// Clear an emergency stop (arm-driver).
-pub const ARM_RESET_SERVICE: Service<Empty, ExecutionStatus> = Service::new("arm/reset");
+pub const ARM_RESET_SERVICE: Service<Empty, ExecutionStatus> = Service::new("arm/reset", &COMMAND_ARM);
 /// Reset the scene: a new random one from the given seed or the next (sim-world).
-pub const WORLD_RESET_SERVICE: Service<ResetWorld, SceneDescription> = Service::new("world/reset");
+pub const WORLD_RESET_SERVICE: Service<ResetWorld, SceneDescription> =
+    Service::new("world/reset", &RESET_WORLD_SERVICE);
 
 /// One row of the topic table: path, type, nominal rate.
 #[derive(Debug, Clone, Copy)]
@@ -81,11 +91,13 @@ impl<M: Message> From<Topic<M>> for TopicInfo {
     }
 }
 
-/// One row of the service table: path, request and response types.
+/// One row of the service table: path, service type, request and response types.
 #[derive(Debug, Clone, Copy)]
 pub struct ServiceInfo {
     /// Path under the namespace.
     pub path: &'static str,
+    /// The ROS 2 service type.
+    pub definition: &'static ServiceDefinition,
     /// ROS 2 type name of the request.
     pub request: &'static str,
     /// ROS 2 type name of the response.
@@ -94,7 +106,7 @@ pub struct ServiceInfo {
 
 impl<Req: Message, Resp: Message> From<Service<Req, Resp>> for ServiceInfo {
     fn from(s: Service<Req, Resp>) -> Self {
-        Self { path: s.path, request: Req::DEFINITION.name, response: Resp::DEFINITION.name }
+        Self { path: s.path, definition: s.definition, request: Req::DEFINITION.name, response: Resp::DEFINITION.name }
     }
 }
 
@@ -117,6 +129,8 @@ pub fn all_topics() -> Vec<TopicInfo> {
         OBJECT_MASK.into(),
         SCENE.into(),
         NORMAL_MAP.into(),
+        CONTROLLER_COMMAND.into(),
+        CONTROLLER_STATE.into(),
         CLOCK.into(),
         TopicInfo { path: "node/<name>/status", type_name: NodeStatus::DEFINITION.name, rate_hz: 1.0 },
     ]
@@ -132,6 +146,7 @@ pub fn all_services() -> Vec<ServiceInfo> {
         WORLD_RESET_SERVICE.into(),
         ServiceInfo {
             path: "node/<name>/status",
+            definition: &GET_NODE_STATUS,
             request: Empty::DEFINITION.name,
             response: NodeStatus::DEFINITION.name,
         },
@@ -171,7 +186,7 @@ mod tests {
                 .filter(|l| l.starts_with(&format!("| `{}` |", s.path)))
                 .find(|l| l.contains(" → "))
                 .unwrap_or_else(|| panic!("docs/graph.md has no service row for {}", s.path));
-            let types = format!("`{}` → `{}`", s.request, s.response);
+            let types = format!("`{}`: `{}` → `{}`", s.definition.name, s.request, s.response);
             assert!(row.contains(&types), "docs/graph.md row of {} lacks {types}: {row}", s.path);
         }
     }

@@ -36,6 +36,8 @@ pub async fn run_graph_with_cycles(
     let sim_time = nodes.iter().any(|n| n.sim_time);
     let args = ugrasp_bus::BusArgs {
         namespace: namespace.as_str().to_owned(),
+        key_layout: namespace.layout().name().to_owned(),
+        domain_id: namespace.layout().domain_id().unwrap_or_default(),
         config: client.zenoh.config.clone(),
         connect: client.zenoh.connect.clone(),
         keystore: client.zenoh.keystore.clone(),

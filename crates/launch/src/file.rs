@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use toml::Spanned;
-use ugrasp_bus::{Namespace, DEFAULT_NAMESPACE};
+use ugrasp_bus::{KeyLayout, Namespace, DEFAULT_NAMESPACE};
 
 use crate::kinds::NodeKind;
 
@@ -16,6 +16,11 @@ use crate::kinds::NodeKind;
 struct RawLaunch {
     /// Namespace of every key of the graph.
     namespace: Option<Spanned<String>>,
+    /// Key layout of the graph: `ugrasp` or `ros2` (rmw_zenoh's).
+    key_layout: Option<Spanned<String>>,
+    /// ROS 2 domain of the `ros2` layout.
+    #[serde(default)]
+    domain_id: u32,
     /// Zenoh settings of every node that has none of its own.
     #[serde(default)]
     zenoh: RawZenoh,
@@ -59,6 +64,9 @@ struct RawNode {
     zenoh: Option<RawZenoh>,
     #[serde(default)]
     required: bool,
+    /// Topics and services of this node under other ROS names, `FROM:=TO`.
+    #[serde(default)]
+    remap: Vec<Spanned<String>>,
 }
 
 /// What the launcher does when a node exits.
@@ -118,6 +126,8 @@ pub struct NodeSpec {
     pub required: bool,
     /// It reads simulated time from the `clock` topic.
     pub sim_time: bool,
+    /// Its topics and services under other ROS names, `FROM:=TO` (ROS 2's `-r`).
+    pub remaps: Vec<String>,
 }
 
 impl NodeSpec {
@@ -143,6 +153,7 @@ impl NodeSpec {
             },
             required: false,
             sim_time: sim_time && !router,
+            remaps: Vec::new(),
         }
     }
 
@@ -216,6 +227,13 @@ impl LaunchFile {
             }
             None => Namespace::new(DEFAULT_NAMESPACE).map_err(|e| err(0, e))?,
         };
+        let namespace = match &raw.key_layout {
+            Some(layout) => namespace.with_layout(
+                KeyLayout::parse(layout.get_ref(), raw.domain_id)
+                    .map_err(|e| err(layout.span().start, format!("field `key_layout`: {e}")))?,
+            ),
+            None => namespace,
+        };
         let file_zenoh = resolve_zenoh(&raw.zenoh, base, &err)?;
         // Checked when the graph starts, not here: a keystore is made per lab and kept out of git.
         let keystore = raw.keystore.as_ref().map(|k| base.join(k));
@@ -265,6 +283,12 @@ impl LaunchFile {
             zenoh.keystore = keystore.clone();
             let mut env = raw.env.clone();
             env.extend(node.env);
+            for rule in &node.remap {
+                namespace
+                    .clone()
+                    .with_remaps([rule.get_ref().as_str()])
+                    .map_err(|e| err(rule.span().start, format!("node '{name}', field `remap`: {e}")))?;
+            }
             nodes.push(NodeSpec {
                 name,
                 kind,
@@ -276,6 +300,7 @@ impl LaunchFile {
                 zenoh,
                 required: node.required,
                 sim_time: raw.sim_time && kind != NodeKind::Router,
+                remaps: node.remap.into_iter().map(Spanned::into_inner).collect(),
             });
         }
         Ok(Self { path: path.to_owned(), namespace, nodes })

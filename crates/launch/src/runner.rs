@@ -41,6 +41,13 @@ pub fn node_command(spec: &NodeSpec, namespace: &Namespace) -> anyhow::Result<Co
     let exe = std::env::current_exe().context("locating the ugrasp binary")?;
     let mut cmd = Command::new(exe);
     cmd.arg("node").arg(spec.kind.name()).arg("--name").arg(&spec.name).arg("--namespace").arg(namespace.as_str());
+    cmd.arg("--key-layout").arg(namespace.layout().name());
+    if let Some(domain_id) = namespace.layout().domain_id() {
+        cmd.arg("--domain-id").arg(domain_id.to_string());
+    }
+    for rule in &spec.remaps {
+        cmd.arg("--remap").arg(rule);
+    }
     if let Some(config) = &spec.zenoh.config {
         cmd.arg("--zenoh-config").arg(config);
     }

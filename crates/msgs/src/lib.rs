@@ -31,12 +31,13 @@ pub use sensor_msgs::{
 pub use std_msgs::{Empty, Header, EMPTY, HEADER};
 pub use tf2_msgs::{TFMessage, TF_MESSAGE};
 pub use trajectory_msgs::{JointTrajectory, JointTrajectoryPoint, JOINT_TRAJECTORY, JOINT_TRAJECTORY_POINT};
-pub use type_hash::TypeHashError;
+pub use type_hash::{ServiceDefinition, TypeHashError};
 pub use ugrasp_msgs::{
     Counter, ExecutionStatus, GraspCandidate, GraspCandidates, GraspOutcome, GripperCommand, NodeStatus, NormalQuery,
-    NormalResponse, Pixel, PlanStatus, ResetWorld, SceneDescription, SceneObject, SurfaceNormal, COUNTER,
-    EXECUTION_STATUS, GRASP_CANDIDATE, GRASP_CANDIDATES, GRASP_OUTCOME, GRIPPER_COMMAND, NODE_STATUS, NORMAL_QUERY,
-    NORMAL_RESPONSE, PIXEL, PLAN_STATUS, RESET_WORLD, SCENE_DESCRIPTION, SCENE_OBJECT, SURFACE_NORMAL,
+    NormalResponse, Pixel, PlanStatus, ResetWorld, SceneDescription, SceneObject, SurfaceNormal, COMMAND_ARM, COUNTER,
+    EXECUTION_STATUS, GET_NODE_STATUS, GRASP_CANDIDATE, GRASP_CANDIDATES, GRASP_OUTCOME, GRIPPER_COMMAND, NODE_STATUS,
+    NORMAL_QUERY, NORMAL_RESPONSE, PIXEL, PLAN_STATUS, QUERY_NORMALS, RESET_WORLD, RESET_WORLD_SERVICE,
+    SCENE_DESCRIPTION, SCENE_OBJECT, SERVICES, SURFACE_NORMAL,
 };
 
 /// Version of the wire layout of the project's own types; bump when a field changes.

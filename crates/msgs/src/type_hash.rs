@@ -24,7 +24,8 @@ const PRIMITIVES: [(&str, u8); 16] = [
     ("uint64", 9),
     ("float32", 10),
     ("float64", 11),
-    ("char", 13),
+    // A `.msg` file's `char` is IDL's `uint8` (rosidl converts before hashing).
+    ("char", 3),
     ("wchar", 14),
     ("bool", 15),
     ("byte", 16),
@@ -54,36 +55,110 @@ pub struct TypeHashError {
 impl MessageDefinition {
     /// The REP-2011 type hash, `RIHS01_` and 64 hex digits.
     pub fn type_hash(&self) -> Result<String, TypeHashError> {
-        let digest = Sha256::digest(self.hashed_description()?.as_bytes());
-        let mut hex = String::with_capacity(64);
-        for b in digest {
-            let _ = write!(hex, "{b:02x}");
-        }
-        Ok(format!("RIHS01_{hex}"))
+        Ok(rihs01(&self.hashed_description()?))
     }
 
     /// The type description exactly as REP-2011 hashes it.
     pub fn hashed_description(&self) -> Result<String, TypeHashError> {
-        let (own, mut nested) = individual_description(self)?;
-        let mut referenced: BTreeMap<String, Value> = BTreeMap::new();
-        while let Some(name) = nested.pop() {
-            if referenced.contains_key(&name) {
-                continue;
-            }
-            let def = find(self, &name).ok_or_else(|| TypeHashError {
-                type_name: self.name.to_owned(),
-                reason: format!("refers to {name}, which is not among its dependencies"),
-            })?;
-            let (description, more) = individual_description(def)?;
-            referenced.insert(name, description);
-            nested.extend(more);
-        }
-        let whole = json!({
-            "type_description": own,
-            "referenced_type_descriptions": referenced.into_values().collect::<Vec<_>>(),
-        });
-        Ok(python_json(&whole))
+        let lookup = |name: &str| find(self, name).map(|d| (d.name.to_owned(), d.text.to_owned()));
+        describe(self.name, self.text, &lookup)
     }
+}
+
+/// A ROS 2 service type: its name and the messages its request and response carry.
+///
+/// rosidl gives a service `<Name>_Request` and `<Name>_Response` with the fields of the `.srv`
+/// file's two halves; here each half has the fields of one message, so their CDR is that
+/// message's CDR.
+#[derive(Debug)]
+pub struct ServiceDefinition {
+    /// Full ROS 2 type name, e.g. `ugrasp_msgs/srv/QueryNormals`.
+    pub name: &'static str,
+    /// The message whose fields the request has.
+    pub request: &'static MessageDefinition,
+    /// The message whose fields the response has.
+    pub response: &'static MessageDefinition,
+}
+
+/// `service_msgs/msg/ServiceEventInfo`, which every service's event message holds.
+const SERVICE_EVENT_INFO: &str =
+    "uint8 event_type\nbuiltin_interfaces/Time stamp\nchar[16] client_gid\nint64 sequence_number\n";
+
+impl ServiceDefinition {
+    /// The REP-2011 type hash of the service (not of its request or response).
+    pub fn type_hash(&self) -> Result<String, TypeHashError> {
+        Ok(rihs01(&self.hashed_description()?))
+    }
+
+    /// The service's type description as REP-2011 hashes it: fields `request_message`,
+    /// `response_message` and `event_message` (`<Name>_Event`: `info`, and `request` and
+    /// `response` as sequences of at most one).
+    pub fn hashed_description(&self) -> Result<String, TypeHashError> {
+        let (request, response, event) =
+            (format!("{}_Request", self.name), format!("{}_Response", self.name), format!("{}_Event", self.name));
+        let own = format!("{request} request_message\n{response} response_message\n{event} event_message\n");
+        let event_text =
+            format!("service_msgs/msg/ServiceEventInfo info\n{request}[<=1] request\n{response}[<=1] response\n");
+        let lookup = |name: &str| -> Option<(String, String)> {
+            let text = if name == request {
+                self.request.text.to_owned()
+            } else if name == response {
+                self.response.text.to_owned()
+            } else if name == event {
+                event_text.clone()
+            } else if name == "service_msgs/msg/ServiceEventInfo" {
+                SERVICE_EVENT_INFO.to_owned()
+            } else if name == crate::TIME.name {
+                crate::TIME.text.to_owned()
+            } else {
+                return find(self.request, name)
+                    .or_else(|| find(self.response, name))
+                    .map(|d| (d.name.to_owned(), d.text.to_owned()));
+            };
+            Some((name.to_owned(), text))
+        };
+        // As in a `.srv` file, a bare type name in a half means a message of the service's package.
+        describe(self.name, &own, &lookup)
+    }
+}
+
+/// `RIHS01_` and the SHA-256 of a hashed description in hex.
+fn rihs01(description: &str) -> String {
+    let digest = Sha256::digest(description.as_bytes());
+    let mut hex = String::with_capacity(71);
+    hex.push_str("RIHS01_");
+    for b in digest {
+        let _ = write!(hex, "{b:02x}");
+    }
+    hex
+}
+
+/// The hashed description of type `name` with `text`, the types it refers to found by `lookup`
+/// (name → its name and text), transitively.
+fn describe(
+    name: &str,
+    text: &str,
+    lookup: &dyn Fn(&str) -> Option<(String, String)>,
+) -> Result<String, TypeHashError> {
+    let (own, mut nested) = individual_description(name, text)?;
+    let mut referenced: BTreeMap<String, Value> = BTreeMap::new();
+    while let Some(nested_name) = nested.pop() {
+        if referenced.contains_key(&nested_name) {
+            continue;
+        }
+        let (found, found_text) = lookup(&nested_name).ok_or_else(|| TypeHashError {
+            type_name: name.to_owned(),
+            reason: format!("refers to {nested_name}, which is not among its dependencies"),
+        })?;
+        let (description, more) = individual_description(&found, &found_text)?;
+        referenced.insert(nested_name, description);
+        nested.extend(more);
+    }
+    let whole = json!({
+        "type_description": own,
+        "referenced_type_descriptions": referenced.into_values().collect::<Vec<_>>(),
+    });
+    Ok(python_json(&whole))
 }
 
 /// The definition named `name` among `def`'s dependencies, transitively.
@@ -92,12 +167,12 @@ fn find(def: &MessageDefinition, name: &str) -> Option<&'static MessageDefinitio
 }
 
 /// One type's description (its name and fields) and the nested types its fields name.
-fn individual_description(def: &MessageDefinition) -> Result<(Value, Vec<String>), TypeHashError> {
-    let err = |reason: String| TypeHashError { type_name: def.name.to_owned(), reason };
-    let package = def.name.split('/').next().unwrap_or_default();
+fn individual_description(type_name: &str, text: &str) -> Result<(Value, Vec<String>), TypeHashError> {
+    let err = |reason: String| TypeHashError { type_name: type_name.to_owned(), reason };
+    let package = type_name.split('/').next().unwrap_or_default();
     let mut fields = Vec::new();
     let mut nested = Vec::new();
-    for line in def.text.lines() {
+    for line in text.lines() {
         let line = line.split('#').next().unwrap_or_default().trim();
         let mut words = line.split_whitespace();
         let (Some(ty), Some(name)) = (words.next(), words.next()) else {
@@ -106,8 +181,8 @@ fn individual_description(def: &MessageDefinition) -> Result<(Value, Vec<String>
             }
             return Err(err(format!("`{line}` is not `TYPE NAME`")));
         };
-        // A constant (`uint8 FOO=1`) is not a field.
-        if name.contains('=') {
+        // A constant (`uint8 FOO=1`, `uint8 FOO = 1`) is not a field.
+        if name.contains('=') || words.next().is_some_and(|w| w.starts_with('=')) {
             continue;
         }
         let (element, add, capacity) = match ty.split_once('[') {
@@ -134,9 +209,10 @@ fn individual_description(def: &MessageDefinition) -> Result<(Value, Vec<String>
             },
             Some(&(_, id)) => (id, String::new()),
             None => {
-                let full = match element.split_once('/') {
-                    Some((pkg, ty)) => format!("{pkg}/msg/{ty}"),
-                    None => format!("{package}/msg/{element}"),
+                let full = match element.split('/').collect::<Vec<_>>()[..] {
+                    [_, _, _] => element.to_owned(),
+                    [pkg, ty] => format!("{pkg}/msg/{ty}"),
+                    _ => format!("{package}/msg/{element}"),
                 };
                 nested.push(full.clone());
                 (NESTED_TYPE, full)
@@ -159,7 +235,7 @@ fn individual_description(def: &MessageDefinition) -> Result<(Value, Vec<String>
             "type": { "type_id": 3, "capacity": 0, "string_capacity": 0, "nested_type_name": "" },
         }));
     }
-    Ok((json!({ "type_name": def.name, "fields": fields }), nested))
+    Ok((json!({ "type_name": type_name, "fields": fields }), nested))
 }
 
 /// JSON as Python's `json.dumps(…, separators=(", ", ": "))` writes it, keys in insertion order
@@ -229,6 +305,10 @@ mod tests {
             let hash = t.definition.type_hash().unwrap_or_else(|e| panic!("{e}"));
             assert!(hash.starts_with("RIHS01_") && hash.len() == 71, "{}: {hash}", t.definition.name);
         }
+        for s in crate::SERVICES {
+            let hash = s.type_hash().unwrap_or_else(|e| panic!("{e}"));
+            assert!(hash.starts_with("RIHS01_") && hash.len() == 71, "{}: {hash}", s.name);
+        }
         static RENAMED: MessageDefinition = MessageDefinition {
             name: "builtin_interfaces/msg/Time",
             text: "int32 sec\nuint32 nanoseconds\n",
@@ -242,6 +322,37 @@ mod tests {
             dependencies: &[],
         };
         assert_eq!(ANNOTATED.type_hash().unwrap(), TIME.type_hash().unwrap());
+    }
+
+    #[test]
+    fn a_service_hashes_as_ros_2_hashes_it() {
+        // example_interfaces/srv/AddTwoInts (`int64 a`, `int64 b` --- `int64 sum`): rmw_zenoh's
+        // design document gives its key with this hash.
+        static REQUEST: MessageDefinition =
+            MessageDefinition { name: "example_interfaces/msg/Pair", text: "int64 a\nint64 b\n", dependencies: &[] };
+        static RESPONSE: MessageDefinition =
+            MessageDefinition { name: "example_interfaces/msg/Sum", text: "int64 sum\n", dependencies: &[] };
+        let add = crate::ServiceDefinition {
+            name: "example_interfaces/srv/AddTwoInts",
+            request: &REQUEST,
+            response: &RESPONSE,
+        };
+        assert_eq!(add.type_hash().unwrap(), "RIHS01_e118de6bf5eeb66a2491b5bda11202e7b68f198d6f67922cf30364858239c81a");
+        static EVENT_INFO: MessageDefinition = MessageDefinition {
+            name: "service_msgs/msg/ServiceEventInfo",
+            text: super::SERVICE_EVENT_INFO,
+            dependencies: &[&crate::TIME],
+        };
+        assert_eq!(
+            EVENT_INFO.type_hash().unwrap(),
+            "RIHS01_41bcbbe07a75c9b52bc96bfd5c24d7f0fc0a08c0cb7921b3373c5732345a6f45"
+        );
+        let other = crate::ServiceDefinition {
+            name: "example_interfaces/srv/AddTwoInts",
+            request: &RESPONSE,
+            response: &REQUEST,
+        };
+        assert_ne!(other.type_hash().unwrap(), add.type_hash().unwrap());
     }
 
     #[test]

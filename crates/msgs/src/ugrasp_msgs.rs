@@ -5,7 +5,8 @@ use serde::{Deserialize, Serialize};
 use crate::builtin_interfaces::{Duration, Time, DURATION, TIME};
 use crate::definition::message;
 use crate::geometry_msgs::{Point, Quaternion, Vector3, POINT, QUATERNION, VECTOR3};
-use crate::std_msgs::{Header, HEADER};
+use crate::std_msgs::{Header, EMPTY, HEADER};
+use crate::type_hash::ServiceDefinition;
 
 /// One grasp found in an image: centre, angle, opening and quality (the paper's g̃ = (s, φ̃, w̃, q)).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -375,3 +376,20 @@ message!(
     [HEADER, DURATION],
     "std_msgs/Header header\nbool success\n# Rank of the candidate planned (0 = best), -1 when none was\nint32 chosen\n# Why each candidate tried was refused, by rank\nstring[] rejections\nbuiltin_interfaces/Duration plan_duration\nbuiltin_interfaces/Duration planning_time\n"
 );
+
+/// `ugrasp_msgs/srv/QueryNormals`: surface normals at pixels of a frame.
+pub static QUERY_NORMALS: ServiceDefinition =
+    ServiceDefinition { name: "ugrasp_msgs/srv/QueryNormals", request: &NORMAL_QUERY, response: &NORMAL_RESPONSE };
+/// `ugrasp_msgs/srv/CommandArm`: an empty request (stop, emergency stop, reset), the arm's
+/// execution status back.
+pub static COMMAND_ARM: ServiceDefinition =
+    ServiceDefinition { name: "ugrasp_msgs/srv/CommandArm", request: &EMPTY, response: &EXECUTION_STATUS };
+/// `ugrasp_msgs/srv/ResetWorld`: a reset request, the new scene back.
+pub static RESET_WORLD_SERVICE: ServiceDefinition =
+    ServiceDefinition { name: "ugrasp_msgs/srv/ResetWorld", request: &RESET_WORLD, response: &SCENE_DESCRIPTION };
+/// `ugrasp_msgs/srv/GetNodeStatus`: an empty request, a node's status back.
+pub static GET_NODE_STATUS: ServiceDefinition =
+    ServiceDefinition { name: "ugrasp_msgs/srv/GetNodeStatus", request: &EMPTY, response: &NODE_STATUS };
+
+/// Every service type of the system.
+pub static SERVICES: [&ServiceDefinition; 4] = [&QUERY_NORMALS, &COMMAND_ARM, &RESET_WORLD_SERVICE, &GET_NODE_STATUS];

@@ -77,6 +77,14 @@ pub enum Progress {
         /// Its id.
         goal_id: u64,
     },
+    /// The hardware stopped following it (a joint lagging beyond tolerance, the goal not
+    /// reached in time, its state gone silent); the arm was stopped.
+    Aborted {
+        /// Its id.
+        goal_id: u64,
+        /// Why.
+        reason: String,
+    },
 }
 
 /// Opening the connection to the hardware (after openrr's arci: each capability its own trait).

@@ -56,6 +56,23 @@ fn status(now: Time, goal_id: u64, state: u8, error_code: i32, message: impl Int
     ExecutionStatus { header: Header::new(now, ""), goal_id, state, error_code, message: message.into() }
 }
 
+/// The status a step's progress reports: its end, reached or aborted.
+fn progress_status(now: Time, progress: Progress) -> Option<ExecutionStatus> {
+    match progress {
+        Progress::Succeeded { goal_id } => Some(status(
+            now,
+            goal_id,
+            ExecutionStatus::SUCCEEDED,
+            ExecutionStatus::SUCCESSFUL,
+            "reached the last point",
+        )),
+        Progress::Aborted { goal_id, reason } => {
+            Some(status(now, goal_id, ExecutionStatus::ABORTED, ExecutionStatus::PATH_TOLERANCE_VIOLATED, reason))
+        }
+        Progress::Idle | Progress::Executing { .. } => None,
+    }
+}
+
 impl Executor {
     /// An executor over a connected backend, behind the safety layer of `arm`.
     pub fn new(backend: Box<dyn ArmBackend>, arm: Jaco, config: ExecutorConfig) -> Self {
@@ -133,15 +150,7 @@ impl Executor {
                 ));
             }
             out.push(status(now, goal_id, ExecutionStatus::EXECUTING, ExecutionStatus::SUCCESSFUL, ""));
-            if let Progress::Succeeded { goal_id } = self.backend.step(start.seconds_until(now)) {
-                out.push(status(
-                    now,
-                    goal_id,
-                    ExecutionStatus::SUCCEEDED,
-                    ExecutionStatus::SUCCESSFUL,
-                    "reached the last point",
-                ));
-            }
+            out.extend(progress_status(now, self.backend.step(start.seconds_until(now))));
         }
         out
     }
@@ -225,15 +234,7 @@ impl Executor {
             }
             !due
         });
-        if let Progress::Succeeded { goal_id } = self.backend.step(dt.min(limit)) {
-            statuses.push(status(
-                now,
-                goal_id,
-                ExecutionStatus::SUCCEEDED,
-                ExecutionStatus::SUCCESSFUL,
-                "reached the last point",
-            ));
-        }
+        statuses.extend(progress_status(now, self.backend.step(dt.min(limit))));
         statuses.extend(self.start_due(now));
         let (q, qd) = self.backend.joint_state();
         let mut js = joint_state_at(now, &q);

@@ -13,6 +13,7 @@ mod contact;
 mod executor;
 #[cfg(feature = "kinova")]
 mod kinova;
+mod ros2_control;
 mod safety;
 
 use std::time::Duration;
@@ -33,6 +34,7 @@ pub use contact::Contact;
 pub use executor::{Executor, ExecutorConfig, Step};
 #[cfg(feature = "kinova")]
 pub use kinova::KinovaJaco;
+pub use ros2_control::Ros2Control;
 pub use safety::{Guarded, MAX_OPENING_M};
 pub use ugrasp_robot::{GRIPPER_JOINT, HOME, JOINT_NAMES, OBSERVATION};
 
@@ -50,7 +52,10 @@ pub struct Params {
     pub start_tolerance: f64,
     /// A control step longer than this many nominal periods halts the arm.
     pub watchdog_periods: f64,
-    /// `sim` (the simulated Jaco) or `kinova` (the real arm; needs `--features kinova`).
+    /// `sim` (the simulated Jaco), `ros2-control` (an arm under a ros2_control
+    /// joint_trajectory_controller: remap `ros2_control/joint_trajectory` and
+    /// `ros2_control/joint_states` onto its topics) or `kinova` (the real arm; needs
+    /// `--features kinova`).
     pub backend: String,
     /// The real arm to open (serial number or address), for the `kinova` backend.
     pub device: String,
@@ -60,6 +65,9 @@ pub struct Params {
     /// Silence (wall-clock s) after which a node of `halt_without` counts as lost; nodes
     /// publish their status every second.
     pub contact_timeout_s: f64,
+    /// `ros2-control`: silence of the controller's joint states (s) that fails the start or
+    /// aborts a running trajectory.
+    pub controller_timeout_s: f64,
 }
 
 impl Default for Params {
@@ -74,6 +82,7 @@ impl Default for Params {
             device: String::new(),
             halt_without: Vec::new(),
             contact_timeout_s: 2.5,
+            controller_timeout_s: 5.0,
         }
     }
 }
@@ -93,11 +102,16 @@ impl NodeParams for Params {
             self.contact_timeout_s
         );
         self.start.positions()?;
+        anyhow::ensure!(
+            self.controller_timeout_s > 0.0 && self.controller_timeout_s.is_finite(),
+            "controller_timeout_s must be a positive number of seconds, got {}",
+            self.controller_timeout_s
+        );
         match self.backend.as_str() {
-            "sim" => {}
+            "sim" | "ros2-control" => {}
             "kinova" if cfg!(feature = "kinova") => {}
             "kinova" => anyhow::bail!("backend `kinova` needs ugrasp built with `--features kinova`"),
-            other => anyhow::bail!("backend must be `sim` or `kinova`, got `{other}`"),
+            other => anyhow::bail!("backend must be `sim`, `ros2-control` or `kinova`, got `{other}`"),
         }
         Ok(())
     }
@@ -155,12 +169,20 @@ fn transform(
 }
 
 /// The backend the parameters name (checked by `validate`).
-fn open_backend(params: &Params, start: [f64; DOF]) -> Box<dyn ArmBackend> {
+async fn open_backend(
+    bus: &ugrasp_bus::Bus,
+    params: &Params,
+    start: [f64; DOF],
+) -> anyhow::Result<Box<dyn ArmBackend>> {
     #[cfg(feature = "kinova")]
     if params.backend == "kinova" {
-        return Box::new(KinovaJaco { device: params.device.clone() });
+        return Ok(Box::new(KinovaJaco { device: params.device.clone() }));
     }
-    Box::new(SimJaco::new(start, params.start_opening_m))
+    if params.backend == "ros2-control" {
+        let timeout = Duration::from_secs_f64(params.controller_timeout_s);
+        return Ok(Box::new(Ros2Control::open(bus, params.start_opening_m, timeout).await?));
+    }
+    Ok(Box::new(SimJaco::new(start, params.start_opening_m)))
 }
 
 /// Runs the node until shutdown: the executor's wiring to the bus. On the wall clock it steps
@@ -171,7 +193,7 @@ pub async fn run(ctx: NodeContext, params: Params) -> anyhow::Result<NodeContext
     let mount = CameraMount::shipped()?;
     let ee_t_camera = mount.ee_t_camera();
     let start = params.start.positions()?;
-    let mut backend = open_backend(&params, start);
+    let mut backend = open_backend(&ctx.bus, &params, start).await?;
     backend.connect().map_err(anyhow::Error::msg)?;
     let period = Duration::from_secs_f64(1.0 / params.rate_hz);
     let config = ExecutorConfig {
@@ -305,7 +327,8 @@ mod tests {
         let e = with(StartPose::Named("park".into()), "sim").validate().unwrap_err();
         assert!(e.to_string().contains("`park`"), "{e}");
         let e = with(StartPose::Named("home".into()), "ros").validate().unwrap_err();
-        assert!(e.to_string().contains("`sim` or `kinova`"), "{e}");
+        assert!(e.to_string().contains("`sim`, `ros2-control` or `kinova`"), "{e}");
+        assert!(with(StartPose::Named("home".into()), "ros2-control").validate().is_ok());
         if !cfg!(feature = "kinova") {
             let e = with(StartPose::Named("home".into()), "kinova").validate().unwrap_err();
             assert!(e.to_string().contains("--features kinova"), "{e}");
