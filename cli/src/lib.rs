@@ -14,6 +14,7 @@ use commands::node::{NodeCommand, RouterCommand};
 use commands::record::{InfoArgs, RecordArgs, ReplayArgs};
 use commands::security::SecurityArgs;
 use commands::train::TrainArgs;
+use commands::view::ViewArgs;
 use ugrasp_bench::BenchArgs;
 
 /// ugrasp: RGB-D grasping for the Kinova Jaco, distributed over Zenoh.
@@ -52,6 +53,8 @@ pub enum Command {
     Replay(ReplayArgs),
     /// Print what a recording holds: channels, types, counts, rates, duration.
     Info(InfoArgs),
+    /// Serve the running graph live to Foxglove: every topic, candidates drawn on the image.
+    View(ViewArgs),
     /// Render a synthetic dataset from the simulated world (labels, judged rectangles).
     Synth(SynthArgs),
     /// Label a dataset with the paper's rule and draw the labels over each image.
@@ -87,6 +90,7 @@ impl Command {
             Command::Record(c) => c.execute().await,
             Command::Replay(c) => c.execute().await,
             Command::Info(c) => c.execute(),
+            Command::View(c) => c.execute().await,
             Command::Synth(c) => c.execute(),
             Command::Label(c) => c.execute(),
             Command::Train(c) => c.execute(),

@@ -10,3 +10,4 @@ pub mod node;
 pub mod record;
 pub mod security;
 pub mod train;
+pub mod view;

@@ -51,6 +51,7 @@ async fn run_kind(kind: NodeKind, mut args: NodeArgs) -> anyhow::Result<()> {
         NodeKind::Perception => run_node(name, args, ugrasp_perception::run).await,
         NodeKind::NormalEst => run_node(name, args, ugrasp_normal_est::run).await,
         NodeKind::Planner => run_node(name, args, ugrasp_planner::run).await,
+        NodeKind::View => run_node(name, args, ugrasp_view::run).await,
     }
 }
 

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use clap::Args;
 use serde::Serialize;
 use tokio::io::AsyncReadExt;
-use ugrasp_bus::{Buffering, Bus, BusArgs, Namespace, Role, Shutdown};
+use ugrasp_bus::{Buffering, Bus, BusArgs, KeyLayout, Namespace, Role, Shutdown};
 use ugrasp_interfaces::{COLOR_IMAGE, GRASP_CANDIDATES};
 use ugrasp_launch::{free_port, run_graph_logging_to, wait_for_nodes, Log, NodeKind, NodeSpec};
 use ugrasp_msgs::{Empty, NodeStatus, Time};
@@ -35,6 +35,10 @@ pub struct LoadBench {
     /// a frame every two seconds, so it costs the machine little CPU besides what it holds up).
     #[arg(long, default_value_t = 16)]
     pub slow_bytes: usize,
+    /// The graph's key layout: `ugrasp`, or `ros2` (rmw_zenoh's keys, tokens and attachments,
+    /// domain 0), to compare the two in one run each.
+    #[arg(long, default_value = "ugrasp")]
+    pub key_layout: String,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
@@ -73,6 +77,7 @@ struct Half {
 struct LoadReport {
     bench: &'static str,
     machine: Machine,
+    key_layout: String,
     minutes: f64,
     rate_hz: f64,
     halves: [Half; 2],
@@ -131,7 +136,8 @@ impl LoadBench {
     pub async fn execute(self, progress: &mut dyn FnMut(usize, usize)) -> anyhow::Result<()> {
         anyhow::ensure!(self.minutes > 0.0 && self.rate_hz > 0.0 && self.sample_s > 0.0, "flags must be positive");
         let port = free_port()?;
-        let namespace = Namespace::new(&format!("bench/load{port}")).map_err(anyhow::Error::msg)?;
+        let layout = KeyLayout::parse(&self.key_layout, 0).map_err(|e| anyhow::anyhow!("--key-layout: {e}"))?;
+        let namespace = Namespace::new(&format!("bench/load{port}")).map_err(anyhow::Error::msg)?.with_layout(layout);
         let table = |text: &str| -> toml::Table { text.parse().expect("the benchmark's own parameters parse") };
         let params = |kind: NodeKind| match kind {
             NodeKind::SimWorld => table(&format!("rate_hz = {}\nseed = 1", self.rate_hz)),
@@ -145,6 +151,7 @@ impl LoadBench {
         let graph = tokio::spawn(run_graph_logging_to(nodes, namespace.clone(), stop, Log::Stderr));
         let args = BusArgs {
             namespace: namespace.as_str().to_owned(),
+            key_layout: layout.name().to_owned(),
             connect: vec![format!("tcp/127.0.0.1:{port}")],
             ..BusArgs::default()
         };
@@ -263,6 +270,7 @@ impl LoadBench {
         Ok(LoadReport {
             bench: "load",
             machine: Machine::here(),
+            key_layout: ns.layout().name().to_owned(),
             minutes: self.minutes,
             rate_hz: self.rate_hz,
             camera_ratio: halves[1].camera_hz / halves[0].camera_hz,
@@ -285,7 +293,7 @@ impl LoadBench {
         taken: Arc<AtomicU64>,
     ) -> anyhow::Result<(tokio::process::Child, tokio::task::JoinHandle<()>)> {
         let mut child = tokio::process::Command::new(std::env::current_exe()?)
-            .args(["echo", COLOR_IMAGE.path, "--namespace", ns.as_str()])
+            .args(["echo", COLOR_IMAGE.path, "--namespace", ns.as_str(), "--key-layout", ns.layout().name()])
             .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
@@ -310,8 +318,8 @@ impl LoadBench {
 
 fn print_report(r: &LoadReport) {
     println!(
-        "load: {:.1} min, camera asked for {} Hz, {} ({} cores)",
-        r.minutes, r.rate_hz, r.machine.cpu, r.machine.cores
+        "load: {:.1} min, {} key layout, camera asked for {} Hz, {} ({} cores)",
+        r.minutes, r.key_layout, r.rate_hz, r.machine.cpu, r.machine.cores
     );
     for h in &r.halves {
         println!(

@@ -17,16 +17,19 @@ pub enum NodeKind {
     NormalEst,
     /// Planner: candidates to trajectories.
     Planner,
+    /// Live view: the graph served to Foxglove.
+    View,
 }
 
 /// Every kind.
-pub const ALL: [NodeKind; 6] = [
+pub const ALL: [NodeKind; 7] = [
     NodeKind::Router,
     NodeKind::SimWorld,
     NodeKind::ArmDriver,
     NodeKind::Perception,
     NodeKind::NormalEst,
     NodeKind::Planner,
+    NodeKind::View,
 ];
 
 impl NodeKind {
@@ -39,6 +42,7 @@ impl NodeKind {
             NodeKind::Perception => "perception",
             NodeKind::NormalEst => "normal-est",
             NodeKind::Planner => "planner",
+            NodeKind::View => "view",
         }
     }
 
