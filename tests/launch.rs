@@ -108,6 +108,14 @@ fn the_shipped_launch_files_parse_and_split_by_host() {
     let sim = ugrasp_launch::LaunchFile::load(&root.join("launch/sim.toml")).unwrap();
     let kinds: Vec<&str> = sim.nodes.iter().map(|n| n.kind.name()).collect();
     assert_eq!(kinds, ["router", "sim-world", "arm-driver", "perception", "normal-est", "planner"]);
+    // The same graph in ROS 2's key layout, node for node.
+    let ros2 = ugrasp_launch::LaunchFile::load(&root.join("launch/sim-ros2.toml")).unwrap();
+    assert_eq!(ros2.namespace.layout(), ugrasp_bus::KeyLayout::Ros2 { domain_id: 0 });
+    assert_eq!(ros2.namespace.as_str(), sim.namespace.as_str());
+    assert_eq!(
+        ros2.nodes.iter().map(|n| (n.kind.name(), n.params.clone())).collect::<Vec<_>>(),
+        sim.nodes.iter().map(|n| (n.kind.name(), n.params.clone())).collect::<Vec<_>>()
+    );
     let two = ugrasp_launch::LaunchFile::load(&root.join("launch/two-hosts.toml")).unwrap();
     let compute = two.nodes_for_host(Some("compute")).unwrap();
     assert_eq!(compute.iter().map(|n| n.name.as_str()).collect::<Vec<_>>(), ["perception"]);
