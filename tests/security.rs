@@ -23,13 +23,10 @@ const QUIET: Duration = Duration::from_millis(1500);
 /// A session of the graph at `port` presenting `identity` of the keystore in `keystore`.
 async fn member(port: u16, ns: &Namespace, keystore: &Path, identity: &str) -> anyhow::Result<Bus> {
     let args = BusArgs {
-        namespace: ns.as_str().to_owned(),
-        key_layout: ns.layout().name().to_owned(),
-        domain_id: ns.layout().domain_id().unwrap_or_default(),
         connect: vec![format!("quic/127.0.0.1:{port}")],
         keystore: Some(keystore.to_owned()),
         identity: Some(identity.to_owned()),
-        ..BusArgs::default()
+        ..BusArgs::in_namespace(ns)
     };
     Ok(Bus::new(open_session(&args, Role::Tool).await?, ns.clone()))
 }

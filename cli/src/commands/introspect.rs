@@ -5,7 +5,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use clap::Args;
-use ugrasp_bus::{open_session, type_name_of, Bus, BusArgs, Delivery, Error as BusError, KeyLayout, Namespace, Role};
+use ugrasp_bus::{open_session, type_of_sample, Bus, BusArgs, Delivery, Error as BusError, KeyLayout, Namespace, Role};
 use ugrasp_msgs::display::{summarize, to_yaml};
 use ugrasp_msgs::{Empty, NodeStatus};
 
@@ -17,11 +17,6 @@ pub fn resolve_key(ns: &Namespace, key: &str) -> String {
         (Some(_), KeyLayout::Ros2 { domain_id }) => format!("{domain_id}{key}/*/*"),
         (None, _) => ns.key(key),
     }
-}
-
-/// The ROS 2 type of a sample: the name its key carries (ROS 2's layout), else its encoding's.
-fn type_of_sample(ns: &Namespace, sample: &zenoh::sample::Sample) -> Option<String> {
-    ns.type_of_key(sample.key_expr().as_str()).or_else(|| type_name_of(sample.encoding()))
 }
 
 /// List the live nodes of the namespace and their status.

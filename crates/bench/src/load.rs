@@ -149,12 +149,7 @@ impl LoadBench {
         let (trigger, stop) = Shutdown::manual();
         // Standard output is the report's: the graph's lines go to standard error.
         let graph = tokio::spawn(run_graph_logging_to(nodes, namespace.clone(), stop, Log::Stderr));
-        let args = BusArgs {
-            namespace: namespace.as_str().to_owned(),
-            key_layout: layout.name().to_owned(),
-            connect: vec![format!("tcp/127.0.0.1:{port}")],
-            ..BusArgs::default()
-        };
+        let args = BusArgs { connect: vec![format!("tcp/127.0.0.1:{port}")], ..BusArgs::in_namespace(&namespace) };
         let bus = Bus::new(ugrasp_bus::open_session(&args, Role::Node).await?, namespace.clone());
         let names: Vec<String> = NODES.iter().filter(|n| n.0 != "router").map(|n| n.0.to_owned()).collect();
         let measured = self.measure(&bus, &namespace, port, &names, progress).await;

@@ -108,6 +108,18 @@ impl Default for BusArgs {
 }
 
 impl BusArgs {
+    /// The default flags with `ns`'s namespace, key layout and remaps: a session that joins
+    /// the graph `ns` names, as [`BusArgs::namespace`] reads it back.
+    pub fn in_namespace(ns: &Namespace) -> Self {
+        Self {
+            namespace: ns.as_str().to_owned(),
+            key_layout: ns.layout().name().to_owned(),
+            domain_id: ns.layout().domain_id().unwrap_or_default(),
+            remaps: ns.remaps().iter().map(|(path, to)| format!("{path}:={to}")).collect(),
+            ..Self::default()
+        }
+    }
+
     /// The namespace in its key layout with its remaps, checked.
     pub fn namespace(&self) -> anyhow::Result<Namespace> {
         let layout =
@@ -278,6 +290,17 @@ mod tests {
         assert_eq!(config.get_json("scouting/multicast/enabled").unwrap(), "false");
         let bad = BusArgs { cfg: vec!["nonsense".into()], ..Default::default() };
         assert!(bad.zenoh_config(Role::Tool).is_err());
+    }
+
+    #[test]
+    fn the_flags_of_a_namespace_read_back_as_that_namespace() {
+        let ns = Namespace::new("lab/jaco2")
+            .unwrap()
+            .with_layout(KeyLayout::Ros2 { domain_id: 4 })
+            .with_remaps(["camera/color/image_raw:=/camera/color/image_raw"])
+            .unwrap();
+        assert_eq!(BusArgs::in_namespace(&ns).namespace().unwrap(), ns);
+        assert_eq!(BusArgs::in_namespace(&Namespace::default()).namespace().unwrap(), Namespace::default());
     }
 
     #[test]

@@ -25,7 +25,10 @@ pub use keystore::Keystore;
 pub use logging::Throttle;
 pub use node::{follow_clock, hostname, live_nodes, run_node, NodeArgs, NodeContext, STATUS_PERIOD};
 pub use params::{param_value, parse_params, NodeParams};
-pub use pubsub::{encoding_of, type_name_of, Buffering, Bus, Publisher, RawPublisher, Received, Subscriber};
+pub use pubsub::{
+    cdr_encoding, encoding_of, type_name_of, type_of_sample, Buffering, Bus, Publisher, RawPublisher, Received,
+    Subscriber,
+};
 pub use query::{Client, Queryable, RawClient, Request, Service};
 pub use record::{record, RecordProgress, RecordSummary};
 pub use recorder::{RecordOptions, Recorder, Sample};

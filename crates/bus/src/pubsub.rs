@@ -19,7 +19,12 @@ use crate::topic::{Delivery, KeyLayout, Namespace, Topic};
 
 /// The Zenoh encoding of a message type: CDR with the ROS 2 type name as schema.
 pub fn encoding_of<M: Message>() -> Encoding {
-    Encoding::APPLICATION_CDR.with_schema(M::DEFINITION.name)
+    cdr_encoding(M::DEFINITION.name)
+}
+
+/// The Zenoh encoding of CDR messages of the ROS 2 type `type_name`.
+pub fn cdr_encoding(type_name: &str) -> Encoding {
+    Encoding::APPLICATION_CDR.with_schema(type_name)
 }
 
 /// The ROS 2 type name carried by a sample's encoding, if it is CDR with a schema.
@@ -27,6 +32,12 @@ pub fn type_name_of(encoding: &Encoding) -> Option<String> {
     let text = encoding.to_string();
     let (mime, schema) = text.split_once(';')?;
     (mime == "application/cdr" && !schema.is_empty()).then(|| schema.to_owned())
+}
+
+/// The ROS 2 type of a sample of `ns`'s graph: the one its key names (ROS 2's layout), else its
+/// encoding's.
+pub fn type_of_sample(ns: &Namespace, sample: &Sample) -> Option<String> {
+    ns.type_of_key(sample.key_expr().as_str()).or_else(|| type_name_of(sample.encoding()))
 }
 
 /// A session, the namespace it works in, the node it speaks for and the counters its traffic
@@ -54,27 +65,31 @@ impl Identity {
     }
 }
 
-/// What a ROS 2 entity carries while it lives: its token and its GID.
+/// What a ROS 2 entity carries while it lives: its token, its GID, and the number of its
+/// samples or requests so far.
 #[derive(Debug)]
 pub(crate) struct Entity {
     _token: Option<LivelinessToken>,
-    pub(crate) gid: [u8; 16],
+    gid: [u8; 16],
+    sequence: AtomicI64,
     /// A server or client of a service key (not of a topic key, as node statuses are served).
     service: bool,
 }
 
 impl Entity {
+    fn new(token: Option<LivelinessToken>, gid: [u8; 16], service: bool) -> Self {
+        Self { _token: token, gid, sequence: AtomicI64::new(0), service }
+    }
+
     /// True for a server or client of a ROS 2 service.
     pub(crate) fn is_service(&self) -> bool {
         self.service
     }
-}
 
-/// Nanoseconds since the epoch, as rmw_zenoh stamps attachments.
-pub(crate) fn now_ns() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+    /// The attachment of the entity's next sample or request (numbered from 1).
+    pub(crate) fn next_attachment(&self) -> Attachment {
+        Attachment::now(self.sequence.fetch_add(1, Ordering::Relaxed) + 1, self.gid)
+    }
 }
 
 /// How a subscriber buffers samples it has not read yet.
@@ -154,7 +169,7 @@ impl Bus {
             // A pattern, or a status queryable on a topic key: no ROS 2 entity to announce, but
             // samples and requests still carry a GID.
             let token = self.token(kind, None).expect("ROS 2 layout");
-            return Ok(Some(Entity { _token: None, gid: token.gid(), service: false }));
+            return Ok(Some(Entity::new(None, token.gid(), false)));
         };
         let endpoint = ros2::Endpoint {
             name: parsed.name,
@@ -170,7 +185,7 @@ impl Bus {
             .declare_token(token_key.clone())
             .await
             .map_err(zenoh_err("declaring liveliness token", &token_key))?;
-        Ok(Some(Entity { _token: Some(declared), gid: token.gid(), service: wants_service }))
+        Ok(Some(Entity::new(Some(declared), token.gid(), wants_service)))
     }
 
     /// Declares a publisher on a topic of the namespace.
@@ -194,12 +209,12 @@ impl Bus {
         let inner = self
             .session
             .declare_publisher(key.clone())
-            .encoding(Encoding::APPLICATION_CDR.with_schema(type_name))
+            .encoding(cdr_encoding(type_name))
             .congestion_control(congestion)
             .await
             .map_err(zenoh_err("declaring publisher", &key))?;
         let entity = self.declare_entity(&key, EntityKind::Publisher, PUBLISHER_DEPTH).await?;
-        Ok(RawPublisher { inner, key, stats: self.stats.clone(), entity, sequence: AtomicI64::new(0) })
+        Ok(RawPublisher { inner, key, stats: self.stats.clone(), entity })
     }
 
     /// True when something subscribes to `path` under the namespace: Zenoh's matching status
@@ -287,22 +302,14 @@ pub struct RawPublisher {
     inner: zenoh::pubsub::Publisher<'static>,
     key: String,
     stats: Arc<NodeStats>,
-    /// The ROS 2 publisher (ROS 2's layout): its token, and the GID its attachments carry.
+    /// The ROS 2 publisher (ROS 2's layout): its token, and what its attachments carry.
     entity: Option<Entity>,
-    sequence: AtomicI64,
 }
 
 impl RawPublisher {
     /// Publishes an encoded message (CDR with its encapsulation header) as it is.
     pub async fn put_bytes(&self, bytes: Vec<u8>) -> Result<()> {
-        let attachment = self.entity.as_ref().map(|e| {
-            Attachment {
-                sequence_number: self.sequence.fetch_add(1, Ordering::Relaxed) + 1,
-                source_timestamp: now_ns(),
-                source_gid: e.gid,
-            }
-            .encode()
-        });
+        let attachment = self.entity.as_ref().map(|e| e.next_attachment().encode());
         self.inner.put(bytes).attachment(attachment).await.map_err(zenoh_err("publishing", &self.key))?;
         self.stats.count_published();
         Ok(())

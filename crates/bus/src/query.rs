@@ -3,15 +3,13 @@
 use std::marker::PhantomData;
 use std::time::Duration;
 
-use std::sync::atomic::{AtomicI64, Ordering};
-
 use tracing::warn;
 use ugrasp_msgs::{decode, encode, Message, ServiceDefinition};
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::query::{ConsolidationMode, Query, QueryTarget};
 
 use crate::error::{zenoh_err, Error, Result};
-use crate::pubsub::{encoding_of, now_ns, Bus, Entity};
+use crate::pubsub::{cdr_encoding, encoding_of, Bus, Entity};
 use crate::ros2::{Attachment, EntityKind};
 
 /// A service: its path under the namespace, its ROS 2 service type, and its request and
@@ -68,7 +66,8 @@ impl<Req: Message, Resp: Message> Request<Req, Resp> {
     /// Answers with a response.
     pub async fn reply(self, resp: &Resp) -> Result<()> {
         let bytes = encode(resp).map_err(|source| Error::Encode { key: self.key.clone(), source })?;
-        let attachment = self.attachment.map(|a| Attachment { source_timestamp: now_ns(), ..a }.encode());
+        // The request's number and client, stamped with the reply's time.
+        let attachment = self.attachment.map(|a| Attachment::now(a.sequence_number, a.source_gid).encode());
         self.query
             .reply(self.key.clone(), bytes)
             .encoding(encoding_of::<Resp>())
@@ -120,7 +119,7 @@ impl Bus {
     /// A client of any key that sends and takes encoded messages (`ugrasp call`).
     pub async fn raw_client(&self, key: String) -> Result<RawClient> {
         let entity = self.declare_entity(&key, EntityKind::ServiceClient, QUERY_DEPTH).await?;
-        Ok(RawClient { bus: self.clone(), key, entity, sequence: AtomicI64::new(0) })
+        Ok(RawClient { bus: self.clone(), key, entity })
     }
 
     /// Sends a request to a service of the namespace and waits for the first answer (a
@@ -176,7 +175,6 @@ pub struct RawClient {
     bus: Bus,
     key: String,
     entity: Option<Entity>,
-    sequence: AtomicI64,
 }
 
 impl RawClient {
@@ -184,15 +182,10 @@ impl RawClient {
     /// answer: the key it came on and its bytes.
     pub async fn call_bytes(&self, bytes: Vec<u8>, request_type: &str, timeout: Duration) -> Result<(String, Vec<u8>)> {
         let key = &self.key;
-        let encoding = zenoh::bytes::Encoding::APPLICATION_CDR.with_schema(request_type);
+        let encoding = cdr_encoding(request_type);
         let mut get = self.bus.session().get(key.clone()).payload(bytes).encoding(encoding).timeout(timeout);
         if let Some(entity) = &self.entity {
-            let attachment = Attachment {
-                sequence_number: self.sequence.fetch_add(1, Ordering::Relaxed) + 1,
-                source_timestamp: now_ns(),
-                source_gid: entity.gid,
-            };
-            get = get.attachment(attachment.encode());
+            get = get.attachment(entity.next_attachment().encode());
             // rmw_zenoh's clients ask complete servers only, and take every reply as it comes.
             if entity.is_service() {
                 get = get.target(QueryTarget::AllComplete).consolidation(ConsolidationMode::None);

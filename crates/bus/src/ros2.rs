@@ -231,6 +231,12 @@ pub struct Attachment {
 }
 
 impl Attachment {
+    /// An attachment of `source_gid`'s sample number `sequence_number`, stamped now.
+    pub fn now(sequence_number: i64, source_gid: [u8; 16]) -> Self {
+        let now = ugrasp_msgs::Time::now().as_nanos();
+        Self { sequence_number, source_timestamp: i64::try_from(now).unwrap_or(i64::MAX), source_gid }
+    }
+
     /// The attachment's bytes.
     pub fn encode(&self) -> Vec<u8> {
         let mut out = Vec::with_capacity(33);

@@ -35,14 +35,11 @@ pub async fn run_graph_with_cycles(
     let names: Vec<String> = nodes.iter().filter(|n| n.kind != NodeKind::Router).map(|n| n.name.clone()).collect();
     let sim_time = nodes.iter().any(|n| n.sim_time);
     let args = ugrasp_bus::BusArgs {
-        namespace: namespace.as_str().to_owned(),
-        key_layout: namespace.layout().name().to_owned(),
-        domain_id: namespace.layout().domain_id().unwrap_or_default(),
         config: client.zenoh.config.clone(),
         connect: client.zenoh.connect.clone(),
         keystore: client.zenoh.keystore.clone(),
         identity: Some(SUPERVISOR_IDENTITY.to_owned()),
-        ..ugrasp_bus::BusArgs::default()
+        ..ugrasp_bus::BusArgs::in_namespace(namespace)
     };
     let (graph_trigger, graph_stop) = Shutdown::manual();
     let mut graph = tokio::spawn(run_graph(nodes, namespace.clone(), graph_stop));

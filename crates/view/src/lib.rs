@@ -19,9 +19,9 @@ use foxglove::messages::{
     points_annotation, Color, CubePrimitive, ImageAnnotations, Point2, PointsAnnotation, Pose, Quaternion, SceneEntity,
     SceneUpdate, TextAnnotation, Timestamp, Vector3,
 };
-use foxglove::{Channel, ChannelBuilder, Context, RawChannel, Schema, WebSocketServer};
+use foxglove::{Channel, ChannelBuilder, Context, Encode, RawChannel, Schema, WebSocketServer};
 use tracing::{info, warn};
-use ugrasp_bus::{type_name_of, KeyLayout, Namespace, NodeContext, NodeParams, NodeStats, Shutdown};
+use ugrasp_bus::{type_of_sample, Namespace, NodeContext, NodeParams, NodeStats, Shutdown};
 use ugrasp_data::GraspRect;
 use ugrasp_msgs::{decode, GraspCandidates, Message, SceneDescription, Time};
 
@@ -165,12 +165,15 @@ struct Forward {
     bytes: Vec<u8>,
 }
 
-/// The ROS name a key stands for in `ns`'s layout.
-fn ros_name(ns: &Namespace, key: &str) -> String {
-    match ns.layout() {
-        KeyLayout::Ugrasp => format!("/{key}"),
-        KeyLayout::Ros2 { .. } => ns.name_of_key(key).unwrap_or_else(|| format!("/{key}")),
-    }
+/// The channel `<name>/<suffix>` of what the viewer derives from topic `name`, made on first use.
+fn derived<'a, T: Encode>(
+    channels: &'a mut HashMap<String, Channel<T>>,
+    ctx: &Arc<Context>,
+    name: &str,
+    suffix: &str,
+) -> &'a Channel<T> {
+    let topic = format!("{name}/{suffix}");
+    channels.entry(topic.clone()).or_insert_with(|| ChannelBuilder::new(topic).context(ctx).build::<T>())
 }
 
 /// The channels of the server, made as topics first appear.
@@ -214,24 +217,14 @@ impl Channels {
         if let Some(channel) = self.raw(&f.name, type_name) {
             channel.log(&f.bytes);
         }
-        let ctx = self.ctx.clone();
         if type_name == Some(GraspCandidates::DEFINITION.name) {
             if let Ok(candidates) = decode::<GraspCandidates>(&f.bytes) {
-                let topic = format!("{}/{ANNOTATIONS}", f.name);
-                let channel = self
-                    .annotations
-                    .entry(topic.clone())
-                    .or_insert_with(|| ChannelBuilder::new(topic).context(&ctx).build::<ImageAnnotations>());
-                channel.log(&candidate_annotations(&candidates));
+                derived(&mut self.annotations, &self.ctx, &f.name, ANNOTATIONS)
+                    .log(&candidate_annotations(&candidates));
             }
         } else if type_name == Some(SceneDescription::DEFINITION.name) {
             if let Ok(scene) = decode::<SceneDescription>(&f.bytes) {
-                let topic = format!("{}/{ENTITIES}", f.name);
-                let channel = self
-                    .scene
-                    .entry(topic.clone())
-                    .or_insert_with(|| ChannelBuilder::new(topic).context(&ctx).build::<SceneUpdate>());
-                channel.log(&scene_entities(&scene));
+                derived(&mut self.scene, &self.ctx, &f.name, ENTITIES).log(&scene_entities(&scene));
             }
         }
     }
@@ -271,8 +264,9 @@ pub async fn serve(
             .callback(move |sample| {
                 let key = sample.key_expr().as_str();
                 let forward = Forward {
-                    name: ros_name(&names, key),
-                    type_name: names.type_of_key(key).or_else(|| type_name_of(sample.encoding())),
+                    // A key outside the domain's layout (none is subscribed to) keeps its text.
+                    name: names.name_of_key(key).unwrap_or_else(|| format!("/{key}")),
+                    type_name: type_of_sample(&names, &sample),
                     bytes: sample.payload().to_bytes().into_owned(),
                 };
                 // Never wait on the viewer: Zenoh's callbacks hold up the session.
