@@ -5,7 +5,7 @@ pub mod logging;
 
 use clap::{Parser, Subcommand};
 use commands::data::{LabelArgs, SynthArgs};
-use commands::eval::EvalArgs;
+use commands::eval::{AgreementArgs, EvalArgs};
 use commands::fuzz::FuzzArgs;
 use commands::introspect::{CallArgs, EchoArgs, HzArgs, NodesArgs, PubArgs, TopicsArgs};
 use commands::launch::LaunchArgs;
@@ -63,6 +63,9 @@ pub enum Command {
     Train(TrainArgs),
     /// Score trained models on a dataset: top-1 rectangle accuracy (the paper's dataset metric).
     Eval(EvalArgs),
+    /// The world's two verdicts on the same grasps: physics (rapier3d) against the geometric
+    /// judge, as an agreement table.
+    Agreement(AgreementArgs),
     /// Send malformed and hostile payloads to every key and service of a running graph; fail if
     /// a node is lost.
     Fuzz(FuzzArgs),
@@ -95,6 +98,7 @@ impl Command {
             Command::Label(c) => c.execute(),
             Command::Train(c) => c.execute(),
             Command::Eval(c) => c.execute().await,
+            Command::Agreement(c) => c.execute(),
             Command::Fuzz(c) => c.execute().await,
             Command::Bench(c) => {
                 let mut bars = commands::data::StageBars::default();

@@ -213,6 +213,12 @@ impl EvalArgs {
                     r.report.display(),
                     r.csv.display()
                 );
+                println!(
+                    "[eval] the trials simulated {:.1} min in {:.1} min of wall time: {:.2}× real time",
+                    r.simulated_minutes,
+                    r.trial_minutes,
+                    r.simulated_minutes / r.trial_minutes.max(1e-9)
+                );
                 (format!("Closed loop: {}", sets.join(", ")), r.text)
             }
         };
@@ -222,6 +228,70 @@ impl EvalArgs {
             results::write_section(file, &results::section(&title, &command, minutes, &body))?;
             if !self.json {
                 println!("[eval] section \"{title}\" written to {}", file.display());
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The engine against the geometric judge: the generator's label grasps (good and bad) and
+/// perturbations of them, each tried by both verdicts; prints the agreement table.
+#[derive(Debug, Args)]
+pub struct AgreementArgs {
+    /// Samples of the generator to draw grasps from.
+    #[arg(long, default_value_t = 60)]
+    pub samples: usize,
+    /// The generator's seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Label rectangles per sample at most (each also tried perturbed).
+    #[arg(long, default_value_t = 3)]
+    pub per_sample: usize,
+    /// Print JSON (every grasp with both verdicts and reasons).
+    #[arg(long)]
+    pub json: bool,
+    /// Write the table as a section of this markdown file (e.g. docs/results.md).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+impl AgreementArgs {
+    /// Tries the grasps and prints the table.
+    pub fn execute(self) -> anyhow::Result<()> {
+        let command: Vec<String> = std::iter::once("ugrasp".to_owned()).chain(std::env::args().skip(1)).collect();
+        let started = std::time::Instant::now();
+        let run = ugrasp_eval::AgreementRun {
+            samples: self.samples,
+            seed: self.seed,
+            per_sample: self.per_sample,
+            synth: ugrasp_sim::synth::SynthConfig::default(),
+            physics: ugrasp_sim::PhysicsConfig::default(),
+        };
+        let camera = ugrasp_robot::Camera::shipped()?;
+        let bar = (!self.json).then(|| super::data::progress_bar(self.samples, "samples"));
+        let report = ugrasp_eval::agreement(&run, &camera, &mut |done, _| {
+            if let Some(b) = &bar {
+                b.set_position(done as u64);
+            }
+        })?;
+        if let Some(b) = bar {
+            b.finish_and_clear();
+        }
+        if self.json {
+            println!("{}", serde_json::to_string_pretty(&report)?);
+        } else {
+            print!("{}", report.markdown());
+        }
+        if let Some(file) = &self.report {
+            let title = "Physics against the geometric judge";
+            let minutes = started.elapsed().as_secs_f64() / 60.0;
+            let body = format!(
+                "{}\nBoth are the project's own models of a grasp on its own scenes: agreement says how far they tell the same story, not which is right.\n",
+                report.markdown()
+            );
+            results::write_section(file, &results::section(title, &command.join(" "), minutes, &body))?;
+            if !self.json {
+                println!("[agreement] section \"{title}\" written to {}", file.display());
             }
         }
         Ok(())

@@ -1,4 +1,4 @@
-//! `ugrasp bench world`: rendering and judging in the simulated world.
+//! `ugrasp bench world`: rendering, judging and physics in the simulated world.
 
 use std::time::{Duration, Instant};
 
@@ -37,6 +37,16 @@ struct WorldReport {
     max_fps: f64,
     /// Judging a straight 15 cm approach and the close.
     judge: Latency,
+    /// Building a scene in the engine, dropping and settling its objects.
+    physics_settle: Latency,
+    /// One engine step (`dt_s`) with the hand moving through the scene.
+    physics_step: Latency,
+    /// The engine's time step (s).
+    physics_dt_s: f64,
+    /// Simulated seconds per wall second the engine alone keeps up (dt over the median step).
+    physics_real_time_factor: f64,
+    /// A whole grasp in the engine: settle, approach, close, lift and shake.
+    physics_grasp: Latency,
 }
 
 impl WorldBench {
@@ -94,6 +104,36 @@ impl WorldBench {
                 Some(t.elapsed())
             })
             .collect();
+        // The engine: each scene settled, then the hand swept down and back up over its first
+        // object in steps of the lockstep's 10 ms, and a whole grasp tried there.
+        let config = ugrasp_sim::PhysicsConfig::default();
+        let (mut settling, mut stepping, mut grasping) = (Vec::new(), Vec::new(), Vec::new());
+        for scene in &scenes {
+            let mut scene = scene.clone();
+            let t = Instant::now();
+            let mut tracker = ugrasp_sim::AttemptTracker::with_physics(gripper.clone(), config.clone(), &mut scene)?;
+            settling.push(t.elapsed());
+            let Some(object) = scene.objects.first() else { continue };
+            let top = object.support(&ugrasp_robot::nalgebra::Vector3::z());
+            let c = object.pose.translation.vector;
+            let grasp = ugrasp_sim::looking_down(c.x, c.y, top - 0.025);
+            for k in 0..=60 {
+                let up = 0.15 * (f64::from(k) - 30.0).abs() / 30.0;
+                let hand = ugrasp_robot::nalgebra::Translation3::new(0.0, 0.0, up) * grasp;
+                let before = tracker.physics().map_or(0, |p| p.steps());
+                let t = Instant::now();
+                tracker.update(&mut scene, 0.01 * f64::from(k), &hand, 0.1);
+                let steps = tracker.physics().map_or(0, |p| p.steps()) - before;
+                if steps > 0 {
+                    stepping.push(t.elapsed() / steps as u32);
+                }
+            }
+            let motion = ugrasp_sim::TrialMotion::default();
+            let t = Instant::now();
+            std::hint::black_box(ugrasp_sim::try_grasp(&scene, &gripper, &config, &grasp, 0.1, &motion)?);
+            grasping.push(t.elapsed());
+        }
+        let physics_step = Latency::of(&stepping);
         let (render_all, depth) = (Latency::of(&all), Latency::of(&sensing));
         let report = WorldReport {
             bench: "world",
@@ -105,6 +145,11 @@ impl WorldBench {
             render_all_cores: render_all,
             depth_sensor: depth,
             judge: Latency::of(&judging),
+            physics_settle: Latency::of(&settling),
+            physics_real_time_factor: config.dt_s * 1e6 / physics_step.p50_us,
+            physics_step,
+            physics_dt_s: config.dt_s,
+            physics_grasp: Latency::of(&grasping),
         };
         if self.json {
             println!("{}", serde_json::to_string_pretty(&report)?);
@@ -117,6 +162,10 @@ impl WorldBench {
             println!("{}", report.render_all_cores.line(&format!("render, {cores} threads")));
             println!("{}", report.depth_sensor.line("SR300 depth model"));
             println!("{}", report.judge.line("judge a grasp"));
+            println!("{}", report.physics_settle.line("physics: settle a scene"));
+            println!("{}", report.physics_step.line(&format!("physics: a {:.1} ms step", report.physics_dt_s * 1e3)));
+            println!("{}", report.physics_grasp.line("physics: a whole grasp"));
+            println!("the engine alone runs {:.0}× real time here", report.physics_real_time_factor);
             println!("the world can publish up to {:.0} frames/s here", report.max_fps);
         }
         Ok(())

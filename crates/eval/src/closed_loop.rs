@@ -49,6 +49,10 @@ pub struct ClosedLoopReport {
     pub trials: usize,
     /// Wall-clock minutes.
     pub minutes: f64,
+    /// Wall-clock minutes of the trials alone (without the RGG).
+    pub trial_minutes: f64,
+    /// Simulated minutes the trials took, move to outcome.
+    pub simulated_minutes: f64,
 }
 
 impl ClosedLoopEval {
@@ -123,6 +127,8 @@ pub async fn closed_loop(
             }
         }
     }
+    let trial_minutes = started.elapsed().as_secs_f64() / 60.0;
+    let simulated_minutes = rows.iter().filter_map(|r| r.total_s).sum::<f64>() / 60.0;
     // RGG: perception alone, once per model and set. The oracle reads the true mask: no noise
     // reaches it but the depth at its centre.
     let mut rgg = Vec::new();
@@ -141,5 +147,13 @@ pub async fn closed_loop(
     let text = report(&rows, &rgg, &eval.command, &csv);
     std::fs::write(&md, &text).with_context(|| format!("{}: cannot write", md.display()))?;
     success_chart(&rows, &eval.out.join("success.png"))?;
-    Ok(ClosedLoopReport { text, report: md, csv, trials: rows.len(), minutes: started.elapsed().as_secs_f64() / 60.0 })
+    Ok(ClosedLoopReport {
+        text,
+        report: md,
+        csv,
+        trials: rows.len(),
+        minutes: started.elapsed().as_secs_f64() / 60.0,
+        trial_minutes,
+        simulated_minutes,
+    })
 }

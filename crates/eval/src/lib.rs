@@ -24,6 +24,7 @@
 //! # Ok(()) }
 //! ```
 
+mod agreement;
 mod closed_loop;
 mod dataset;
 pub mod offline;
@@ -32,6 +33,7 @@ pub mod results;
 mod stats;
 mod trials;
 
+pub use agreement::{agreement, AgreementReport, AgreementRun, Table, Tried};
 pub use closed_loop::{closed_loop, ClosedLoopEval, ClosedLoopReport};
 pub use dataset::{score, DatasetEval, DatasetReport, FamilyRow, Row, Samples};
 pub use report::{failure_cause, outputs, report, success_chart, write_rows, FAILURE_CAUSES};

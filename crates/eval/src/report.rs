@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::agreement::Table;
 use crate::stats::{figures, Repeatability};
 use crate::trials::TrialRow;
 
@@ -220,6 +221,7 @@ pub fn report(rows: &[TrialRow], rgg: &[(String, &'static str, Repeatability)], 
     }
     out.push_str(&ablation_table(rows, rgg));
     out.push_str(&failure_table(rows));
+    out.push_str(&verdict_table(rows));
     if !rgg.is_empty() {
         out.push_str(
             "\n## RGG: repeatability of one static observation\n\nThe top grasp of one scene of the set, seen from the \
@@ -260,7 +262,10 @@ pub fn report(rows: &[TrialRow], rgg: &[(String, &'static str, Repeatability)], 
 
 /// Why a trial failed, from its reason (the world's judge and the grasp loop word each cause
 /// one way): the causes in the order the report lists them.
-pub const FAILURE_CAUSES: [(&str, &str); 9] = [
+pub const FAILURE_CAUSES: [(&str, &str); 12] = [
+    ("slipped out of the fingers", "slipped out during the lift or the shake"),
+    ("but rose only", "stayed between the fingers, not lifted"),
+    ("closed on nothing", "closed on nothing"),
     ("slips: a contact is", "slipped (a contact outside the friction cone)"),
     ("on the way down", "the fingers hit something on the way down"),
     ("wide along the closing line", "wider than the opening"),
@@ -304,6 +309,38 @@ fn failure_table(rows: &[TrialRow]) -> String {
             out.push_str(&format!(" {} |", of.iter().filter(|r| failure_cause(&r.reason) == *c).count()));
         }
         out.push('\n');
+    }
+    out
+}
+
+/// Where physics decided, the geometric judge's verdict on the same trials beside it: a row per
+/// model and pose option.
+fn verdict_table(rows: &[TrialRow]) -> String {
+    if rows.iter().all(|r| r.judge_success.is_none()) {
+        return String::new();
+    }
+    let mut out = String::from(
+        "\n## Physics and the geometric judge\n\nThe trials physics decided, with the judge's verdict on the same \
+         attempt (the judge at the close, physics after the lift and a shake; both the project's own models).\n\n\
+         | model | pose | trials | both hold | physics only | judge only | neither | agreement |\n\
+         |---|---|---|---|---|---|---|---|\n",
+    );
+    for (model, orientation) in first_seen(rows, |r| (r.model.clone(), r.orientation.clone())) {
+        let mut t = Table::default();
+        for r in rows.iter().filter(|r| r.model == model && r.orientation == orientation) {
+            if let Some(judge) = r.judge_success {
+                t.add(judge, r.success);
+            }
+        }
+        out.push_str(&format!(
+            "| {model} | {orientation} | {} | {} | {} | {} | {} | {} |\n",
+            t.total(),
+            t.both,
+            t.physics_only,
+            t.judge_only,
+            t.neither,
+            pct(t.agreement())
+        ));
     }
     out
 }

@@ -92,8 +92,14 @@ pub struct TrialRow {
     pub quality: Option<f32>,
     /// Raw frame received → grasp output (s, wall).
     pub perception_s: Option<f64>,
-    /// The judge's reason (or why the trial stopped short).
+    /// The whole cycle, move to outcome (s of simulated time).
+    pub total_s: Option<f64>,
+    /// The outcome's reason (or why the trial stopped short).
     pub reason: String,
+    /// Where physics decided: the geometric judge's verdict on the same attempt.
+    pub judge_success: Option<bool>,
+    /// And its reason.
+    pub judge_reason: Option<String>,
 }
 
 impl TrialRow {
@@ -113,7 +119,10 @@ impl TrialRow {
             width_px: c.map(|c| c.width_px),
             quality: c.map(|c| c.quality),
             perception_s: r.stages[2],
+            total_s: r.stages[5],
             reason: r.reason.clone(),
+            judge_success: r.judge.as_ref().map(|(held, _)| *held),
+            judge_reason: r.judge.as_ref().map(|(_, why)| why.clone()),
         }
     }
 }

@@ -20,7 +20,10 @@ fn row(success: bool, quality: Option<f32>, pt: Option<f64>) -> TrialRow {
         width_px: None,
         quality,
         perception_s: pt,
+        total_s: None,
         reason: String::new(),
+        judge_success: None,
+        judge_reason: None,
     }
 }
 
@@ -111,4 +114,27 @@ fn the_report_has_a_row_per_run() {
     );
     assert!(text.contains("| full | viewpoint | 50 % (50 %) | 100 % (100 %) | 4.00 | – | 200 ms |"), "{text}");
     assert!(text.contains("| baseline | viewpoint | 0 % (0 %) | – | – | – | 400 ms |"), "{text}");
+}
+
+#[test]
+fn physics_verdicts_are_counted_by_cause_and_set_beside_the_judges() {
+    assert_eq!(
+        failure_cause(
+            "box_1 slipped out of the fingers during the lift or the shake (it is 0.2 cm above where it was)"
+        ),
+        "slipped out during the lift or the shake"
+    );
+    assert_eq!(failure_cause("the fingers closed on nothing"), "closed on nothing");
+    assert_eq!(
+        failure_cause("box_1 stayed between the fingers but rose only 0.5 cm"),
+        "stayed between the fingers, not lifted"
+    );
+    let judged = |success: bool, judge: bool| TrialRow { judge_success: Some(judge), ..row(success, None, None) };
+    let rows =
+        [judged(true, true), judged(true, false), judged(false, true), judged(false, true), judged(false, false)];
+    let text = report(&rows, &[], "ugrasp eval", Path::new("trials.csv"));
+    assert!(text.contains("## Physics and the geometric judge"), "{text}");
+    assert!(text.contains("| full | viewpoint | 5 | 1 | 1 | 2 | 1 | 40 % |"), "{text}");
+    // Without physics (the judge decided) the table is left out.
+    assert!(!report(&[row(true, None, None)], &[], "ugrasp eval", Path::new("t.csv")).contains("geometric judge"));
 }

@@ -65,7 +65,7 @@ enum Stage {
         goal: Option<u64>,
         accepted_at: Option<Time>,
         ended: Option<ExecutionStatus>,
-        outcome: Option<GraspOutcome>,
+        outcome: Option<Box<GraspOutcome>>,
     },
     /// Over.
     Done,
@@ -277,11 +277,11 @@ impl Cycle {
                         }
                     }
                     // An outcome from before the frame belongs to an earlier attempt.
-                    Event::Outcome(o) if o.header.stamp.as_nanos() > *frame_ns => *outcome = Some(o),
+                    Event::Outcome(o) if o.header.stamp.as_nanos() > *frame_ns => *outcome = Some(Box::new(o)),
                     _ => {}
                 }
                 match (ended.as_ref(), outcome.as_ref()) {
-                    (Some(_), Some(o)) => Action::Done(Ok(o.clone())),
+                    (Some(_), Some(o)) => Action::Done(Ok(o.as_ref().clone())),
                     _ => Action::Wait,
                 }
             }

@@ -81,19 +81,23 @@ pub async fn run_cycles(
                 Action::Done(result) => break result,
             }
         };
-        let report = |success, object, reason| CycleReport {
+        let report = |success, object, reason, judge| CycleReport {
             attempt,
             success,
             object,
             reason,
             stages: cycle.stages,
             chosen: cycle.chosen,
+            judge,
         };
         let report = match result {
-            Ok(o) => report(o.success, o.object, o.reason),
+            Ok(o) => {
+                let judge = (o.judged_by == "physics").then_some((o.judge_success, o.judge_reason));
+                report(o.success, o.object, o.reason, judge)
+            }
             Err(reason) => {
                 reset_world(bus).await;
-                report(false, String::new(), reason)
+                report(false, String::new(), reason, None)
             }
         };
         on_report(&report);

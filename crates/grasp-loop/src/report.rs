@@ -18,6 +18,8 @@ pub struct CycleReport {
     pub stages: [Option<f64>; 6],
     /// The candidate the planner chose, where a plan was made.
     pub chosen: Option<ugrasp_msgs::GraspCandidate>,
+    /// Where physics decided: the geometric judge's verdict and reason, recorded beside it.
+    pub judge: Option<(bool, String)>,
 }
 
 impl CycleReport {
@@ -30,7 +32,14 @@ impl CycleReport {
             .filter_map(|(name, t)| t.map(|t| format!("{name} {}", seconds(t))))
             .collect();
         let object = if self.object.is_empty() { String::new() } else { format!(" {}", self.object) };
-        format!("attempt {}/{of}: {verdict}{object}: {} [{}]", self.attempt, self.reason, times.join(", "))
+        // The judge is named only where it says otherwise: its reason explains the difference.
+        let judge = match &self.judge {
+            Some((held, why)) if *held != self.success => {
+                format!(" (the judge: {}: {why})", if *held { "would hold" } else { "would fail" })
+            }
+            _ => String::new(),
+        };
+        format!("attempt {}/{of}: {verdict}{object}: {}{judge} [{}]", self.attempt, self.reason, times.join(", "))
     }
 }
 
@@ -39,6 +48,15 @@ pub fn summary(reports: &[CycleReport]) -> Vec<String> {
     let held = reports.iter().filter(|r| r.success).count();
     let rate = if reports.is_empty() { 0.0 } else { 100.0 * held as f64 / reports.len() as f64 };
     let mut lines = vec![format!("success rate: {held}/{} ({rate:.0} %)", reports.len())];
+    let judged: Vec<bool> = reports.iter().filter_map(|r| r.judge.as_ref().map(|(held, _)| *held)).collect();
+    if !judged.is_empty() {
+        let agree = reports.iter().filter(|r| r.judge.as_ref().is_some_and(|(held, _)| *held == r.success)).count();
+        let judge_held = judged.iter().filter(|h| **h).count();
+        lines.push(format!(
+            "  physics decided; the geometric judge agrees on {agree}/{} (it would hold {judge_held})",
+            judged.len()
+        ));
+    }
     for (i, name) in STAGES.iter().enumerate() {
         let mut times: Vec<f64> = reports.iter().filter_map(|r| r.stages[i]).collect();
         if times.is_empty() {

@@ -124,6 +124,19 @@ pub struct GraspOutcome {
     pub object: String,
     /// Why it held or did not.
     pub reason: String,
+    /// Which verdict `success` is: `physics` (the engine's, after the lift and a shake) or
+    /// `judge` (the geometric judge's at the close).
+    pub judged_by: String,
+    /// The geometric judge's verdict at the close (the explanation beside the engine's).
+    pub judge_success: bool,
+    /// The judge's reason.
+    pub judge_reason: String,
+    /// How far the object rose from the close to the end (m; physics only).
+    pub lifted_m: f64,
+    /// How far the object moved between the fingers from the lift to the end (m; physics only).
+    pub slip_m: f64,
+    /// What the hand touched during the attempt, as `part:object` (physics only).
+    pub contacts: Vec<String>,
 }
 
 /// A request to reset the simulated world to a new random scene.
@@ -256,7 +269,7 @@ message!(
     GRASP_OUTCOME,
     "ugrasp_msgs/msg/GraspOutcome",
     [HEADER],
-    "std_msgs/Header header\nuint32 attempt\nbool success\nstring object\nstring reason\n"
+    "std_msgs/Header header\nuint32 attempt\nbool success\nstring object\nstring reason\n# physics or judge\nstring judged_by\nbool judge_success\nstring judge_reason\nfloat64 lifted_m\nfloat64 slip_m\nstring[] contacts\n"
 );
 message!(ResetWorld, RESET_WORLD, "ugrasp_msgs/msg/ResetWorld", [], "bool use_seed\nuint64 seed\n");
 message!(

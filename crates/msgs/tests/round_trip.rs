@@ -101,6 +101,12 @@ fn every_type_round_trips() {
         success: false,
         object: "box-2".into(),
         reason: "slipped".into(),
+        judged_by: "physics".into(),
+        judge_success: true,
+        judge_reason: "antipodal".into(),
+        lifted_m: 0.004,
+        slip_m: 0.012,
+        contacts: vec!["finger:box-2".into(), "palm:box-2".into()],
     });
     round_trip(ResetWorld { use_seed: true, seed: u64::MAX - 3 });
     round_trip(SceneDescription {

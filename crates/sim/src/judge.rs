@@ -235,10 +235,22 @@ pub fn judge(
     }
 }
 
-/// Judges an image grasp the way the loop would execute it: the pose the planner makes of it
-/// (viewpoint orientation, the fingertips as deep past the seen point as the planner sends them), the
-/// straight approach from the pre-grasp in 5 mm steps, and the planner's opening (the width
-/// plus its margin, clamped to the gripper). `base_t_camera` is the camera's optical frame.
+/// The fingertips' pose (base frame) and the opening the planner makes of an image grasp: the
+/// viewpoint orientation, the fingertips as deep past the seen point as the planner sends them,
+/// and the planner's opening (the width plus its margin, clamped to the gripper).
+/// `base_t_camera` is the camera's optical frame.
+pub fn image_grasp_pose(
+    camera: &Camera,
+    base_t_camera: &Isometry3<f64>,
+    grasp: &ImageGrasp,
+    plan: &PlanConfig,
+) -> Result<(Isometry3<f64>, f64), String> {
+    let camera_grasp = grasp_in_camera(camera, grasp).map_err(|e| format!("no grasp pose: {e}"))?;
+    Ok((plan.fingertips(&(base_t_camera * camera_grasp), grasp.width_m), plan.opening(grasp.width_m)))
+}
+
+/// Judges an image grasp the way the loop would execute it: the pose and opening of
+/// [`image_grasp_pose`], and the straight approach from the pre-grasp in 5 mm steps.
 pub fn judge_image_grasp(
     scene: &Scene,
     gripper: &Gripper,
@@ -247,14 +259,10 @@ pub fn judge_image_grasp(
     grasp: &ImageGrasp,
     plan: &PlanConfig,
 ) -> Judgement {
-    let camera_grasp = match grasp_in_camera(camera, grasp) {
-        Ok(g) => g,
-        Err(e) => {
-            return Judgement { held: None, failure: Some(Failure::Missed), reason: format!("no grasp pose: {e}") }
-        }
+    let (at, opening) = match image_grasp_pose(camera, base_t_camera, grasp, plan) {
+        Ok(p) => p,
+        Err(reason) => return Judgement { held: None, failure: Some(Failure::Missed), reason },
     };
-    let at = plan.fingertips(&(base_t_camera * camera_grasp), grasp.width_m);
-    let opening = plan.opening(grasp.width_m);
     let steps = ((plan.approach_distance_m / 0.005).ceil() as usize).max(1);
     let approach: Vec<(Isometry3<f64>, f64)> = (0..steps)
         .map(|k| {

@@ -1,6 +1,7 @@
 //! The simulated world as a library: scenes of objects on a table, their geometry and ray
 //! casting, the camera's renderer and depth sensor models, the geometric grasp judge, attempt
-//! tracking, and the synthetic dataset generator.
+//! tracking, the physics that decides whether a grasp holds (rapier3d), and the synthetic
+//! dataset generator.
 //!
 //! Nothing here touches the bus or a clock: `ugrasp-sim-world` (the node) steps it in lockstep
 //! with the arm and publishes its frames; `ugrasp synth` and the evaluation call it directly.
@@ -20,17 +21,19 @@
 pub mod attempt;
 mod frame;
 pub mod judge;
+pub mod physics;
 pub mod raycast;
 pub mod render;
 pub mod scene;
 pub mod sensor;
 pub mod synth;
 
-pub use attempt::{AttemptTracker, FingerCommand, Outcome};
+pub use attempt::{try_grasp, AttemptTracker, FingerCommand, JudgedBy, Outcome, TrialMotion};
 #[cfg(feature = "fixtures")]
 pub use frame::observation_frame;
 pub use frame::{camera_frame, describe, observation_camera_pose, Frame};
-pub use judge::{judge, judge_image_grasp, Failure, Gripper, Judgement};
+pub use judge::{image_grasp_pose, judge, judge_image_grasp, Failure, Gripper, Judgement};
+pub use physics::{Physics, PhysicsConfig};
 pub use render::{look_at, looking_down, render, render_lit, Lighting, View};
 pub use scene::{Material, Object, ObjectKind, Part, Scene, SceneConfig, Shape, Texture};
 pub use sensor::DepthSensor;

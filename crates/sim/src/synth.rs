@@ -18,7 +18,9 @@ use ugrasp_data::{
 use ugrasp_robot::nalgebra::{Isometry3, Vector3};
 use ugrasp_robot::{Camera, ImageGrasp, PlanConfig, SplitMix};
 
-use crate::judge::{judge_image_grasp, Gripper, Judgement};
+use crate::attempt::{try_grasp, Outcome, TrialMotion};
+use crate::judge::{image_grasp_pose, judge_image_grasp, Gripper, Judgement};
+use crate::physics::PhysicsConfig;
 use crate::render::{look_at, render_lit, Lighting};
 use crate::scene::{ObjectKind, Scene, SceneConfig};
 use crate::sensor::DepthSensor;
@@ -269,6 +271,21 @@ impl SynthView {
     pub fn judge(&self, camera: &Camera, grasp: &ImageGrasp) -> Judgement {
         judge_image_grasp(&self.scene, &Gripper::default(), camera, &self.base_t_camera, grasp, &PlanConfig::default())
     }
+
+    /// `grasp` tried in the engine the way the loop would execute it (the planner's default
+    /// pose, depth, approach, opening and lift; the default gripper): both verdicts. The scene
+    /// is settled in the engine first, as the live world settles each scene.
+    pub fn try_in_engine(
+        &self,
+        camera: &Camera,
+        grasp: &ImageGrasp,
+        physics: &PhysicsConfig,
+    ) -> anyhow::Result<Outcome> {
+        let plan = PlanConfig::default();
+        let (at, opening) =
+            image_grasp_pose(camera, &self.base_t_camera, grasp, &plan).map_err(|e| anyhow::anyhow!(e))?;
+        Ok(try_grasp(&self.scene, &Gripper::default(), physics, &at, opening, &TrialMotion::default())?.0)
+    }
 }
 
 /// What regenerates the scenes of a dataset `ugrasp synth` made: its settings, camera and seed,
@@ -309,7 +326,20 @@ impl SynthSource {
 
 /// Generates sample `i` of the dataset of `seed`: the same arguments always give the same sample.
 pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) -> Synthesized {
-    let (drawn, mut rng) = SynthView::draw(config, seed, i);
+    synthesize_with(config, camera, seed, i, |_| Ok(())).expect("nothing to refuse")
+}
+
+/// [`synthesize`] with the drawn view changed by `change` before it is rendered and labelled
+/// (e.g. its scene settled in the engine); the rest of the sample's draws are unchanged.
+pub fn synthesize_with(
+    config: &SynthConfig,
+    camera: &Camera,
+    seed: u64,
+    i: usize,
+    change: impl FnOnce(&mut SynthView) -> anyhow::Result<()>,
+) -> anyhow::Result<Synthesized> {
+    let (mut drawn, mut rng) = SynthView::draw(config, seed, i);
+    change(&mut drawn)?;
     let SynthView { family, ref scene, ref base_t_camera, elevation_deg, ref lighting, noise_seed } = drawn;
 
     let t0 = Instant::now();
@@ -447,14 +477,14 @@ pub fn synthesize(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) ->
         objects,
         group: None,
     };
-    Synthesized {
+    Ok(Synthesized {
         sample,
         family,
         elevation_deg,
         checks,
         sampled,
         seconds: [(t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64(), (t3 - t2).as_secs_f64()],
-    }
+    })
 }
 
 /// The judge's verdict on the labels of one family.

@@ -1,34 +1,12 @@
 //! The simulated world's renderer, grasp judge and attempt tracking on hand-made scenes.
 
-use std::f64::consts::PI;
+mod common;
 
-use ugrasp_robot::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use ugrasp_robot::Camera;
+use common::{camera, grasp_at, object, scene_of};
+use ugrasp_robot::nalgebra::{Isometry3, Translation3, Vector3};
 use ugrasp_sim::{
-    judge, looking_down, render, AttemptTracker, DepthSensor, Failure, FingerCommand, Gripper, Material, Object,
-    ObjectKind, Part, Scene, Shape, Texture,
+    judge, looking_down, render, AttemptTracker, DepthSensor, Failure, FingerCommand, Gripper, Scene, Shape,
 };
-
-fn camera() -> Camera {
-    Camera { width: 160, height: 120, fx: 120.0, fy: 120.0, cx: 79.5, cy: 59.5, min_depth_m: 0.2, max_depth_m: 1.5 }
-}
-
-fn object(name: &str, shape: Shape, x: f64, y: f64) -> Object {
-    let material = Material { color: [0.8, 0.2, 0.1], texture: Texture::Plain, shiny: false };
-    let mut o = Object {
-        name: name.into(),
-        kind: ObjectKind::Box,
-        parts: vec![Part::at(shape, [0.0; 3])],
-        material,
-        pose: Isometry3::translation(x, y, 0.0),
-    };
-    o.rest_on(0.0);
-    o
-}
-
-fn scene_of(objects: Vec<Object>) -> Scene {
-    Scene { objects, ..Scene::empty(0.0, 0) }
-}
 
 #[test]
 fn a_plane_at_a_known_distance_has_that_depth_everywhere() {
@@ -79,11 +57,6 @@ fn a_box_is_masked_and_at_its_top_faces_depth() {
         })
         .count();
     assert_eq!(near_edge, holes.len(), "holes away from the edges");
-}
-
-/// The gripper straight down over (x, y) with its tips at height z, closing along base x.
-fn grasp_at(x: f64, y: f64, z: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(PI, 0.0, 0.0))
 }
 
 /// A straight approach from 15 cm above the grasp, open to `opening`.

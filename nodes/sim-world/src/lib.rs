@@ -5,10 +5,12 @@
 //!
 //! It renders what the camera sees from the arm's joint states (forward kinematics and the
 //! shipped camera mount) by ray casting, with an SR300-like depth sensor, and publishes color,
-//! depth, camera info and the object mask. It follows each grasp attempt from the joint states
-//! and gripper commands, judges the grasp when the fingers close, publishes the outcome when the
-//! arm lifts, carries a held object with the hand, and resets the scene after each attempt or
-//! on `world/reset`.
+//! depth, camera info and the object mask. The objects are rigid bodies in rapier3d, stepped
+//! with the arm's joint states; the hand (palm and fingers) follows the arm and pushes what it
+//! meets. It follows each grasp attempt from the joint states and gripper commands: the
+//! geometric judge's verdict when the fingers close, the engine's after the lift and a shake
+//! (the outcome, with `outcome = "physics"`, the default), and resets the scene after each
+//! attempt or on `world/reset`.
 //!
 //! Use: `ugrasp node sim-world --param seed=3`, or a launch file's `kind = "sim-world"` (with
 //! `sim_time = true` it makes the graph's clock); its lockstep core, [`Lockstep`], is unit-tested
@@ -31,8 +33,8 @@ use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, SplitMix, BASE_LINK, GRI
 
 pub use lockstep::{Lockstep, LockstepConfig, Phase, Wake};
 use ugrasp_sim::{
-    camera_frame, describe, AttemptTracker, DepthSensor, FingerCommand, Gripper, ObjectKind, Outcome, Scene,
-    SceneConfig,
+    camera_frame, describe, AttemptTracker, DepthSensor, FingerCommand, Gripper, JudgedBy, ObjectKind, Outcome,
+    PhysicsConfig, Scene, SceneConfig,
 };
 
 /// Parameters of the simulated world.
@@ -54,8 +56,15 @@ pub struct Params {
     pub reset_delay_s: f64,
     /// `sr300` (holes and noise) or `ideal` (range limits only).
     pub depth_sensor: String,
-    /// Coefficient of friction between the fingers and objects.
+    /// Coefficient of friction between the fingers and objects, as the geometric judge takes it
+    /// (its friction cone).
     pub friction: f64,
+    /// Who decides whether a grasp held: `physics` (rapier3d: the close, the lift and a shake)
+    /// or `judge` (the geometric judge at the close). Both verdicts are reported either way
+    /// when physics runs; with `judge` the engine does not run.
+    pub outcome: String,
+    /// The engine's settings and the ranges it draws objects' materials from (`[physics]`).
+    pub physics: PhysicsConfig,
     /// Rendering threads; 0 uses every core.
     pub threads: usize,
     /// Under simulated time: one step of the clock (s); the arm driver steps with it.
@@ -92,6 +101,8 @@ impl Default for Params {
             reset_delay_s: 0.5,
             depth_sensor: "sr300".into(),
             friction: Gripper::default().friction,
+            outcome: "physics".into(),
+            physics: PhysicsConfig::default(),
             threads: 0,
             step_s: 0.01,
             real_time_factor: 1.0,
@@ -131,6 +142,12 @@ impl NodeParams for Params {
             self.hold_timeout_s > 0.0 && self.plan_grace_s > 0.0 && self.arm_timeout_s > 0.0,
             "hold_timeout_s, plan_grace_s and arm_timeout_s must be positive"
         );
+        anyhow::ensure!(
+            matches!(self.outcome.as_str(), "physics" | "judge"),
+            "outcome must be `physics` or `judge`, got `{}`",
+            self.outcome
+        );
+        self.physics.validate()?;
         self.sensor()?;
         self.object_kinds()?;
         Ok(())
@@ -176,6 +193,16 @@ impl Params {
             .collect()
     }
 
+    /// The attempt tracker these parameters give, on `scene` (with physics its objects are
+    /// dropped and settled).
+    pub fn tracker(&self, scene: &mut Scene) -> anyhow::Result<AttemptTracker> {
+        let gripper = Gripper { friction: self.friction, ..Gripper::default() };
+        match self.outcome.as_str() {
+            "judge" => Ok(AttemptTracker::new(gripper)),
+            _ => AttemptTracker::with_physics(gripper, self.physics.clone(), scene),
+        }
+    }
+
     /// The scene settings these parameters give.
     pub fn scene_config(&self) -> SceneConfig {
         let kinds = self.object_kinds().unwrap_or_else(|_| ObjectKind::ALL.to_vec());
@@ -202,7 +229,9 @@ impl World {
     fn reset(&mut self, seed: Option<u64>, now: Time) -> SceneDescription {
         let seed = seed.unwrap_or(self.scene.seed.wrapping_add(1));
         self.scene = Scene::random(&self.params.scene_config(), seed);
-        self.tracker.reset();
+        if let Err(e) = self.tracker.reset(&mut self.scene) {
+            warn!("scene {seed}: the engine refused it ({e:#}); the scene stays as drawn");
+        }
         self.reset_at = None;
         self.looks.clear();
         let names: Vec<&str> = self.scene.objects.iter().map(|o| o.name.as_str()).collect();
@@ -223,6 +252,9 @@ impl World {
         let at_rest = js.velocity.iter().take(q.len()).all(|v| v.abs() <= 1e-3);
         self.latest = Some((q, js.header.stamp, at_rest));
         let outcome = self.tracker.update(&mut self.scene, js.header.stamp.as_secs_f64(), &hand, opening);
+        for name in self.tracker.take_lost() {
+            warn!("{name} left the world (off the table or flung out of reach); the scene goes on without it");
+        }
         if outcome.is_some() && self.params.reset_after_attempt {
             self.reset_at = Some(js.header.stamp.plus(Duration::from_secs_f64(self.params.reset_delay_s)));
         }
@@ -263,9 +295,11 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
     let sensor = params.sensor()?;
     let threads =
         if params.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { params.threads };
+    let mut scene = Scene::random(&params.scene_config(), params.seed);
+    let tracker = params.tracker(&mut scene)?;
     let mut world = World {
-        scene: Scene::random(&params.scene_config(), params.seed),
-        tracker: AttemptTracker::new(Gripper { friction: params.friction, ..Gripper::default() }),
+        scene,
+        tracker,
         arm: Jaco::new(IkConfig::default())?,
         reset_at: None,
         latest: None,
@@ -381,7 +415,10 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
                         let verdict = if o.success { "HELD" } else { "FAILED" };
                         info!("attempt {}: {verdict} {}: {}", o.attempt, o.object, o.reason);
                         stats.add(if o.success { "grasps_held" } else { "grasps_failed" }, 1);
-                        let msg = GraspOutcome { header: Header::new(clock.now(), BASE_LINK), attempt: o.attempt, success: o.success, object: o.object, reason: o.reason };
+                        if o.judged_by == JudgedBy::Physics {
+                            stats.add(if o.judge_success == o.success { "verdicts_agreed" } else { "verdicts_disagreed" }, 1);
+                        }
+                        let msg = outcome_message(o, Header::new(clock.now(), BASE_LINK));
                         if let Err(e) = outcomes.put(&msg).await { warn!("{e}"); }
                     }
                     Ok(None) => {}
@@ -460,6 +497,23 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
     Ok(ctx)
 }
 
+/// The outcome as the world publishes it.
+fn outcome_message(o: Outcome, header: Header) -> GraspOutcome {
+    GraspOutcome {
+        header,
+        attempt: o.attempt,
+        success: o.success,
+        object: o.object,
+        reason: o.reason,
+        judged_by: o.judged_by.name().into(),
+        judge_success: o.judge_success,
+        judge_reason: o.judge_reason,
+        lifted_m: o.lifted_m,
+        slip_m: o.slip_m,
+        contacts: o.contacts,
+    }
+}
+
 /// Resets the scene when an outcome's reset is due, and says so on the scene topic.
 async fn reset_if_due(
     world: &mut World,
@@ -519,6 +573,33 @@ mod tests {
             looks: HashMap::new(),
             params,
         }
+    }
+
+    #[test]
+    fn physics_settings_that_make_no_sense_are_refused_with_their_key() {
+        let params = |pairs: &[&str]| {
+            let pairs: Vec<String> = pairs.iter().map(|p| p.to_string()).collect();
+            ugrasp_bus::parse_params::<Params>(&pairs).and_then(|p| p.validate().map(|()| p))
+        };
+        for (pair, key) in [
+            ("physics.friction=[nan, 0.5]", "physics.friction"),
+            ("physics.density_kg_m3=[1e9, 1e9]", "physics.density_kg_m3"),
+            ("physics.restitution=[0.5, 0.1]", "physics.restitution"),
+            ("physics.pad_friction=-1", "physics.pad_friction"),
+        ] {
+            let e = params(&[pair]).unwrap_err().to_string();
+            assert!(e.contains(key), "{pair}: {e}");
+        }
+        let e = params(&["physics.mass=3"]).unwrap_err().to_string();
+        assert!(e.contains("mass"), "{e}");
+        let e = params(&["outcome=dice"]).unwrap_err().to_string();
+        assert!(e.contains("outcome"), "{e}");
+        // A dotted key sets one field and keeps the others' defaults.
+        let p = params(&["physics.friction=[0.4, 0.6]", "outcome=judge"]).unwrap();
+        assert_eq!(p.physics, PhysicsConfig { friction: [0.4, 0.6], ..PhysicsConfig::default() });
+        let mut scene = Scene::random(&p.scene_config(), 1);
+        assert!(p.tracker(&mut scene).unwrap().physics().is_none());
+        assert!(Params::default().tracker(&mut scene).unwrap().physics().is_some());
     }
 
     #[test]
