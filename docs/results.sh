@@ -14,8 +14,10 @@ cat > "$out" <<'HEAD'
 The current figures of the shipped models (`models/README.md`), made by `docs/results.sh`: each
 section is one `ugrasp eval` run, headed by its command, the machine and the minutes it took.
 Every scene here comes from the project's own renderer and depth model, and "held" is the
-world's geometric judge (contacts in a friction cone, no physics): the figures compare models
-with each other on this world, not with the paper's real arm. On an independent renderer's
+world's own: rapier3d's contact mechanics after the lift and a shake (the closed-loop sections
+"with physics"), or its geometric judge (contacts in a friction cone; the dataset trials and the
+sections run with `--outcome judge`). The figures compare models with each other on this world,
+not with the paper's real arm. On an independent renderer's
 scenes the full model scores 47.5 % by rectangles (`models/README.md`, "Limitations"). Under
 simulated time the trials repeat for a seed whatever the machine's load; PT (perception's
 wall-clock time per frame) does not, and grows on a machine doing other work.
@@ -27,11 +29,15 @@ HEAD
 "$UGRASP" eval --data data/heldout --samples all --model "$models" --report "$out" \
     --title "The dataset metric on 40 scenes of another seed"
 "$UGRASP" eval --model models/full.safetensors,oracle,oracle-reach --sets adversarial,household,bottles \
-    --trials 10 --orientation viewpoint,surface-normal --generations 50 --out runs/eval-table2 --report "$out" \
-    --title "Closed loop: the full model against the oracles, both pose options (Table II)"
+    --trials 10 --orientation viewpoint,surface-normal --outcome judge --generations 50 --out runs/eval-table2 --report "$out" \
+    --title "Closed loop: the full model against the oracles, both pose options (Table II), the geometric judge deciding"
 "$UGRASP" eval --model models/full.safetensors,oracle,oracle-reach --sets bottles-22.5,bottles-45 \
-    --trials 10 --orientation viewpoint,surface-normal --generations 50 --out runs/eval-pitched --report "$out" \
-    --title "Closed loop: the bottles seen pitched 22.5° and 45°, both pose options"
+    --trials 10 --orientation viewpoint,surface-normal --outcome judge --generations 50 --out runs/eval-pitched --report "$out" \
+    --title "Closed loop: the bottles seen pitched 22.5° and 45°, both pose options, the geometric judge deciding"
 "$UGRASP" eval --model "$models" --sets adversarial,household,bottles --trials 10 --orientation viewpoint \
-    --generations 50 --out runs/eval-table1 --report "$out" \
-    --title "Closed loop: the ablation (Table I)"
+    --outcome judge --generations 50 --out runs/eval-table1 --report "$out" \
+    --title "Closed loop: the ablation (Table I), the geometric judge deciding"
+"$UGRASP" eval --model models/full.safetensors,oracle --trials 20 --orientation viewpoint --generations 20 \
+    --out runs/eval-phys --report "$out" \
+    --title "Closed loop with physics: full and oracle, viewpoint, 20 trials per set"
+"$UGRASP" agreement --samples 150 --report "$out"

@@ -64,6 +64,8 @@ fn a_short_closed_loop_of_grasp_attempts_completes() {
         // world's own log line for that attempt, or (no attempt reached the world) why not.
         let (verdict, rest) = line.split_once(": ").unwrap().1.split_at(6);
         let judged = rest.trim_start().rsplit_once(" [").map_or(rest.trim_start(), |(j, _)| j);
+        // Where the judge disagrees with physics the loop adds its verdict; the world logs its own.
+        let judged = judged.split(" (the judge: ").next().unwrap_or(judged);
         if let Some(own) = judged.strip_prefix(':') {
             // No object: the loop's own failure (a timeout, no plan, the execution cut short).
             assert!(verdict == "FAILED" && !own.trim().is_empty(), "{line}");
@@ -276,9 +278,10 @@ async fn kill_mid_trajectory(test: &str, victims: &[&str]) -> String {
         let summary = out.lines().any(|l| l.trim_start().starts_with(victim) && l.contains("restarts 1"));
         assert!(summary, "the summary does not count {victim}'s restart:\n{tail}");
     }
+    // The second cycle got as far as executing a grasp (its verdict, held or not, is the
+    // world's: with physics a grasp may close on nothing and name no object).
     let second = attempt_line(&out, 2, &tail);
-    let judged = second.split_once(": ").unwrap().1[6..].trim_start();
-    assert!(!judged.starts_with(':'), "the second cycle made no attempt: {second}\n{tail}");
+    assert!(second.contains(" execute "), "the second cycle made no attempt: {second}\n{tail}");
     assert!(exit.success() || out.contains("restarts 1"), "exit {exit}:\n{tail}");
     out
 }

@@ -89,6 +89,10 @@ pub struct EvalArgs {
     /// Closed loop: the planner's pose options (viewpoint, surface-normal).
     #[arg(long, value_delimiter = ',', default_value = "viewpoint,surface-normal")]
     pub orientation: Vec<String>,
+    /// Closed loop: who decides whether a grasp held: `physics` (rapier3d: the close, the lift
+    /// and a shake) or `judge` (the geometric judge at the close).
+    #[arg(long, default_value = "physics", value_parser = ["physics", "judge"])]
+    pub outcome: String,
     /// Closed loop: grasp generations for the RGG (per model and set; 20 with --quick).
     #[arg(long, default_value_t = 200)]
     pub generations: usize,
@@ -201,6 +205,7 @@ impl EvalArgs {
                     out: self.out.clone(),
                     seed: self.split.seed,
                     post,
+                    outcome: self.outcome.clone(),
                     command: command.clone(),
                 };
                 let shutdown = ugrasp_bus::Shutdown::on_signals()?;

@@ -32,6 +32,8 @@ pub struct ClosedLoopEval {
     pub seed: u64,
     /// Perception's post-processing (its `post` parameters).
     pub post: PostParams,
+    /// Who decides whether a grasp held: `physics` or `judge` (the world's `outcome`).
+    pub outcome: String,
     /// The command line, for the report.
     pub command: String,
 }
@@ -100,6 +102,7 @@ pub async fn closed_loop(
         trials: eval.trials,
         // Scenes 1000·seed onwards: not any dataset's (`ugrasp synth` hashes its seeds).
         seed: 1000 * eval.seed,
+        outcome: eval.outcome.clone(),
         trial_timeout_s: 120.0,
     };
     let runs = eval.models.len() * eval.orientations.len() * sets.len();

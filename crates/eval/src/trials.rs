@@ -59,6 +59,8 @@ pub struct TrialPlan {
     pub trials: u32,
     /// Seed of the first scene (each trial takes the next).
     pub seed: u64,
+    /// Who decides whether a grasp held: the world's `outcome`, `physics` or `judge`.
+    pub outcome: String,
     /// Longest a trial may take (simulated s).
     pub trial_timeout_s: f64,
 }
@@ -223,6 +225,7 @@ fn graph(plan: &TrialPlan, observation: &[f64; ugrasp_robot::DOF], port: u16) ->
         kinds: plan.set.kinds.iter().map(|k| (*k).to_owned()).collect(),
         hold_for_plan: true,
         real_time_factor: 0.0,
+        outcome: plan.outcome.clone(),
         ..Default::default()
     };
     let arm = ugrasp_arm_driver::Params {
@@ -284,6 +287,7 @@ mod tests {
             set: TEST_SETS[0],
             trials: 1,
             seed: 1000,
+            outcome: "judge".into(),
             trial_timeout_s: 1.0,
         };
         let nodes = graph(&plan, &[0.5; ugrasp_robot::DOF], 7447).unwrap();
@@ -300,6 +304,7 @@ mod tests {
         let world: ugrasp_sim_world::Params = read(&nodes, NodeKind::SimWorld);
         assert_eq!((world.seed, world.objects, world.kinds.clone()), (1000, [1, 1], vec!["adversarial".to_owned()]));
         assert!(world.hold_for_plan && world.real_time_factor == 0.0);
+        assert_eq!(world.outcome, "judge", "the plan's verdict reaches the world");
         let arm: ugrasp_arm_driver::Params = read(&nodes, NodeKind::ArmDriver);
         assert_eq!(arm.start, ugrasp_arm_driver::StartPose::Joints(vec![0.5; ugrasp_robot::DOF]));
         let planner: ugrasp_planner::Params = read(&nodes, NodeKind::Planner);
