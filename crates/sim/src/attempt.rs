@@ -114,15 +114,15 @@ pub struct AttemptTracker {
     pub lift_m: f64,
     /// No lift this long after the close ends the attempt as a failure (s).
     pub lift_timeout_s: f64,
-    physics: Option<(PhysicsConfig, Physics)>,
+    physics: Option<Physics>,
     trail: Vec<(Isometry3<f64>, f64)>,
     pending: Vec<FingerCommand>,
     stage: Stage,
     attempts: u32,
     /// The gripper's force now (N): the last command's.
     effort: f64,
-    /// What the hand touched since the last outcome (physics).
-    touched: BTreeSet<String>,
+    /// What the hand touched since the last outcome (physics): the part and the object.
+    touched: BTreeSet<(&'static str, String)>,
     /// Objects that left the world since last asked.
     lost: Vec<String>,
 }
@@ -149,7 +149,7 @@ impl AttemptTracker {
     /// here, their resting poses written back).
     pub fn with_physics(gripper: Gripper, config: PhysicsConfig, scene: &mut Scene) -> anyhow::Result<Self> {
         let physics = Physics::new(scene, &gripper, &config)?;
-        Ok(Self { physics: Some((config, physics)), ..Self::new(gripper) })
+        Ok(Self { physics: Some(physics), ..Self::new(gripper) })
     }
 
     /// Attempts judged so far.
@@ -159,7 +159,7 @@ impl AttemptTracker {
 
     /// The engine, when outcomes come from physics.
     pub fn physics(&self) -> Option<&Physics> {
-        self.physics.as_ref().map(|(_, p)| p)
+        self.physics.as_ref()
     }
 
     /// Objects that left the world (fell off the table, flung away) since last asked.
@@ -185,8 +185,8 @@ impl AttemptTracker {
         self.touched.clear();
         self.stage = Stage::Watching;
         self.effort = 0.0;
-        if let Some((config, physics)) = &mut self.physics {
-            *physics = Physics::new(scene, &self.gripper, config)?;
+        if let Some(physics) = &mut self.physics {
+            *physics = Physics::new(scene, &self.gripper, &physics.config().clone())?;
         }
         Ok(())
     }
@@ -249,9 +249,9 @@ impl AttemptTracker {
             Stage::Closed { grip: Some(grip), .. } => grip.lifted.as_ref().map(|l| l.at_s),
             _ => None,
         };
-        if let Some((config, physics)) = &mut self.physics {
+        if let Some(physics) = &mut self.physics {
             let pose = match shake_since {
-                Some(since) => config.shake_offset(now_s - since) * hand,
+                Some(since) => physics.config().shake_offset(now_s - since) * hand,
                 None => *hand,
             };
             physics.advance(now_s, &pose, opening_m, self.effort);
@@ -261,7 +261,7 @@ impl AttemptTracker {
                     HandPart::FingerPlus | HandPart::FingerMinus => "finger",
                     HandPart::Palm => "palm",
                 };
-                self.touched.insert(format!("{part}:{object}"));
+                self.touched.insert((part, object));
             }
         }
 
@@ -292,7 +292,7 @@ impl AttemptTracker {
                             .lifted
                             .get_or_insert_with(|| Lifted { at_s: now_s, held: self.held_between_fingers() })
                             .at_s;
-                        let shake_s = self.physics.as_ref().map_or(0.0, |(c, _)| c.shake_s);
+                        let shake_s = self.physics.as_ref().map_or(0.0, |p| p.config().shake_s);
                         if now_s - since_s >= shake_s {
                             outcome = Some(self.physics_verdict(&judgement, &grip));
                             Stage::Watching
@@ -384,8 +384,7 @@ impl AttemptTracker {
                 (false, name.clone(), lifted, 0.0, reason)
             }
             (None, None) => {
-                let met: BTreeSet<&str> =
-                    self.touched.iter().filter_map(|c| c.split_once(':').map(|(_, o)| o)).collect();
+                let met: BTreeSet<&str> = self.touched.iter().map(|(_, object)| object.as_str()).collect();
                 let reason = if met.is_empty() {
                     "the fingers closed on nothing".to_string()
                 } else {
@@ -422,7 +421,10 @@ impl AttemptTracker {
             judge_reason: judgement.reason.clone(),
             lifted_m,
             slip_m,
-            contacts: std::mem::take(&mut self.touched).into_iter().collect(),
+            contacts: std::mem::take(&mut self.touched)
+                .into_iter()
+                .map(|(part, object)| format!("{part}:{object}"))
+                .collect(),
         }
     }
 }
