@@ -137,24 +137,51 @@ async fn with_the_arm_silent_the_camera_waits_rather_than_repeat_a_frames_stamp(
     // Ahead of the frames stamped with the world's clock before it (an earlier stamp would be
     // one the camera had passed, shown never).
     let first = ugrasp_msgs::Time::now().plus(Duration::from_millis(300));
-    arm.put(&state(first)).await.unwrap();
-    wait_status(&bus, "world", T, |s| counter(s, "frames_waiting_for_arm") >= 5).await;
+    // Joint states and frames are best effort, as sensor data in ROS 2: under load one may be
+    // dropped on the way. So each state is sent again and again, as a stalled driver repeating
+    // itself would: a repeated stamp must not make a frame either. The world's own count of
+    // frames says what it rendered; the stamps received say what reached a subscriber.
+    let waited = |s: &ugrasp_msgs::NodeStatus| counter(s, "frames_waiting_for_arm");
+    let s = repeat_until(&bus, &arm, &state(first), |s| waited(s) >= 15).await;
+    let shown_first = counter(&s, "frames");
+    let s = repeat_until(&bus, &arm, &state(first), |s| waited(s) >= 25).await;
+    assert_eq!(counter(&s, "frames"), shown_first, "a frame without a newer arm state: {s:?}");
     let second = ugrasp_msgs::Time::now();
-    arm.put(&state(second)).await.unwrap();
-    tokio::time::sleep(Duration::from_millis(800)).await;
+    let s = repeat_until(&bus, &arm, &state(second), |s| counter(s, "frames") > shown_first).await;
+    let since = waited(&s);
+    let s = repeat_until(&bus, &arm, &state(second), |s| waited(s) >= since + 15).await;
+    assert_eq!(counter(&s, "frames"), shown_first + 1, "one frame per new arm state: {s:?}");
+    assert_eq!(s.rejected, 0, "{}", s.last_error);
     let mut stamps = Vec::new();
     while let Ok(Some(f)) = tokio::time::timeout(Duration::from_millis(100), frames.recv()).await {
         stamps.push(f.msg.header.stamp);
     }
-    // Every frame has a stamp of its own, later than the one before; those showing the arm
-    // carry its state's stamp, once each.
+    // Every frame received has a stamp of its own, later than the one before; once the arm is
+    // seen, frames carry its states' stamps and no other.
     assert!(stamps.windows(2).all(|w| w[0] < w[1]), "{stamps:?}");
-    assert_eq!(stamps.iter().filter(|&&t| t == first).count(), 1, "{stamps:?}");
-    assert_eq!(stamps.iter().filter(|&&t| t == second).count(), 1, "{stamps:?}");
-    assert_eq!(stamps.last(), Some(&second), "no frame after the last state: {stamps:?}");
-    let s = wait_status(&bus, "world", T, |s| counter(s, "frames_waiting_for_arm") >= 10).await;
-    assert_eq!(s.rejected, 0, "{}", s.last_error);
+    assert!(stamps.iter().filter(|&&t| t == first || t == second).count() >= 1, "{stamps:?}");
+    let arm_seen = stamps.iter().position(|&t| t == first || t == second).unwrap();
+    assert!(stamps[arm_seen..].iter().all(|&t| t == first || t == second), "{stamps:?}");
     bus.session().close().await.unwrap();
+}
+
+/// Puts `msg` every 100 ms until the world's status satisfies `pred`; returns that status.
+async fn repeat_until(
+    bus: &ugrasp_bus::Bus,
+    publisher: &ugrasp_bus::Publisher<ugrasp_msgs::JointState>,
+    msg: &ugrasp_msgs::JointState,
+    pred: impl Fn(&ugrasp_msgs::NodeStatus) -> bool,
+) -> ugrasp_msgs::NodeStatus {
+    let deadline = tokio::time::Instant::now() + T;
+    loop {
+        publisher.put(msg).await.unwrap();
+        let s = status(bus, "world").await;
+        if pred(&s) {
+            return s;
+        }
+        assert!(tokio::time::Instant::now() < deadline, "the world's status never matched within {T:?}: {s:?}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
 }
 
 #[test]

@@ -332,7 +332,6 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
         wait_for_graph(&ctx, &params).await;
     }
     let mut lockstep = Lockstep::new(params.lockstep(), clock.now(), Instant::now());
-    let mut frames: u64 = 0;
     // The stamp of the last frame published on the wall clock.
     let mut last_stamp: Option<Time> = None;
     let mut render_ms = 0.0f64;
@@ -354,10 +353,11 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
     );
     // Renders and publishes a frame of the arm as last seen; returns its stamp (none if it
     // could not be made) and the rendering time (ms).
-    let render_frame = |world: &mut World, frames: &mut u64, now: Time| {
+    let render_frame = |world: &mut World, now: Time| {
         let (q, stamp) = world.latest.as_ref().map_or_else(|| (OBSERVATION.to_vec(), now), |(q, t, _)| (q.clone(), *t));
         let base_t_camera = world.arm.forward(&q).map(|hand| hand * ee_t_camera);
-        *frames += 1;
+        // Counted as rendered, live: a status read between two frames says how many there were.
+        stats.add("frames", 1);
         let noise_seed = world.noise_seed(&q);
         let (scene, frame_id, sensor) = (world.scene.clone(), mount.frame.clone(), sensor.clone());
         let (color, depth, info_pub, mask) = (&color, &depth, &info_pub, &mask);
@@ -442,7 +442,6 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
                     warn!("{e}");
                 }
                 stats.set("render_ms", render_ms.round() as u64);
-                stats.set("frames", frames);
             }
             // The wall clock: a frame every period.
             now = frame_tick.tick(), if clock_source.is_none() => {
@@ -453,7 +452,7 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
                 if world.latest.as_ref().is_some_and(|(_, t, _)| Some(*t) <= last_stamp) {
                     stats.add("frames_waiting_for_arm", 1);
                 } else {
-                    let (stamp, ms) = render_frame(&mut world, &mut frames, now).await;
+                    let (stamp, ms) = render_frame(&mut world, now).await;
                     render_ms = ms;
                     last_stamp = stamp.or(last_stamp);
                 }
@@ -487,7 +486,7 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
         reset_if_due(&mut world, now, &scenes, &stats).await;
         if lockstep.step_done(now, Instant::now()) {
             let observing = world.observing();
-            let (stamp, ms) = render_frame(&mut world, &mut frames, now).await;
+            let (stamp, ms) = render_frame(&mut world, now).await;
             render_ms = ms;
             if let Some(stamp) = stamp {
                 lockstep.rendered(stamp, observing, Instant::now());
