@@ -85,3 +85,35 @@ fn synth_then_label_skips_a_damaged_sample_and_draws_the_others() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--families"), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+#[test]
+fn synth_draws_a_randomized_world_from_a_file_and_refuses_a_bad_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/world/randomized.toml");
+    let data = dir.path().join("randomized");
+    let out = Command::new(env!("CARGO_BIN_EXE_ugrasp"))
+        .args(["synth", "--n", "4", "--seed", "2", "--world", world, "--out"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // The report counts the factors drawn; the index keeps the ranges, so the scenes can be
+    // made again from it.
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("depth model:") || stdout.contains("table:"), "{stdout}");
+    let index: serde_json::Value = serde_json::from_slice(&std::fs::read(data.join("dataset.json")).unwrap()).unwrap();
+    assert!(index["generator"]["config"]["world"]["depth"]["stereo"].is_object(), "{index}");
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[lights]\nshadows = 2.0\n").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ugrasp"))
+        .args(["synth", "--n", "1", "--world"])
+        .arg(&bad)
+        .arg("--out")
+        .arg(dir.path().join("never"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("--world") && stderr.contains("bad.toml") && stderr.contains("lights.shadows"), "{stderr}");
+    assert!(!dir.path().join("never").exists(), "a refused run made its folder");
+}

@@ -295,5 +295,5 @@ pub fn table_frame(stamp: ugrasp_msgs::Time) -> ugrasp_sim::Frame {
     let scene = ugrasp_sim::Scene::empty(0.0, 0);
     let pose = ugrasp_sim::looking_down(0.0, -0.5, 0.6);
     let header = ugrasp_msgs::Header::new(stamp, "cam");
-    ugrasp_sim::camera_frame(&scene, &small_camera(), &pose, &ugrasp_sim::DepthSensor::ideal(), 0, header, 1)
+    ugrasp_sim::camera_frame(&scene, &small_camera(), &pose, &ugrasp_sim::Look::fixed("ideal").unwrap(), 0, header, 1)
 }

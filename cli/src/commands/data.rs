@@ -10,6 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use ugrasp_data::{codec, label_objects, overlay, LoadSummary, ObjectLabel};
 use ugrasp_sim::synth::{generate, Family, SynthConfig, SynthReport};
+use ugrasp_sim::WorldRanges;
 
 /// A progress bar with rate and time left (drawn only on a terminal).
 pub fn progress_bar(len: usize, what: &str) -> ProgressBar {
@@ -70,6 +71,11 @@ pub struct SynthArgs {
     /// Side-view elevations above the table (deg; top-down is 90).
     #[arg(long, value_delimiter = ',', default_value = "0,22.5,45")]
     pub side_elevations: Vec<f64>,
+    /// A randomized world's ranges (e.g. `config/world/randomized.toml`): each view's camera,
+    /// lights, table, object appearances, colour pipeline and depth model drawn from them.
+    /// Without it, the fixed world (the live world's look).
+    #[arg(long)]
+    pub world: Option<PathBuf>,
     /// Threads (0: every core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -84,6 +90,7 @@ impl SynthArgs {
             objects: [self.objects[0], self.objects[1]],
             side_share: self.side_share,
             side_elevations_deg: self.side_elevations.clone(),
+            world: self.world.as_deref().map(WorldRanges::from_file).transpose().context("--world")?,
             ..SynthConfig::default()
         };
         config.validate().map_err(anyhow::Error::msg)?;
@@ -121,7 +128,13 @@ pub fn cores() -> usize {
 
 /// Prints the judge's verdict on the labels, per family.
 pub fn print_report(report: &SynthReport) {
-    println!("views (elevation deg: samples): {:?}", report.views);
+    // A side or straight-down view is named by its elevation, a pitched one by its bucket.
+    let view = |v: &str| if v.parse::<f64>().is_ok() { format!("{v}°") } else { v.to_owned() };
+    println!("views (elevation deg or pitch: samples): {:?}", report.views);
+    for (factor, values) in report.factors.iter().filter(|(_, values)| values.len() > 1) {
+        let counts: Vec<String> = values.iter().map(|(v, n)| format!("{v} {n}")).collect();
+        println!("  {factor}: {}", counts.join(", "));
+    }
     println!("ground-truth rectangles per sample: {:.1}", report.rects_per_sample);
     println!("label grasps the judge says hold, per family:");
     for (name, f) in &report.families {
@@ -137,15 +150,17 @@ pub fn print_report(report: &SynthReport) {
         let views: Vec<String> = f
             .by_view
             .iter()
-            .map(|(v, [n, held])| format!("{v}°: {held}/{n} ({:.0} %)", 100.0 * *held as f64 / (*n).max(1) as f64))
+            .map(|(v, [n, held])| {
+                format!("{}: {held}/{n} ({:.0} %)", view(v), 100.0 * *held as f64 / (*n).max(1) as f64)
+            })
             .collect();
-        println!("  {:<12} by view elevation: {}", "", views.join(", "));
+        println!("  {:<12} by view: {}", "", views.join(", "));
         let reach: Vec<String> = f
             .by_view
             .iter()
             .map(|(v, [n, _])| {
                 let held = f.reach_by_view.get(v).copied().unwrap_or(0);
-                format!("{v}°: {held}/{n} ({:.0} %)", 100.0 * held as f64 / (*n).max(1) as f64)
+                format!("{}: {held}/{n} ({:.0} %)", view(v), 100.0 * held as f64 / (*n).max(1) as f64)
             })
             .collect();
         println!(

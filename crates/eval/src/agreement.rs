@@ -188,11 +188,11 @@ pub fn agreement(
                 ..rect
             };
             for (source, r) in [("label", rect), ("perturbed", perturbed)] {
-                let Some(g) = image_grasp(&r, ideal, sample.width, camera) else { continue };
+                let Some(g) = image_grasp(&r, ideal, sample.width, &view.camera) else { continue };
                 let t0 = Instant::now();
-                let j = view.judge(camera, &g);
+                let j = view.judge(&g);
                 let t1 = Instant::now();
-                let o = view.try_in_engine(camera, &g, &run.physics)?;
+                let o = view.try_in_engine(&g, &run.physics)?;
                 let t2 = Instant::now();
                 judge_s += (t1 - t0).as_secs_f64();
                 physics_s += (t2 - t1).as_secs_f64();

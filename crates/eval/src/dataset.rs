@@ -110,6 +110,9 @@ pub struct Row {
     pub judged_accuracy: Option<f64>,
     /// The judged samples by family and view.
     pub by_family: Vec<FamilyRow>,
+    /// The judged samples by each factor the generator drew (pitch bucket, depth model, lights,
+    /// shadows, table) that took more than one value.
+    pub by_factor: Vec<FactorRow>,
     /// Sample by sample against the first model (every model but the first).
     pub paired: Option<Paired>,
     /// Mean validation loss.
@@ -124,8 +127,8 @@ pub struct Row {
 pub struct FamilyRow {
     /// The generator's family.
     pub family: &'static str,
-    /// `top-down` or `side`.
-    pub view: &'static str,
+    /// `top-down`, `pitched` (more than 10° from straight down) or `side`.
+    pub view: String,
     /// Samples.
     pub samples: usize,
     /// Rectangle hits.
@@ -189,6 +192,21 @@ impl CsvRow {
     }
 }
 
+/// The judged samples that one factor of the generator's draw took one value in.
+#[derive(Debug, Default, Serialize)]
+pub struct FactorRow {
+    /// The factor (`pitch`, `depth model`, `lights`, `shadows`, `table`).
+    pub factor: &'static str,
+    /// Its value.
+    pub value: String,
+    /// Samples.
+    pub samples: usize,
+    /// Rectangle hits.
+    pub hits: usize,
+    /// Top grasps that held.
+    pub judged_held: usize,
+}
+
 /// The sample's top grasp tried by the judge on the scene it was made from, as the loop would
 /// execute it (perception's depth at the centre, its opening), and that scene; no grasp found is a miss. `None`
 /// where the scene cannot be made again (a sample the generator does not name so, or one whose
@@ -211,7 +229,7 @@ fn trial(source: &SynthSource, s: &Scored<'_>) -> Option<(Judgement, SynthView)>
         angle: f64::from(g.angle),
         width_m: f64::from(g.width_m),
     };
-    Some((view.judge(&source.camera, &grasp), view))
+    Some((view.judge(&grasp), view))
 }
 
 /// Scores each model of `eval` on its dataset. `progress(model, done, total)` is called as
@@ -265,7 +283,8 @@ pub fn score(
             None => None,
         };
         let (mut drawn, mut figure_errors) = (0usize, Vec::new());
-        let mut by_family: BTreeMap<(&'static str, &'static str), FamilyRow> = BTreeMap::new();
+        let mut by_family: BTreeMap<(&'static str, String), FamilyRow> = BTreeMap::new();
+        let mut by_factor: BTreeMap<(&'static str, String), FactorRow> = BTreeMap::new();
         let mut outcomes = Outcomes::new();
         let mut on_scored = |s: Scored<'_>| {
             let tried = source.as_ref().ok().and_then(|src| trial(src, &s));
@@ -275,8 +294,21 @@ pub fn score(
                 (s.top.is_some_and(|t| t.hit), judgement.as_ref().map(|j| j.held.is_some())),
             );
             if let (Some((j, view)), Some(folder)) = (&tried, &folder) {
-                let key = (view.family.name(), if view.elevation_deg == 90.0 { "top-down" } else { "side" });
-                let row = by_family.entry(key).or_insert_with(|| FamilyRow {
+                let factors = view.factors();
+                let hit = usize::from(s.top.is_some_and(|t| t.hit));
+                for (factor, value) in factors.iter().filter(|(f, _)| !matches!(*f, "family" | "view")) {
+                    let row = by_factor.entry((factor, value.clone())).or_insert_with(|| FactorRow {
+                        factor,
+                        value: value.clone(),
+                        ..FactorRow::default()
+                    });
+                    row.samples += 1;
+                    row.hits += hit;
+                    row.judged_held += usize::from(j.held.is_some());
+                }
+                let kind = factors.iter().find(|(f, _)| *f == "view").map_or(String::new(), |(_, v)| v.clone());
+                let key = (view.family.name(), kind);
+                let row = by_family.entry(key.clone()).or_insert_with(|| FamilyRow {
                     family: key.0,
                     view: key.1,
                     ..FamilyRow::default()
@@ -331,6 +363,12 @@ pub fn score(
             judged_held,
             judged_accuracy: (judged > 0).then(|| judged_held as f64 / judged as f64),
             by_family: by_family.into_values().collect(),
+            by_factor: {
+                // A factor that took one value says nothing about where the network breaks.
+                let varied = |factor: &str| by_factor.keys().filter(|(f, _)| *f == factor).count() > 1;
+                let varied: Vec<&'static str> = by_factor.keys().map(|(f, _)| *f).filter(|f| varied(f)).collect();
+                by_factor.into_values().filter(|r| varied.contains(&r.factor)).collect()
+            },
             paired: first_outcomes.as_ref().map(|(name, first)| Paired::new(name, first, &outcomes)),
             loss: e.loss,
             skipped: e.skipped.into_iter().chain(figure_errors).collect(),
@@ -405,6 +443,17 @@ impl DatasetReport {
                     share(f.reach_labels_hold, f.labels)
                 );
             }
+            for f in &r.by_factor {
+                let share = |k: usize, n: usize| format!("{k}/{n} ({:.0} %)", 100.0 * k as f64 / n.max(1) as f64);
+                let _ = writeln!(
+                    out,
+                    "  {:<12} {:<12} rectangles {:<16} trials {}",
+                    f.factor,
+                    f.value,
+                    share(f.hits, f.samples),
+                    share(f.judged_held, f.samples)
+                );
+            }
             if let Some(p) = &r.paired {
                 let _ = writeln!(
                     out,
@@ -458,25 +507,35 @@ impl DatasetReport {
                 r.loss
             );
         }
-        if self.rows.iter().any(|r| !r.by_family.is_empty()) {
-            out.push_str(
-                "\n| model | family | view | samples | rectangles | trials held |\n|---|---|---|---|---|---|\n",
-            );
-            for r in &self.rows {
-                for f in &r.by_family {
-                    let _ = writeln!(
-                        out,
-                        "| {} | {} | {} | {} | {} | {} |",
-                        model_name(&r.model),
-                        f.family,
-                        f.view,
-                        f.samples,
-                        percent(f.hits, f.samples),
-                        percent(f.judged_held, f.samples)
-                    );
-                }
+        // The breakdowns: per model, a row per (family, view) and per factor's value.
+        type Cells = (String, String, usize, usize, usize);
+        let mut breakdown = |columns: &str, cells: &dyn Fn(&Row) -> Vec<Cells>| {
+            let rows: Vec<(&Row, Cells)> =
+                self.rows.iter().flat_map(|r| cells(r).into_iter().map(move |c| (r, c))).collect();
+            if rows.is_empty() {
+                return;
             }
-        }
+            let _ = write!(
+                out,
+                "\n| model | {columns} | samples | rectangles | trials held |\n|---|---|---|---|---|---|\n"
+            );
+            for (r, (a, b, samples, hits, held)) in rows {
+                let (name, hits, held) = (model_name(&r.model), percent(hits, samples), percent(held, samples));
+                let _ = writeln!(out, "| {name} | {a} | {b} | {samples} | {hits} | {held} |");
+            }
+        };
+        breakdown("family | view", &|r| {
+            r.by_family
+                .iter()
+                .map(|f| (f.family.to_owned(), f.view.clone(), f.samples, f.hits, f.judged_held))
+                .collect()
+        });
+        breakdown("factor | value", &|r| {
+            r.by_factor
+                .iter()
+                .map(|f| (f.factor.to_owned(), f.value.clone(), f.samples, f.hits, f.judged_held))
+                .collect()
+        });
         let compared: Vec<&Row> = self.rows.iter().filter(|r| r.paired.is_some()).collect();
         if !compared.is_empty() {
             out.push_str(

@@ -5,9 +5,9 @@ use ugrasp_msgs::{CameraInfo, Header, Image, SceneDescription, SceneObject, Time
 use ugrasp_robot::nalgebra::{Isometry3, Vector3};
 use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, BASE_LINK, OBSERVATION};
 
-use crate::render::render;
+use crate::randomize::Look;
+use crate::render::render_lit;
 use crate::scene::Scene;
-use crate::sensor::DepthSensor;
 
 /// One camera frame: color, depth, calibration and object mask with the same stamp.
 #[derive(Debug, Clone)]
@@ -22,19 +22,23 @@ pub struct Frame {
     pub mask: Image,
 }
 
-/// Renders the frame `camera` takes of `scene` from `base_t_camera`, through `sensor` with
-/// noise drawn from `noise_seed`, on `threads` threads.
+/// Renders the frame `camera` takes of `scene` from `base_t_camera` under `look`'s lights,
+/// through its colour pipeline and depth sensor with noise drawn from `noise_seed`, on
+/// `threads` threads.
 pub fn camera_frame(
     scene: &Scene,
     camera: &Camera,
     base_t_camera: &Isometry3<f64>,
-    sensor: &DepthSensor,
+    look: &Look,
     noise_seed: u64,
     header: Header,
     threads: usize,
 ) -> Frame {
-    let view = render(scene, camera, base_t_camera, threads);
-    let depth = sensor.measure(&view, noise_seed);
+    let mut view = render_lit(scene, camera, base_t_camera, &look.lighting, threads);
+    let depth = look.sensor.measure(&view, noise_seed);
+    if let Some(effects) = &look.image {
+        effects.apply(&mut view.color, view.width);
+    }
     let (w, h) = (camera.width, camera.height);
     Frame {
         color: Image::from_rgb8(header.clone(), w, h, view.color),
@@ -60,7 +64,7 @@ pub fn observation_frame(camera: &Camera, seed: u64, stamp: Time) -> anyhow::Res
         &scene,
         camera,
         &base_t_camera,
-        &DepthSensor::default(),
+        &Look::fixed("sr300").map_err(anyhow::Error::msg)?,
         seed,
         Header::new(stamp, &CameraMount::shipped()?.frame),
         threads,

@@ -273,6 +273,10 @@ pub fn judge_image_grasp(
     judge(scene, gripper, &approach, &at, opening)
 }
 
+/// An object near a gripper box: its index, bounding sphere (centre, radius) and parts placed
+/// in the base frame.
+type NearObject = (usize, Vector3<f64>, f64, Vec<(Shape, Isometry3<f64>)>);
+
 enum Collision {
     Table(f64),
     /// The object, and which part met it ("a finger" or "the palm").
@@ -291,16 +295,27 @@ fn collision(scene: &Scene, gripper: &Gripper, pose: &Isometry3<f64>, opening_m:
         if depth > SLACK_M {
             return Some(Collision::Table(depth));
         }
-        // Only objects whose bounding spheres reach the box.
-        let near: Vec<usize> = (0..scene.objects.len())
-            .filter(|&o| {
+        // Only objects whose bounding spheres reach the box, each with its parts' poses composed
+        // once (the same arithmetic as `Object::contains`, so the same verdicts).
+        let near: Vec<NearObject> = (0..scene.objects.len())
+            .filter_map(|o| {
                 let (c, r) = scene.objects[o].bounding_sphere();
-                (c - world.translation.vector).norm() <= r + half.norm()
+                ((c - world.translation.vector).norm() <= r + half.norm())
+                    .then(|| (o, c, r + 1e-9, scene.objects[o].part_poses().collect()))
             })
             .collect();
         if near.is_empty() {
             continue;
         }
+        let inside = |p: &Vector3<f64>| {
+            near.iter().find(|(_, c, r, parts)| {
+                // Outside the bounding sphere no part can hold the point.
+                (p - c).norm_squared() <= r * r
+                    && parts.iter().any(|(shape, pose)| {
+                        shape.contains(&pose.inverse_transform_vector(&(p - pose.translation.vector)))
+                    })
+            })
+        };
         // A grid over each box, 5 mm or finer, shrunk by the slack.
         let inner = half.map(|h| (h - SLACK_M).max(0.0));
         let steps = inner.map(|h| ((2.0 * h / 0.005).ceil() as usize).max(1));
@@ -309,8 +324,8 @@ fn collision(scene: &Scene, gripper: &Gripper, pose: &Isometry3<f64>, opening_m:
                 for k in 0..=steps.z {
                     let f = |n: usize, s: usize, h: f64| -h + 2.0 * h * n as f64 / s as f64;
                     let p = world * Point3::new(f(i, steps.x, inner.x), f(j, steps.y, inner.y), f(k, steps.z, inner.z));
-                    if let Some(&o) = near.iter().find(|&&o| scene.objects[o].contains(&p.coords)) {
-                        return Some(Collision::Object(o, part));
+                    if let Some((o, ..)) = inside(&p.coords) {
+                        return Some(Collision::Object(*o, part));
                     }
                 }
             }

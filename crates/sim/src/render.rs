@@ -14,6 +14,8 @@ pub struct View {
     pub width: usize,
     /// Height (px).
     pub height: usize,
+    /// The camera's horizontal focal length (px): what a stereo sensor's disparity scales by.
+    pub focal_px: f64,
     /// rgb8, row-major.
     pub color: Vec<u8>,
     /// Depth along the optical axis (m); 0 where a ray hits nothing.
@@ -52,21 +54,38 @@ pub fn look_at(eye: &Vector3<f64>, target: &Vector3<f64>, x_hint: &Vector3<f64>)
     Isometry3::from_parts(Translation3::from(*eye), UnitQuaternion::from_rotation_matrix(&rotation))
 }
 
-/// How the scene is lit: one distant light and an ambient term.
+/// A distant light.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Lighting {
+pub struct Light {
     /// Direction towards the light (base frame, unit).
     pub direction: Vector3<f64>,
+    /// Its strength on a surface facing it, per RGB channel (a white light has three equal).
+    pub color: [f64; 3],
+}
+
+/// How the scene is lit: distant lights, an ambient term, and whether objects cast shadows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lighting {
+    /// The lights.
+    pub lights: Vec<Light>,
     /// Share of the albedo seen without direct light.
     pub ambient: f64,
-    /// Strength of the direct light.
-    pub diffuse: f64,
+    /// Whether a light reaches a surface only where no object stands in its way (a shadow ray
+    /// per light and pixel).
+    pub shadows: bool,
+}
+
+impl Lighting {
+    /// One white light of strength `diffuse` from `direction`, no shadows.
+    pub fn single(direction: Vector3<f64>, ambient: f64, diffuse: f64) -> Self {
+        Self { lights: vec![Light { direction, color: [diffuse; 3] }], ambient, shadows: false }
+    }
 }
 
 impl Default for Lighting {
     /// Above, a little to the side.
     fn default() -> Self {
-        Self { direction: Vector3::new(0.3, 0.2, 1.0).normalize(), ambient: 0.35, diffuse: 0.65 }
+        Self::single(Vector3::new(0.3, 0.2, 1.0).normalize(), 0.35, 0.65)
     }
 }
 
@@ -89,6 +108,7 @@ pub fn render_lit(
     let mut view = View {
         width: w,
         height: h,
+        focal_px: camera.fx,
         color: vec![0; w * h * 3],
         depth: vec![0.0; w * h],
         mask: vec![0; w * h],
@@ -98,8 +118,16 @@ pub fn render_lit(
     };
     let threads = threads.clamp(1, h.max(1));
     let rows_per_band = h.div_ceil(threads);
-    let light = lighting.direction;
-    let (ambient, diffuse_share) = (lighting.ambient, lighting.diffuse);
+    let ambient = lighting.ambient;
+    // A highlight takes its light's hue at the full strength of a white one (0.7).
+    let tints: Vec<[f64; 3]> = lighting
+        .lights
+        .iter()
+        .map(|l| {
+            let top = l.color.iter().fold(0.0f64, |m, &x| m.max(x)).max(1e-9);
+            l.color.map(|x| x / top)
+        })
+        .collect();
     let origin = base_t_camera.translation.vector;
     std::thread::scope(|s| {
         let bands = view
@@ -112,7 +140,7 @@ pub fn render_lit(
             .zip(view.shiny.chunks_mut(rows_per_band * w))
             .enumerate();
         for (band, (((((color, depth), mask), facing), albedo), shiny)) in bands {
-            let cast = &cast;
+            let (cast, tints) = (&cast, &tints);
             s.spawn(move || {
                 for (i, d) in depth.iter_mut().enumerate() {
                     let (u, v) = (i % w, band * rows_per_band + i / w);
@@ -127,14 +155,31 @@ pub fn render_lit(
                     let material = hit.object.map_or(&scene.table, |o| &scene.objects[o].material);
                     let base = material.albedo_at(&hit.local);
                     let to_camera = -ray.dir;
-                    let diffuse = hit.normal.dot(&light).max(0.0);
-                    let specular = if material.shiny {
-                        hit.normal.dot(&(light + to_camera).normalize()).max(0.0).powi(40) * 0.7
-                    } else {
-                        0.0
-                    };
+                    let at = ray.origin + ray.dir * hit.t + hit.normal * 1e-6;
+                    // Per channel: the direct light and the highlight reaching the surface.
+                    let (mut direct, mut highlight) = ([0.0f64; 3], [0.0f64; 3]);
+                    for (light, tint) in lighting.lights.iter().zip(tints) {
+                        let facing_light = hit.normal.dot(&light.direction);
+                        if facing_light <= 0.0 && !material.shiny {
+                            continue;
+                        }
+                        if lighting.shadows
+                            && cast.cast_objects(&Ray { origin: at, dir: light.direction }, 10.0).is_some()
+                        {
+                            continue;
+                        }
+                        let specular = if material.shiny {
+                            hit.normal.dot(&(light.direction + to_camera).normalize()).max(0.0).powi(40) * 0.7
+                        } else {
+                            0.0
+                        };
+                        for c in 0..3 {
+                            direct[c] += light.color[c] * facing_light.max(0.0);
+                            highlight[c] += specular * tint[c];
+                        }
+                    }
                     for c in 0..3 {
-                        let value = f64::from(base[c]) * (ambient + diffuse_share * diffuse) + specular;
+                        let value = f64::from(base[c]) * (ambient + direct[c]) + highlight[c];
                         color[i * 3 + c] = (value.clamp(0.0, 1.0) * 255.0).round() as u8;
                     }
                     *d = (hit.t * dir_cam.z) as f32;

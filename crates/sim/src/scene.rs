@@ -92,6 +92,61 @@ pub enum Texture {
         /// The other color.
         second: [f32; 3],
     },
+    /// Smooth 3-D value noise of this feature size (m), blending the color into `second`.
+    Noise {
+        /// Feature size (m).
+        scale_m: f64,
+        /// The other color.
+        second: [f32; 3],
+    },
+    /// Wood-like rings this far apart (m) around an axis along the frame's x, bent by noise.
+    Wood {
+        /// Ring spacing (m).
+        period_m: f64,
+        /// The dark grain's color.
+        second: [f32; 3],
+    },
+    /// Specks: cells this big (m), a share `density` of them in `second`.
+    Speckle {
+        /// Speck size (m).
+        cell_m: f64,
+        /// Share of cells that are specks, in [0, 1].
+        density: f64,
+        /// The specks' color.
+        second: [f32; 3],
+    },
+}
+
+/// A number in [0, 1) fixed by an integer lattice point: the procedural textures' randomness,
+/// the same on every machine.
+fn lattice_hash(x: i64, y: i64, z: i64) -> f64 {
+    let key = (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ (z as u64).wrapping_mul(0x1656_67B1_9E37_79F9);
+    (SplitMix(key).next_u64() >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// Smooth value noise in [0, 1] at `p` (lattice units): trilinear over the lattice's hashes
+/// with a smoothstep fade.
+fn value_noise(p: &Vector3<f64>) -> f64 {
+    let cell = p.map(f64::floor);
+    let f = (p - cell).map(|t| t * t * (3.0 - 2.0 * t));
+    let (x, y, z) = (cell.x as i64, cell.y as i64, cell.z as i64);
+    let mut sum = 0.0;
+    for corner in 0..8 {
+        let (dx, dy, dz) = (corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);
+        let weight = (if dx == 1 { f.x } else { 1.0 - f.x })
+            * (if dy == 1 { f.y } else { 1.0 - f.y })
+            * (if dz == 1 { f.z } else { 1.0 - f.z });
+        sum += weight * lattice_hash(x + dx, y + dy, z + dz);
+    }
+    sum
+}
+
+/// `a` blended into `b` by `t` in [0, 1].
+fn blend(a: [f32; 3], b: [f32; 3], t: f64) -> [f32; 3] {
+    let t = t.clamp(0.0, 1.0) as f32;
+    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
 }
 
 /// How a surface looks to the color and depth cameras.
@@ -121,6 +176,25 @@ impl Material {
             Texture::Checker { cell_m, second } => {
                 let cell = |v: f64| (v / cell_m).floor() as i64;
                 if odd(cell(local.x) + cell(local.y) + cell(local.z)) {
+                    second
+                } else {
+                    self.color
+                }
+            }
+            Texture::Noise { scale_m, second } => {
+                // Two octaves: blotches with finer grain in them.
+                let p = local / scale_m;
+                blend(self.color, second, 0.7 * value_noise(&p) + 0.3 * value_noise(&(p * 2.7)))
+            }
+            Texture::Wood { period_m, second } => {
+                let bend = 0.8 * value_noise(&(local / (period_m * 3.0)));
+                let rings = (local.y.hypot(local.z + 7.0 * period_m) / period_m + bend).fract();
+                // Dark late-wood in a thin band of each ring.
+                blend(self.color, second, ((rings - 0.75) / 0.25).max(0.0) * 0.9)
+            }
+            Texture::Speckle { cell_m, density, second } => {
+                let cell = (local / cell_m).map(f64::floor);
+                if lattice_hash(cell.x as i64, cell.y as i64, cell.z as i64) < density {
                     second
                 } else {
                     self.color

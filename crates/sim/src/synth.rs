@@ -21,9 +21,9 @@ use ugrasp_robot::{Camera, ImageGrasp, PlanConfig, SplitMix};
 use crate::attempt::{try_grasp, Outcome, TrialMotion};
 use crate::judge::{image_grasp_pose, judge_image_grasp, Gripper, Judgement};
 use crate::physics::PhysicsConfig;
+use crate::randomize::{Look, WorldRanges};
 use crate::render::{look_at, render_lit, Lighting};
 use crate::scene::{ObjectKind, Scene, SceneConfig};
-use crate::sensor::DepthSensor;
 
 /// An object family of the paper's test sets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -100,6 +100,11 @@ pub struct SynthConfig {
     pub min_area_px: usize,
     /// Metres per step of the 16-bit depth PNGs.
     pub depth_unit_m: f64,
+    /// The randomized world's ranges (`config/world/randomized.toml`): each view's camera,
+    /// lights, table, object appearances, image effects and depth model drawn from them. None:
+    /// the fixed world (one white light, the checkered table, the SR300 model).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub world: Option<WorldRanges>,
 }
 
 impl Default for SynthConfig {
@@ -116,6 +121,7 @@ impl Default for SynthConfig {
             angles_through_centre: 12,
             min_area_px: 30,
             depth_unit_m: 0.0001,
+            world: None,
         }
     }
 }
@@ -143,6 +149,9 @@ impl SynthConfig {
         }
         if !(self.depth_unit_m > 0.0 && self.depth_unit_m * 65535.0 >= 1.5) {
             return Err(format!("depth_unit_m: positive and reaching 1.5 m in 16 bits, got {}", self.depth_unit_m));
+        }
+        if let Some(world) = &self.world {
+            world.validate().map_err(|e| format!("world.{e}"))?;
         }
         Ok(())
     }
@@ -188,6 +197,11 @@ pub struct Synthesized {
     pub family: Family,
     /// Elevation of the view (deg; 90 is top-down).
     pub elevation_deg: f64,
+    /// The view as the report counts it: the elevation of a side or straight-down view (deg),
+    /// or the pitch bucket of a pitched one (`pitch 15–30°`).
+    pub view: String,
+    /// What the view was drawn with ([`SynthView::factors`]).
+    pub factors: Vec<(&'static str, String)>,
     /// The judge on each label grasp.
     pub checks: Vec<LabelCheck>,
     /// Sampled grasps tried and accepted.
@@ -209,28 +223,32 @@ pub struct SynthView {
     pub family: Family,
     /// The objects on the table.
     pub scene: Scene,
+    /// The camera: the generator's, or intrinsics drawn from the world's ranges.
+    pub camera: Camera,
     /// The camera's pose in the base frame.
     pub base_t_camera: Isometry3<f64>,
     /// Elevation of the view (deg; 90 is top-down).
     pub elevation_deg: f64,
-    /// The light it was rendered under.
-    pub lighting: Lighting,
+    /// Whether it is one of the side views (else from above, straight down or pitched).
+    pub side: bool,
+    /// The lights, table, image effects and depth sensor it was made with.
+    pub look: Look,
     /// The seed of the depth sensor's noise.
     pub noise_seed: u64,
 }
 
 impl SynthView {
-    /// Sample `i` of the dataset of `seed`: the scene and view behind its files.
-    pub fn of(config: &SynthConfig, seed: u64, i: usize) -> Self {
-        Self::draw(config, seed, i).0
+    /// Sample `i` of the dataset of `seed` made with `camera`: the scene and view behind its files.
+    pub fn of(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) -> Self {
+        Self::draw(config, camera, seed, i).0
     }
 
     /// The view, and the generator as it stands after drawing it (the sample's grasps draw on).
-    fn draw(config: &SynthConfig, seed: u64, i: usize) -> (Self, SplitMix) {
+    fn draw(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) -> (Self, SplitMix) {
         let mut rng = SplitMix(seed.rotate_left(17) ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5917_7E57);
         let family = config.families[(rng.next_u64() % config.families.len() as u64) as usize];
         let scene_config = SceneConfig { objects: config.objects, kinds: family.kinds(), ..SceneConfig::default() };
-        let scene = Scene::random(&scene_config, rng.next_u64());
+        let mut scene = Scene::random(&scene_config, rng.next_u64());
 
         // The view: top-down over the table's centre, or from the side at an elevation.
         let centre = Vector3::new(
@@ -241,7 +259,7 @@ impl SynthView {
         let distance = rng.range(config.distance_m[0], config.distance_m[1]);
         let yaw = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
         let side = rng.uniform() < config.side_share;
-        let elevation_deg = if side {
+        let mut elevation_deg = if side {
             config.side_elevations_deg[(rng.next_u64() % config.side_elevations_deg.len() as u64) as usize]
         } else {
             90.0
@@ -256,34 +274,81 @@ impl SynthView {
         } else {
             (centre, centre + Vector3::z() * distance, horizontal)
         };
-        let base_t_camera = look_at(&eye, &target, &x_hint);
-        let lighting = Lighting {
-            direction: Vector3::new(rng.range(-0.6, 0.6), rng.range(-0.6, 0.6), 1.0).normalize(),
-            ambient: rng.range(0.25, 0.45),
-            diffuse: rng.range(0.5, 0.8),
-        };
+        let mut base_t_camera = look_at(&eye, &target, &x_hint);
+        let lighting = Lighting::single(
+            Vector3::new(rng.range(-0.6, 0.6), rng.range(-0.6, 0.6), 1.0).normalize(),
+            rng.range(0.25, 0.45),
+            rng.range(0.5, 0.8),
+        );
         let noise_seed = rng.next_u64();
-        (Self { family, scene, base_t_camera, elevation_deg, lighting, noise_seed }, rng)
+        let mut look = Look { lighting, ..Look::fixed("sr300").expect("a known model") };
+        let mut camera = *camera;
+        if let Some(world) = &config.world {
+            // A stream of its own: the fixed world's draws above, and the grasps drawn after
+            // them, stay what they were.
+            let mut looks = SplitMix(seed.rotate_left(29) ^ (i as u64).wrapping_mul(0xD1B5_4A32_D192_ED03) ^ 0x10C4);
+            camera = world.draw_intrinsics(&camera, &mut looks);
+            let c = &world.camera;
+            let (pitch, roll) =
+                (looks.range(c.pitch_deg[0], c.pitch_deg[1]), looks.range(c.roll_deg[0], c.roll_deg[1]));
+            let distance = looks.range(c.distance_m[0], c.distance_m[1]);
+            if !side {
+                base_t_camera = WorldRanges::pitched_view(&centre, distance, pitch, yaw, roll);
+                elevation_deg = 90.0 - pitch;
+            }
+            look = world.draw_look(&mut looks);
+            world.restyle_objects(&mut scene, &mut looks);
+            scene.table = look.table;
+        }
+        (Self { family, scene, camera, base_t_camera, elevation_deg, side, look, noise_seed }, rng)
+    }
+
+    /// What the view was drawn with, as (factor, value) pairs: what `ugrasp eval` breaks its
+    /// figures down by (family, view, pitch bucket, depth model, lights, shadows, table).
+    pub fn factors(&self) -> Vec<(&'static str, String)> {
+        let pitch = 90.0 - self.elevation_deg;
+        let view = if self.side {
+            "side"
+        } else if pitch < 10.0 {
+            "top-down"
+        } else {
+            "pitched"
+        };
+        // Pitched views by 15° bucket; the side views at their own few pitches.
+        let bucket = (pitch / 15.0).floor() * 15.0;
+        let pitch_label =
+            if self.side { format!("{pitch}° (side)") } else { format!("{bucket:.0}–{:.0}°", bucket + 15.0) };
+        vec![
+            ("family", self.family.name().to_owned()),
+            ("view", view.to_owned()),
+            ("pitch", pitch_label),
+            ("depth model", self.look.depth_model.clone()),
+            ("lights", self.look.lighting.lights.len().to_string()),
+            ("shadows", if self.look.lighting.shadows { "yes" } else { "no" }.to_owned()),
+            ("table", self.look.table_look.clone()),
+        ]
     }
 
     /// The world's grasp judge on `grasp`, executed the way the loop would (the planner's
     /// default pose, grasp depth, approach and opening; the default gripper).
-    pub fn judge(&self, camera: &Camera, grasp: &ImageGrasp) -> Judgement {
-        judge_image_grasp(&self.scene, &Gripper::default(), camera, &self.base_t_camera, grasp, &PlanConfig::default())
+    pub fn judge(&self, grasp: &ImageGrasp) -> Judgement {
+        judge_image_grasp(
+            &self.scene,
+            &Gripper::default(),
+            &self.camera,
+            &self.base_t_camera,
+            grasp,
+            &PlanConfig::default(),
+        )
     }
 
     /// `grasp` tried in the engine the way the loop would execute it (the planner's default
     /// pose, depth, approach, opening and lift; the default gripper): both verdicts. The scene
     /// is settled in the engine first, as the live world settles each scene.
-    pub fn try_in_engine(
-        &self,
-        camera: &Camera,
-        grasp: &ImageGrasp,
-        physics: &PhysicsConfig,
-    ) -> anyhow::Result<Outcome> {
+    pub fn try_in_engine(&self, grasp: &ImageGrasp, physics: &PhysicsConfig) -> anyhow::Result<Outcome> {
         let plan = PlanConfig::default();
         let (at, opening) =
-            image_grasp_pose(camera, &self.base_t_camera, grasp, &plan).map_err(|e| anyhow::anyhow!(e))?;
+            image_grasp_pose(&self.camera, &self.base_t_camera, grasp, &plan).map_err(|e| anyhow::anyhow!(e))?;
         Ok(try_grasp(&self.scene, &Gripper::default(), physics, &at, opening, &TrialMotion::default())?.0)
     }
 }
@@ -320,7 +385,7 @@ impl SynthSource {
     /// The scene and view behind the sample named `name`, if the generator names one so.
     pub fn view(&self, name: &str) -> Option<SynthView> {
         let i: usize = name.parse().ok()?;
-        (sample_name(i) == name).then(|| SynthView::of(&self.config, self.seed, i))
+        (sample_name(i) == name).then(|| SynthView::of(&self.config, &self.camera, self.seed, i))
     }
 }
 
@@ -338,13 +403,22 @@ pub fn synthesize_with(
     i: usize,
     change: impl FnOnce(&mut SynthView) -> anyhow::Result<()>,
 ) -> anyhow::Result<Synthesized> {
-    let (mut drawn, mut rng) = SynthView::draw(config, seed, i);
+    let (mut drawn, mut rng) = SynthView::draw(config, camera, seed, i);
     change(&mut drawn)?;
-    let SynthView { family, ref scene, ref base_t_camera, elevation_deg, ref lighting, noise_seed } = drawn;
+    let SynthView { family, ref scene, ref camera, ref base_t_camera, elevation_deg, ref look, noise_seed, .. } = drawn;
+    let factors = drawn.factors();
+    let view_key = if drawn.side || elevation_deg == 90.0 {
+        format!("{elevation_deg}")
+    } else {
+        format!("pitch {}", factors.iter().find(|f| f.0 == "pitch").map_or("", |f| f.1.as_str()))
+    };
 
     let t0 = Instant::now();
-    let view = render_lit(scene, camera, base_t_camera, lighting, 1);
-    let depth = DepthSensor::default().measure(&view, noise_seed);
+    let mut view = render_lit(scene, camera, base_t_camera, &look.lighting, 1);
+    let depth = look.sensor.measure(&view, noise_seed);
+    if let Some(effects) = &look.image {
+        effects.apply(&mut view.color, view.width);
+    }
     let t1 = Instant::now();
     let (w, h) = (view.width, view.height);
     let labels = label_objects_with_fields(&view.mask, w, h, config.min_area_px);
@@ -362,7 +436,7 @@ pub fn synthesize_with(
             return (false, "no depth at the grasp centre".to_owned());
         }
         let g = ImageGrasp { u: x, v: y, depth_m: z, angle, width_m: width_px * z / camera.fx };
-        let j = drawn.judge(camera, &g);
+        let j = drawn.judge(&g);
         (j.held.is_some(), j.reason)
     };
     // The metric's rectangles, each with whether it held when tried.
@@ -481,6 +555,8 @@ pub fn synthesize_with(
         sample,
         family,
         elevation_deg,
+        view: view_key,
+        factors,
         checks,
         sampled,
         seconds: [(t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64(), (t3 - t2).as_secs_f64()],
@@ -504,7 +580,7 @@ pub struct FamilyReport {
     pub sampled_accepted: usize,
     /// How many label grasps failed for each kind of reason.
     pub failures: BTreeMap<String, usize>,
-    /// Per view elevation (deg, 90 top-down): labels, and labels that hold.
+    /// Per view (elevation in deg, 90 top-down; or a pitch bucket): labels, and labels that hold.
     pub by_view: BTreeMap<String, [usize; 2]>,
     /// Labels on what the fingers can reach that the judge says hold.
     #[serde(default)]
@@ -521,10 +597,13 @@ pub struct SynthReport {
     pub samples: usize,
     /// Per family.
     pub families: BTreeMap<String, FamilyReport>,
-    /// Samples per view elevation (deg, 90 top-down).
+    /// Samples per view (elevation in deg, 90 top-down; or a pitch bucket).
     pub views: BTreeMap<String, usize>,
     /// Ground-truth rectangles per sample, on average.
     pub rects_per_sample: f64,
+    /// Samples per value of each factor the views were drawn with ([`SynthView::factors`]).
+    #[serde(default)]
+    pub factors: BTreeMap<String, BTreeMap<String, usize>>,
 }
 
 /// The reason's kind, for counting: its words with the object names and numbers taken out.
@@ -547,33 +626,38 @@ impl SynthReport {
     pub fn of(samples: &[Synthesized]) -> Self {
         let mut families: BTreeMap<String, FamilyReport> = BTreeMap::new();
         let mut views: BTreeMap<String, usize> = BTreeMap::new();
+        let mut factors: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
         let mut rects = 0;
         for s in samples {
+            for (factor, value) in &s.factors {
+                *factors.entry((*factor).to_owned()).or_default().entry(value.clone()).or_default() += 1;
+            }
             let f = families.entry(s.family.name().into()).or_default();
             f.samples += 1;
             f.sampled_tried += s.sampled[0];
             f.sampled_accepted += s.sampled[1];
             for c in &s.checks {
                 f.labels += 1;
-                let view = f.by_view.entry(format!("{}", s.elevation_deg)).or_default();
+                let view = f.by_view.entry(s.view.clone()).or_default();
                 view[0] += 1;
                 view[1] += usize::from(c.holds);
                 let reach_held = usize::from(c.reach_holds == Some(true));
                 f.reach_labels_hold += reach_held;
-                *f.reach_by_view.entry(format!("{}", s.elevation_deg)).or_default() += reach_held;
+                *f.reach_by_view.entry(s.view.clone()).or_default() += reach_held;
                 if c.holds {
                     f.labels_hold += 1;
                 } else {
                     *f.failures.entry(failure_kind(&c.reason)).or_default() += 1;
                 }
             }
-            *views.entry(format!("{}", s.elevation_deg)).or_default() += 1;
+            *views.entry(s.view.clone()).or_default() += 1;
             rects += s.sample.rects.len();
         }
         for f in families.values_mut() {
             f.hold_share = if f.labels > 0 { f.labels_hold as f64 / f.labels as f64 } else { 0.0 };
         }
-        Self { samples: samples.len(), families, views, rects_per_sample: rects as f64 / samples.len().max(1) as f64 }
+        let rects_per_sample = rects as f64 / samples.len().max(1) as f64;
+        Self { samples: samples.len(), families, views, rects_per_sample, factors }
     }
 }
 
@@ -631,6 +715,7 @@ pub fn generate(
                 let extra = serde_json::json!({
                     "family": made.family.name(),
                     "view_elevation_deg": made.elevation_deg,
+                    "factors": made.factors.iter().cloned().collect::<BTreeMap<_, _>>(),
                     (LABEL_CHECKS): made.checks,
                     "sampled_grasps": { "tried": made.sampled[0], "accepted": made.sampled[1] },
                 });

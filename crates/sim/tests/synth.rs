@@ -226,7 +226,7 @@ fn a_datasets_index_makes_its_scenes_again_for_the_judge() {
         let sample = dataset.load(i).unwrap();
         let view = source.view(&sample.name).unwrap();
         // The scene and view behind the files: rendered again, the same mask.
-        let again = render_lit(&view.scene, &camera, &view.base_t_camera, &view.lighting, 1);
+        let again = render_lit(&view.scene, &camera, &view.base_t_camera, &view.look.lighting, 1);
         assert!(Some(&again.mask) == sample.mask.as_ref(), "sample {}: another scene", sample.name);
         // The judge says of each label grasp what the generator wrote (its ideal depth).
         let info = folder.info(&sample.name).unwrap().unwrap();
@@ -246,7 +246,7 @@ fn a_datasets_index_makes_its_scenes_again_for_the_judge() {
                 angle: label.angle,
                 width_m: label.width_px * z / camera.fx,
             };
-            let j = view.judge(&camera, &g);
+            let j = view.judge(&g);
             assert_eq!(j.held.is_some(), check["holds"].as_bool().unwrap(), "{}: {}", sample.name, j.reason);
             assert_eq!(j.reason, check["reason"].as_str().unwrap());
             label_verdicts += 1;
@@ -259,7 +259,7 @@ fn a_datasets_index_makes_its_scenes_again_for_the_judge() {
             let (u, v) = (r.x.round() as usize, r.y.round() as usize);
             let z = f64::from(ideal[v.min(sample.height - 1) * sample.width + u.min(sample.width - 1)]);
             let g = ImageGrasp { u: r.x, v: r.y, depth_m: z, angle: r.angle, width_m: r.width * z / camera.fx };
-            let holds = z > 0.0 && view.judge(&camera, &g).held.is_some();
+            let holds = z > 0.0 && view.judge(&g).held.is_some();
             assert_eq!(holds, h, "{}: rectangle {r:?}", sample.name);
             rect_verdicts[usize::from(h)] += 1;
         }

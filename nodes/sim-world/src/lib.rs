@@ -33,8 +33,8 @@ use ugrasp_robot::{Camera, CameraMount, IkConfig, Jaco, SplitMix, BASE_LINK, GRI
 
 pub use lockstep::{Lockstep, LockstepConfig, Phase, Wake};
 use ugrasp_sim::{
-    camera_frame, describe, AttemptTracker, DepthSensor, FingerCommand, Gripper, JudgedBy, ObjectKind, Outcome,
-    PhysicsConfig, Scene, SceneConfig,
+    camera_frame, describe, AttemptTracker, FingerCommand, Gripper, JudgedBy, Look, ObjectKind, Outcome, PhysicsConfig,
+    Scene, SceneConfig, WorldRanges,
 };
 
 /// Parameters of the simulated world.
@@ -54,8 +54,13 @@ pub struct Params {
     pub reset_after_attempt: bool,
     /// Wait this long after an outcome before the reset, so the lift can be seen (s).
     pub reset_delay_s: f64,
-    /// `sr300` (holes and noise) or `ideal` (range limits only).
+    /// The depth model of the fixed world: `sr300` (holes and noise), `ideal` (range limits
+    /// only), `dexnet` or `stereo` (`ugrasp_sim::DepthSensor::named`).
     pub depth_sensor: String,
+    /// A randomized world's ranges (e.g. `config/world/randomized.toml`): each scene's lights,
+    /// table, object appearances, colour pipeline and depth model drawn from them (the camera
+    /// stays on the arm). Empty: the fixed world.
+    pub world: String,
     /// Coefficient of friction between the fingers and objects, as the geometric judge takes it
     /// (its friction cone).
     pub friction: f64,
@@ -100,6 +105,7 @@ impl Default for Params {
             reset_after_attempt: true,
             reset_delay_s: 0.5,
             depth_sensor: "sr300".into(),
+            world: String::new(),
             friction: Gripper::default().friction,
             outcome: "physics".into(),
             physics: PhysicsConfig::default(),
@@ -148,7 +154,8 @@ impl NodeParams for Params {
             self.outcome
         );
         self.physics.validate()?;
-        self.sensor()?;
+        ugrasp_sim::Look::fixed(&self.depth_sensor).map_err(|e| anyhow::anyhow!("depth_sensor: {e}"))?;
+        self.ranges()?;
         self.object_kinds()?;
         Ok(())
     }
@@ -168,13 +175,26 @@ impl Params {
         }
     }
 
-    /// The depth sensor these parameters name.
-    pub fn sensor(&self) -> anyhow::Result<DepthSensor> {
-        match self.depth_sensor.as_str() {
-            "sr300" => Ok(DepthSensor::default()),
-            "ideal" => Ok(DepthSensor::ideal()),
-            other => anyhow::bail!("depth_sensor must be `sr300` or `ideal`, got `{other}`"),
+    /// The randomized world's ranges these parameters name, if any (the file read and checked).
+    pub fn ranges(&self) -> anyhow::Result<Option<WorldRanges>> {
+        if self.world.is_empty() {
+            return Ok(None);
         }
+        WorldRanges::from_file(std::path::Path::new(&self.world)).map(Some).map_err(|e| anyhow::anyhow!("world: {e:#}"))
+    }
+
+    /// Scene `seed` and how it looks: drawn from `ranges` when the world is randomized (from
+    /// the scene's seed, so a seed is the same scene every time), else the fixed world's.
+    pub fn scene_and_look(&self, ranges: Option<&WorldRanges>, seed: u64) -> anyhow::Result<(Scene, Look)> {
+        let mut scene = Scene::random(&self.scene_config(), seed);
+        let Some(ranges) = ranges else {
+            return Ok((scene, Look::fixed(&self.depth_sensor).map_err(|e| anyhow::anyhow!("depth_sensor: {e}"))?));
+        };
+        let mut rng = SplitMix(seed ^ 0x0010_C4ED_0000_0000);
+        let look = ranges.draw_look(&mut rng);
+        ranges.restyle_objects(&mut scene, &mut rng);
+        scene.table = look.table;
+        Ok((scene, look))
     }
 
     /// The object kinds these parameters name (all when none).
@@ -223,12 +243,19 @@ struct World {
     latest: Option<(Vec<f64>, Time, bool)>,
     /// Frames this scene has shown, per pose they were seen from.
     looks: HashMap<u64, u64>,
+    /// The randomized world's ranges (none: the fixed world).
+    ranges: Option<WorldRanges>,
+    /// How the scene looks: lights, colour pipeline, depth sensor.
+    look: Look,
 }
 
 impl World {
     fn reset(&mut self, seed: Option<u64>, now: Time) -> SceneDescription {
         let seed = seed.unwrap_or(self.scene.seed.wrapping_add(1));
-        self.scene = Scene::random(&self.params.scene_config(), seed);
+        match self.params.scene_and_look(self.ranges.as_ref(), seed) {
+            Ok((scene, look)) => (self.scene, self.look) = (scene, look),
+            Err(e) => warn!("scene {seed}: {e:#}; the last look stays"),
+        }
         if let Err(e) = self.tracker.reset(&mut self.scene) {
             warn!("scene {seed}: the engine refused it ({e:#}); the scene stays as drawn");
         }
@@ -292,10 +319,10 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
     let camera = Camera::shipped()?;
     let mount = CameraMount::shipped()?;
     let ee_t_camera = mount.ee_t_camera();
-    let sensor = params.sensor()?;
     let threads =
         if params.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { params.threads };
-    let mut scene = Scene::random(&params.scene_config(), params.seed);
+    let ranges = params.ranges()?;
+    let (mut scene, look) = params.scene_and_look(ranges.as_ref(), params.seed)?;
     let tracker = params.tracker(&mut scene)?;
     let mut world = World {
         scene,
@@ -304,6 +331,8 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
         reset_at: None,
         latest: None,
         looks: HashMap::new(),
+        ranges,
+        look,
         params: params.clone(),
     };
     let clock_source = ctx.clock_source();
@@ -359,7 +388,7 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
         // Counted as rendered, live: a status read between two frames says how many there were.
         stats.add("frames", 1);
         let noise_seed = world.noise_seed(&q);
-        let (scene, frame_id, sensor) = (world.scene.clone(), mount.frame.clone(), sensor.clone());
+        let (scene, frame_id, look) = (world.scene.clone(), mount.frame.clone(), world.look.clone());
         let (color, depth, info_pub, mask) = (&color, &depth, &info_pub, &mask);
         let started = Instant::now();
         async move {
@@ -371,15 +400,7 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
                 }
             };
             let rendered = tokio::task::spawn_blocking(move || {
-                camera_frame(
-                    &scene,
-                    &camera,
-                    &base_t_camera,
-                    &sensor,
-                    noise_seed,
-                    Header::new(stamp, &frame_id),
-                    threads,
-                )
+                camera_frame(&scene, &camera, &base_t_camera, &look, noise_seed, Header::new(stamp, &frame_id), threads)
             })
             .await;
             let ms = started.elapsed().as_secs_f64() * 1e3;
@@ -563,8 +584,11 @@ mod tests {
 
     fn world(seed: u64) -> World {
         let params = Params { seed, ..Params::default() };
+        let (scene, look) = params.scene_and_look(None, seed).unwrap();
         World {
-            scene: Scene::random(&params.scene_config(), seed),
+            scene,
+            ranges: None,
+            look,
             tracker: AttemptTracker::new(Gripper::default()),
             arm: Jaco::new(IkConfig::default()).unwrap(),
             reset_at: None,
@@ -622,5 +646,38 @@ mod tests {
         let mut moved = world(8);
         let nudged: Vec<f64> = OBSERVATION.iter().map(|q| q + 1e-3).collect();
         assert_ne!(moved.noise_seed(&nudged), b[0]);
+    }
+
+    #[test]
+    fn a_randomized_world_draws_each_scenes_look_from_its_seed_and_a_bad_file_is_refused() {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/world/randomized.toml");
+        let p = Params { world: file.into(), ..Params::default() };
+        p.validate().unwrap();
+        let ranges = p.ranges().unwrap().expect("a world file");
+        let looks: Vec<Look> = (0..6).map(|seed| p.scene_and_look(Some(&ranges), seed).unwrap().1).collect();
+        // The same seed, the same look; other seeds other lights, tables and depth models.
+        assert_eq!(looks[2], p.scene_and_look(Some(&ranges), 2).unwrap().1);
+        assert!(looks.windows(2).all(|w| w[0] != w[1]));
+        let models: std::collections::BTreeSet<&str> = looks.iter().map(|l| l.depth_model.as_str()).collect();
+        assert!(models.len() >= 2, "{models:?}");
+        // The same objects where the fixed world puts them, under another look.
+        let (randomized, _) = p.scene_and_look(Some(&ranges), 4).unwrap();
+        let (fixed, look) = Params::default().scene_and_look(None, 4).unwrap();
+        let poses = |s: &Scene| s.objects.iter().map(|o| (o.name.clone(), o.pose)).collect::<Vec<_>>();
+        assert_eq!(poses(&randomized), poses(&fixed));
+        assert_ne!(randomized.table, fixed.table);
+        assert_eq!((look.depth_model.as_str(), look.lighting.lights.len(), look.image.is_none()), ("sr300", 1, true));
+        // A file that does not exist, or a range out of bounds, is refused with what and where.
+        let missing = Params { world: "config/world/none.toml".into(), ..Params::default() };
+        let e = format!("{:#}", missing.validate().unwrap_err());
+        assert!(e.contains("world") && e.contains("none.toml"), "{e}");
+        let dir = tempfile::tempdir().unwrap();
+        let bad = dir.path().join("bad.toml");
+        std::fs::write(&bad, "[lights]\ncount = [3, 1]\n").unwrap();
+        let e =
+            format!("{:#}", Params { world: bad.display().to_string(), ..Params::default() }.validate().unwrap_err());
+        assert!(e.contains("bad.toml") && e.contains("lights.count"), "{e}");
+        let e = format!("{:#}", Params { depth_sensor: "lidar".into(), ..Params::default() }.validate().unwrap_err());
+        assert!(e.contains("depth_sensor") && e.contains("lidar"), "{e}");
     }
 }

@@ -1,5 +1,8 @@
 //! Hand-made scenes for the world's tests.
 
+// Each test file uses a part of these.
+#![allow(dead_code)]
+
 use std::f64::consts::PI;
 
 use ugrasp_robot::nalgebra::{Isometry3, Translation3, UnitQuaternion};
