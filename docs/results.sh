@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Makes docs/results.md: every table in it, each section headed by the command, the machine and
-# the time that made it (`ugrasp eval … --report docs/results.md`). About 70 minutes on 2 cores.
+# the time that made it (`ugrasp eval … --report docs/results.md`). About 90 minutes on 2 cores.
 # Usage: docs/results.sh [UGRASP]   (default: target/release/ugrasp, built if missing)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,8 +17,11 @@ Every scene here comes from the project's own renderer and depth model, and "hel
 world's own: rapier3d's contact mechanics after the lift and a shake (the closed-loop sections
 "with physics"), or its geometric judge (contacts in a friction cone; the dataset trials and the
 sections run with `--outcome judge`). The figures compare models with each other on this world,
-not with the paper's real arm. On an independent renderer's
-scenes the full model scores 47.5 % by rectangles (`models/README.md`, "Limitations"). Under
+not with the paper's real arm. The randomized world's sections (its training ranges, every
+range, and three worlds that each leave one factor out of the full model's training) are other
+looks of the same renderer; the baseline and depth-only rows there are networks trained on the
+fixed world alone. On an independent renderer's scenes the full network, before its randomized
+stage, scored 47.5 % by rectangles (`models/README.md`, "Limitations"). Under
 simulated time the trials repeat for a seed whatever the machine's load; PT (perception's
 wall-clock time per frame) does not, and grows on a machine doing other work.
 HEAD
@@ -41,3 +44,21 @@ HEAD
     --out runs/eval-phys --report "$out" \
     --title "Closed loop with physics: full and oracle, viewpoint, 20 trials per set"
 "$UGRASP" agreement --samples 150 --report "$out"
+# The randomized world (`models/train-randomized.sh` makes data/rand-train; the full model is
+# trained on its world, the other models on the fixed world only).
+randomized=models/full.safetensors,models/baseline.safetensors,models/depth-only.safetensors
+[ -f data/rand-train/dataset.json ] || "$UGRASP" synth --n 2500 --seed 21 --world config/world/train.toml --out data/rand-train
+[ -f data/randomized/dataset.json ] || "$UGRASP" synth --n 300 --seed 41 --world config/world/randomized.toml --out data/randomized
+[ -f data/held-out-depth/dataset.json ] || "$UGRASP" synth --n 200 --seed 31 --world config/world/held-out-depth.toml --out data/held-out-depth
+[ -f data/held-out-view/dataset.json ] || "$UGRASP" synth --n 200 --seed 32 --world config/world/held-out-view.toml --side-share 0 --out data/held-out-view
+[ -f data/held-out-table/dataset.json ] || "$UGRASP" synth --n 200 --seed 33 --world config/world/held-out-table.toml --out data/held-out-table
+"$UGRASP" eval --data data/rand-train --samples val --model "$randomized" --report "$out" \
+    --title "The randomized world: the training world's held-back split (500 samples)"
+"$UGRASP" eval --data data/randomized --samples all --model "$randomized" --report "$out" \
+    --title "The randomized world: every range, 300 scenes of another seed"
+"$UGRASP" eval --data data/held-out-depth --samples all --model "$randomized" --report "$out" \
+    --title "Left out of training: the stereo depth model (200 scenes)"
+"$UGRASP" eval --data data/held-out-view --samples all --model "$randomized" --report "$out" \
+    --title "Left out of training: pitches of 30–45° from 0.55–0.65 m (200 scenes)"
+"$UGRASP" eval --data data/held-out-table --samples all --model "$randomized" --report "$out" \
+    --title "Left out of training: wood and speckled tables (200 scenes)"

@@ -7,12 +7,12 @@ use std::process::Command;
 /// The card's held-out figure: `ugrasp synth --n 40 --seed 77` scored by `ugrasp eval
 /// --samples all` (top-1 rectangle accuracy, image-wise), on a 2-core AMD EPYC VM (AVX2 kernels).
 const HELD_OUT_SAMPLES: u64 = 40;
-const HELD_OUT_HITS: u64 = 34;
+const HELD_OUT_HITS: u64 = 29;
 /// Of the same top grasps, those that hold when the world's grasp judge tries them on the
 /// sample's scene (the card's "grasp trials" figure).
-const HELD_OUT_JUDGED: u64 = 26;
+const HELD_OUT_JUDGED: u64 = 20;
 /// The same with `--width-over-q false`.
-const HELD_OUT_HITS_PLAIN: u64 = 30;
+const HELD_OUT_HITS_PLAIN: u64 = 28;
 /// Another CPU's kernels (AVX-512, portable) round differently in the last bits, which can tip
 /// a sample whose top peak is a near tie: one sample either way is the same model.
 const HELD_OUT_SLACK: u64 = 1;

@@ -231,7 +231,10 @@ async fn kill_mid_trajectory(test: &str, victims: &[&str]) -> String {
         .sim_time()
         .params(
             "world",
-            "rate_hz = 5.0, seed = 11, objects = [1, 1], kinds = [\"box\"], real_time_factor = 1.0, threads = 1",
+            // Time starts once the test watches (`test/watching`): its kill must land in the
+            // first cycle's trajectory, however fast the graph came up.
+            "rate_hz = 5.0, seed = 11, objects = [1, 1], kinds = [\"box\"], real_time_factor = 1.0, threads = 1, \
+             wait_for = [\"camera/color/image_raw\", \"clock\", \"test/watching\"]",
         )
         .params("arm", "start = \"observation\"")
         .params("perception", "weights = \"oracle\"")
@@ -246,6 +249,7 @@ async fn kill_mid_trajectory(test: &str, victims: &[&str]) -> String {
     let bus = test_bus(port, &ns).await;
     let executions =
         bus.subscriber(ugrasp_interfaces::EXECUTION_STATUS, ugrasp_bus::Buffering::Queue(64)).await.unwrap();
+    let watching = bus.session().declare_subscriber(ns.key("test/watching")).await.unwrap();
     wait_for_nodes(&bus, victims, Duration::from_secs(120)).await;
     let mut pids = Vec::new();
     for victim in victims {
@@ -259,6 +263,7 @@ async fn kill_mid_trajectory(test: &str, victims: &[&str]) -> String {
         }
     };
     tokio::time::timeout(Duration::from_secs(120), running).await.expect("no trajectory ran");
+    drop(watching);
     for pid in pids {
         nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
     }

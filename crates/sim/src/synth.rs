@@ -671,13 +671,17 @@ fn clear_previous(out: &Path) -> Result<(), String> {
     if entries.is_empty() {
         return Ok(());
     }
-    if !out.join(ugrasp_data::folder::INDEX_FILE).is_file() {
+    let name_of = |path: &Path| path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let sample_file =
+        |name: &str| name.len() > 7 && name[..6].bytes().all(|b| b.is_ascii_digit()) && name.as_bytes()[6] == b'_';
+    // A run stopped before its index was written leaves sample files alone: a dataset too.
+    let interrupted = entries.iter().all(|p| sample_file(&name_of(p)));
+    if !out.join(ugrasp_data::folder::INDEX_FILE).is_file() && !interrupted {
         return Err(format!("{}: not empty and not a dataset; give an empty or new folder", out.display()));
     }
     for path in entries {
-        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        let sample_file = name.len() > 7 && name[..6].bytes().all(|b| b.is_ascii_digit()) && name.as_bytes()[6] == b'_';
-        if sample_file || name == ugrasp_data::folder::INDEX_FILE {
+        let name = name_of(&path);
+        if sample_file(&name) || name == ugrasp_data::folder::INDEX_FILE {
             std::fs::remove_file(&path).map_err(|e| format!("{}: cannot remove: {e}", path.display()))?;
         }
     }

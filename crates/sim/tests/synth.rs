@@ -272,3 +272,22 @@ fn a_datasets_index_makes_its_scenes_again_for_the_judge() {
     let err = SynthSource::from_index(&other).unwrap_err();
     assert!(err.contains("dataset.json") && err.contains("ugrasp synth"), "{err}");
 }
+
+#[test]
+fn a_run_stopped_before_its_index_is_cleared_by_the_next() {
+    let camera = ugrasp_robot::Camera::shipped().unwrap();
+    let config = SynthConfig { objects: [1, 1], ..SynthConfig::default() };
+    let dir = tempfile::tempdir().unwrap();
+    generate(&config, &camera, 2, 3, dir.path(), 1, &|_| {}).unwrap();
+    // As if stopped before the index: sample files alone.
+    std::fs::remove_file(dir.path().join("dataset.json")).unwrap();
+    generate(&config, &camera, 1, 3, dir.path(), 1, &|_| {}).unwrap();
+    let names = files(dir.path());
+    assert_eq!(names.len(), 5 + 1, "one sample's files and the index: {:?}", names.keys().collect::<Vec<_>>());
+    // Anything else in the folder still stops it.
+    std::fs::remove_file(dir.path().join("dataset.json")).unwrap();
+    std::fs::write(dir.path().join("notes.txt"), "mine").unwrap();
+    let e = generate(&config, &camera, 1, 3, dir.path(), 1, &|_| {}).unwrap_err();
+    assert!(e.contains("not empty and not a dataset"), "{e}");
+    assert!(dir.path().join("notes.txt").is_file());
+}
