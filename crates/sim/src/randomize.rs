@@ -500,34 +500,38 @@ impl ImageEffects {
     }
 }
 
-/// Separable Gaussian blur of an interleaved rgb image (edges clamped).
+/// Separable Gaussian blur of an interleaved rgb image (edges clamped). Each pass adds the
+/// weighted taps in order into a zeroed row, whole rows at a time (the compiler vectorises it).
 fn blur(image: &mut [f32], w: usize, h: usize, sigma: f64) {
-    let radius = (3.0 * sigma).ceil() as isize;
-    let kernel: Vec<f32> = (-radius..=radius).map(|x| (-(x * x) as f64 / (2.0 * sigma * sigma)).exp() as f32).collect();
+    let radius = (3.0 * sigma).ceil() as usize;
+    let taps = 2 * radius + 1;
+    let kernel: Vec<f32> =
+        (0..taps).map(|k| (-((k as f64 - radius as f64).powi(2)) / (2.0 * sigma * sigma)).exp() as f32).collect();
     let total: f32 = kernel.iter().sum();
     let kernel: Vec<f32> = kernel.iter().map(|k| k / total).collect();
-    let pass = |horizontal: bool, src: &[f32]| -> Vec<f32> {
-        let mut out = vec![0.0f32; src.len()];
-        for y in 0..h {
-            for x in 0..w {
-                for c in 0..3 {
-                    let mut sum = 0.0;
-                    for (k, weight) in kernel.iter().enumerate() {
-                        let d = k as isize - radius;
-                        let (sx, sy) = if horizontal {
-                            ((x as isize + d).clamp(0, w as isize - 1) as usize, y)
-                        } else {
-                            (x, (y as isize + d).clamp(0, h as isize - 1) as usize)
-                        };
-                        sum += weight * src[(sy * w + sx) * 3 + c];
-                    }
-                    out[(y * w + x) * 3 + c] = sum;
-                }
+    let stride = w * 3;
+    // Across: each row padded with copies of its edge pixels.
+    let mut padded = vec![0.0f32; (w + 2 * radius) * 3];
+    let mut across = vec![0.0f32; image.len()];
+    for (row, out) in image.chunks(stride).zip(across.chunks_mut(stride)) {
+        for x in 0..w + 2 * radius {
+            let source = x.saturating_sub(radius).min(w - 1);
+            padded[x * 3..x * 3 + 3].copy_from_slice(&row[source * 3..source * 3 + 3]);
+        }
+        for (k, weight) in kernel.iter().enumerate() {
+            for (o, p) in out.iter_mut().zip(&padded[k * 3..k * 3 + stride]) {
+                *o += weight * p;
             }
         }
-        out
-    };
-    let across = pass(true, image);
-    let down = pass(false, &across);
-    image.copy_from_slice(&down);
+    }
+    // Down: each row the weighted rows around it.
+    image.fill(0.0);
+    for (y, out) in image.chunks_mut(stride).enumerate() {
+        for (k, weight) in kernel.iter().enumerate() {
+            let source = (y + k).saturating_sub(radius).min(h - 1);
+            for (o, p) in out.iter_mut().zip(&across[source * stride..(source + 1) * stride]) {
+                *o += weight * p;
+            }
+        }
+    }
 }
