@@ -148,10 +148,11 @@ pub fn judge(
     let line_origin = grasp * Point3::new(0.0, 0.0, -gripper.pad_depth_m);
     let closing = grasp.rotation * Vector3::x();
     let all = CastScene::new(scene, |_| true);
+    let solids: Vec<Solid> = scene.objects.iter().map(Solid::of).collect();
 
     // 1. The way down, ending at the grasp itself.
     for (pose, opening) in approach.iter().copied().chain(std::iter::once((*grasp, opening_m))) {
-        match collision(scene, gripper, &pose, opening) {
+        match collision(scene, &solids, gripper, &pose, opening) {
             None => {}
             Some(Collision::Table(depth_m)) => {
                 return fail(
@@ -273,9 +274,27 @@ pub fn judge_image_grasp(
     judge(scene, gripper, &approach, &at, opening)
 }
 
-/// An object near a gripper box: its index, bounding sphere (centre, radius) and parts placed
-/// in the base frame.
-type NearObject = (usize, Vector3<f64>, f64, Vec<(Shape, Isometry3<f64>)>);
+/// An object made ready for many containment tests: its bounding sphere (centre, radius) and
+/// its parts placed in the base frame, composed once per judgement.
+struct Solid {
+    centre: Vector3<f64>,
+    radius: f64,
+    parts: Vec<(Shape, Isometry3<f64>)>,
+}
+
+impl Solid {
+    fn of(object: &crate::scene::Object) -> Self {
+        let (centre, radius) = object.bounding_sphere();
+        Self { centre, radius, parts: object.part_poses().collect() }
+    }
+
+    /// `Object::contains`, skipping points outside the bounding sphere (where no part can
+    /// hold them; the sphere widened by 1e-9 m against rounding).
+    fn contains(&self, p: &Vector3<f64>) -> bool {
+        let r = self.radius + 1e-9;
+        (p - self.centre).norm_squared() <= r * r && self.parts.iter().any(|(shape, pose)| shape.contains_at(pose, p))
+    }
+}
 
 enum Collision {
     Table(f64),
@@ -284,7 +303,13 @@ enum Collision {
 }
 
 /// The first thing the fingers or palm at `pose` penetrate, if any.
-fn collision(scene: &Scene, gripper: &Gripper, pose: &Isometry3<f64>, opening_m: f64) -> Option<Collision> {
+fn collision(
+    scene: &Scene,
+    solids: &[Solid],
+    gripper: &Gripper,
+    pose: &Isometry3<f64>,
+    opening_m: f64,
+) -> Option<Collision> {
     // Contact closer than this does not count: the fingers may brush a surface.
     const SLACK_M: f64 = 0.001;
     for (part, centre, half) in gripper.boxes(opening_m) {
@@ -295,27 +320,13 @@ fn collision(scene: &Scene, gripper: &Gripper, pose: &Isometry3<f64>, opening_m:
         if depth > SLACK_M {
             return Some(Collision::Table(depth));
         }
-        // Only objects whose bounding spheres reach the box, each with its parts' poses composed
-        // once (the same arithmetic as `Object::contains`, so the same verdicts).
-        let near: Vec<NearObject> = (0..scene.objects.len())
-            .filter_map(|o| {
-                let (c, r) = scene.objects[o].bounding_sphere();
-                ((c - world.translation.vector).norm() <= r + half.norm())
-                    .then(|| (o, c, r + 1e-9, scene.objects[o].part_poses().collect()))
-            })
+        // Only objects whose bounding spheres reach the box.
+        let near: Vec<usize> = (0..solids.len())
+            .filter(|&o| (solids[o].centre - world.translation.vector).norm() <= solids[o].radius + half.norm())
             .collect();
         if near.is_empty() {
             continue;
         }
-        let inside = |p: &Vector3<f64>| {
-            near.iter().find(|(_, c, r, parts)| {
-                // Outside the bounding sphere no part can hold the point.
-                (p - c).norm_squared() <= r * r
-                    && parts.iter().any(|(shape, pose)| {
-                        shape.contains(&pose.inverse_transform_vector(&(p - pose.translation.vector)))
-                    })
-            })
-        };
         // A grid over each box, 5 mm or finer, shrunk by the slack.
         let inner = half.map(|h| (h - SLACK_M).max(0.0));
         let steps = inner.map(|h| ((2.0 * h / 0.005).ceil() as usize).max(1));
@@ -324,8 +335,8 @@ fn collision(scene: &Scene, gripper: &Gripper, pose: &Isometry3<f64>, opening_m:
                 for k in 0..=steps.z {
                     let f = |n: usize, s: usize, h: f64| -h + 2.0 * h * n as f64 / s as f64;
                     let p = world * Point3::new(f(i, steps.x, inner.x), f(j, steps.y, inner.y), f(k, steps.z, inner.z));
-                    if let Some((o, ..)) = inside(&p.coords) {
-                        return Some(Collision::Object(*o, part));
+                    if let Some(&o) = near.iter().find(|&&o| solids[o].contains(&p.coords)) {
+                        return Some(Collision::Object(o, part));
                     }
                 }
             }

@@ -155,7 +155,6 @@ pub fn render_lit(
                     let material = hit.object.map_or(&scene.table, |o| &scene.objects[o].material);
                     let base = material.albedo_at(&hit.local);
                     let to_camera = -ray.dir;
-                    let at = ray.origin + ray.dir * hit.t + hit.normal * 1e-6;
                     // Per channel: the direct light and the highlight reaching the surface.
                     let (mut direct, mut highlight) = ([0.0f64; 3], [0.0f64; 3]);
                     for (light, tint) in lighting.lights.iter().zip(tints) {
@@ -163,10 +162,12 @@ pub fn render_lit(
                         if facing_light <= 0.0 && !material.shiny {
                             continue;
                         }
-                        if lighting.shadows
-                            && cast.cast_objects(&Ray { origin: at, dir: light.direction }, 10.0).is_some()
-                        {
-                            continue;
+                        if lighting.shadows {
+                            // From just off the surface, so the ray does not meet it.
+                            let at = ray.origin + ray.dir * hit.t + hit.normal * 1e-6;
+                            if cast.cast_objects(&Ray { origin: at, dir: light.direction }, 10.0).is_some() {
+                                continue;
+                            }
                         }
                         let specular = if material.shiny {
                             hit.normal.dot(&(light.direction + to_camera).normalize()).max(0.0).powi(40) * 0.7

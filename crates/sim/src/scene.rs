@@ -47,6 +47,11 @@ impl Shape {
         }
     }
 
+    /// Whether a point of the base frame is inside the shape placed at `pose`.
+    pub fn contains_at(&self, pose: &Isometry3<f64>, p: &Vector3<f64>) -> bool {
+        self.contains(&pose.inverse_transform_vector(&(p - pose.translation.vector)))
+    }
+
     /// Whether a point of the shape's frame is inside it.
     pub fn contains(&self, p: &Vector3<f64>) -> bool {
         match *self {
@@ -280,8 +285,7 @@ impl Object {
 
     /// Whether a base-frame point is inside the object.
     pub fn contains(&self, p: &Vector3<f64>) -> bool {
-        self.part_poses()
-            .any(|(shape, pose)| shape.contains(&pose.inverse_transform_vector(&(p - pose.translation.vector))))
+        self.part_poses().any(|(shape, pose)| shape.contains_at(&pose, p))
     }
 
     /// Its radius in the table's plane (for placing objects apart).
