@@ -62,3 +62,20 @@ randomized=models/full.safetensors,models/baseline.safetensors,models/depth-only
     --title "Left out of training: pitches of 30–45° from 0.55–0.65 m (200 scenes)"
 "$UGRASP" eval --data data/held-out-table --samples all --model "$randomized" --report "$out" \
     --title "Left out of training: wood and speckled tables (200 scenes)"
+# Families no model trained on, in the training world (`models/train-randomized.sh` makes
+# the sets): procedural convex shapes, T/L tools, mugs and bowls, and the shipped mesh files.
+for family in shapes tools hollow; do
+    [ -f "data/family-$family/dataset.json" ] || "$UGRASP" synth --n 200 --seed 61 --families "$family" --world config/world/train.toml --out "data/family-$family"
+done
+[ -f data/family-meshes/dataset.json ] || "$UGRASP" synth --n 200 --seed 61 --families meshes --world config/world/meshes.toml --out data/family-meshes
+"$UGRASP" eval --data data/family-shapes --samples all --model "$randomized" --report "$out" \
+    --title "Families beyond the paper's: hulls, superquadrics, capsules, extrusions (200 scenes)"
+"$UGRASP" eval --data data/family-tools --samples all --model "$randomized" --report "$out" \
+    --title "Families beyond the paper's: T- and L-shaped tools (200 scenes)"
+"$UGRASP" eval --data data/family-hollow --samples all --model "$randomized" --report "$out" \
+    --title "Families beyond the paper's: mugs and bowls (200 scenes)"
+"$UGRASP" eval --data data/family-meshes --samples all --model "$randomized" --report "$out" \
+    --title "Families beyond the paper's: the shipped mesh files (200 scenes, every range)"
+"$UGRASP" eval --model models/full.safetensors,oracle --sets shapes,tools,hollow --trials 20 --orientation viewpoint \
+    --generations 10 --out runs/eval-families --report "$out" \
+    --title "Closed loop with physics: families beyond the paper's, full and oracle, 20 trials per set"

@@ -21,3 +21,9 @@ u synth --n 300 --seed 41 --world config/world/randomized.toml --out data/random
 u synth --n 200 --seed 31 --world config/world/held-out-depth.toml --out data/held-out-depth
 u synth --n 200 --seed 32 --world config/world/held-out-view.toml --side-share 0 --out data/held-out-view
 u synth --n 200 --seed 33 --world config/world/held-out-table.toml --out data/held-out-table
+# Families no model trained on, in the training world: convex shapes, tools, hollow shapes, and the
+# shipped mesh files (every range).
+for family in shapes tools hollow; do
+    u synth --n 200 --seed 61 --families "$family" --world config/world/train.toml --out "data/family-$family"
+done
+u synth --n 200 --seed 61 --families meshes --world config/world/meshes.toml --out data/family-meshes

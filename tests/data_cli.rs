@@ -117,3 +117,72 @@ fn synth_draws_a_randomized_world_from_a_file_and_refuses_a_bad_one() {
     assert!(stderr.contains("--world") && stderr.contains("bad.toml") && stderr.contains("lights.shadows"), "{stderr}");
     assert!(!dir.path().join("never").exists(), "a refused run made its folder");
 }
+
+#[test]
+fn mesh_checks_the_shipped_meshes_and_synth_draws_them_and_a_bad_file_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let objects = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/objects");
+    let preview = dir.path().join("bracket.png");
+    let out = Command::new(env!("CARGO_BIN_EXE_ugrasp"))
+        .args(["mesh", &format!("{objects}/bracket.stl"), "--scale", "0.001", "--json", "--preview"])
+        .arg(&preview)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["name"], "bracket");
+    assert!((report["size_mm"][0].as_f64().unwrap() - 120.0).abs() < 1e-3, "{report}");
+    assert!(report["coverage"].as_f64().unwrap() > 0.97, "{report}");
+    let png = ugrasp_data::codec::read_rgb8(&preview).unwrap();
+    assert_eq!((png.width, png.height), (1280, 480), "two 640×480 views side by side");
+
+    // The same file read as metres: refused, with the file and the scale that fixes it.
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_ugrasp")).args(["mesh", &format!("{objects}/bracket.stl")]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("bracket.stl") && stderr.contains("scale = 0.001"), "{stderr}");
+
+    // A world of the shipped meshes plus a broken one: synth warns about the broken one by
+    // name and draws the others.
+    std::fs::write(dir.path().join("broken.obj"), "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nf 1 2 3\n").unwrap();
+    let world = dir.path().join("world.toml");
+    std::fs::write(
+        &world,
+        format!(
+            "[objects]\nmeshes = [{{ file = \"{objects}/flask.obj\", up = \"y\" }}, {{ file = \"{objects}/mallet.obj\" }}, {{ file = \"broken.obj\" }}]\n"
+        ),
+    )
+    .unwrap();
+    let data = dir.path().join("meshes");
+    let out = Command::new(env!("CARGO_BIN_EXE_ugrasp"))
+        .args(["synth", "--n", "4", "--seed", "3", "--families", "meshes", "--world"])
+        .arg(&world)
+        .arg("--out")
+        .arg(&data)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("broken.obj") && stderr.contains("not closed"), "{stderr}");
+    let mut names = Vec::new();
+    for i in 0..4 {
+        let info: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(data.join(format!("{i:06}_info.json"))).unwrap()).unwrap();
+        names.extend(info["objects"].as_array().unwrap().iter().map(|o| o["name"].as_str().unwrap().to_owned()));
+    }
+    assert!(
+        !names.is_empty() && names.iter().all(|n| n.starts_with("flask_") || n.starts_with("mallet_")),
+        "{names:?}"
+    );
+
+    // The meshes family without a world that loads one is refused before anything is made.
+    let out = Command::new(env!("CARGO_BIN_EXE_ugrasp"))
+        .args(["synth", "--n", "1", "--families", "meshes", "--out"])
+        .arg(dir.path().join("never"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("objects.meshes"));
+    assert!(!dir.path().join("never").exists());
+}

@@ -1,6 +1,6 @@
 //! `ugrasp view` seen by Foxglove's own protocol client (`@foxglove/ws-protocol`, run by Node
 //! from `tests/foxglove`): the graph's topics as CDR channels with their ros2msg schemas, the
-//! candidates drawn as image annotations, the URDF offered, and a clean stop that counts what it
+//! candidates drawn as image annotations and as 3D grasps, the URDF offered, and a clean stop that counts what it
 //! passed on.
 
 mod common;
@@ -40,8 +40,9 @@ async fn foxglove_s_client_sees_every_topic_with_its_schema_and_the_drawn_candid
     let root = format!("/{}", ns.as_str());
     let image = format!("{root}/camera/color/image_raw");
     let annotations = format!("{root}/perception/grasp_candidates/annotations");
+    let grasps = format!("{root}/perception/grasp_candidates/entities");
     let urdf = format!("{root}/robot_description");
-    let wanted = [image.as_str(), annotations.as_str(), urdf.as_str()].join(",");
+    let wanted = [image.as_str(), annotations.as_str(), grasps.as_str(), urdf.as_str()].join(",");
     let out =
         Command::new("node").arg("client.mjs").args([ws, &wanted, "45000"]).current_dir(&client_dir).output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
@@ -70,6 +71,9 @@ async fn foxglove_s_client_sees_every_topic_with_its_schema_and_the_drawn_candid
         (c["schemaName"].as_str(), c["schemaEncoding"].as_str()),
         (Some("foxglove.ImageAnnotations"), Some("protobuf"))
     );
+    // The candidates in 3D, once the camera's intrinsics came by.
+    assert_eq!(channel(&grasps)["schemaName"], "foxglove.SceneUpdate");
+    assert!(seen["received"][&grasps]["length"].as_u64().unwrap() > 0);
     assert_eq!(channel(&urdf)["schemaName"], "std_msgs/msg/String");
     // The scene's boxes and the world's own topics are there too.
     channel(&format!("{root}/world/scene/entities"));

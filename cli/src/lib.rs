@@ -9,6 +9,7 @@ use commands::eval::{AgreementArgs, EvalArgs};
 use commands::fuzz::FuzzArgs;
 use commands::introspect::{CallArgs, EchoArgs, HzArgs, NodesArgs, PubArgs, TopicsArgs};
 use commands::launch::LaunchArgs;
+use commands::mesh::MeshArgs;
 use commands::model::ModelArgs;
 use commands::node::{NodeCommand, RouterCommand};
 use commands::record::{InfoArgs, RecordArgs, ReplayArgs};
@@ -59,6 +60,8 @@ pub enum Command {
     Synth(SynthArgs),
     /// Label a dataset with the paper's rule and draw the labels over each image.
     Label(LabelArgs),
+    /// Check a mesh file (OBJ, STL) as the world loads it: size, volume, convex pieces, a picture.
+    Mesh(MeshArgs),
     /// Train UG-Net V3 (or a variant) on a dataset: the paper's losses and two steps.
     Train(TrainArgs),
     /// Score trained models on a dataset: top-1 rectangle accuracy (the paper's dataset metric).
@@ -96,6 +99,7 @@ impl Command {
             Command::View(c) => c.execute().await,
             Command::Synth(c) => c.execute(),
             Command::Label(c) => c.execute(),
+            Command::Mesh(c) => c.execute(),
             Command::Train(c) => c.execute(),
             Command::Eval(c) => c.execute().await,
             Command::Agreement(c) => c.execute(),

@@ -59,7 +59,9 @@ pub struct SynthArgs {
     /// Output folder (created; files in it are overwritten).
     #[arg(long)]
     pub out: PathBuf,
-    /// Object families, comma-separated: adversarial, household, bottles.
+    /// Object families, comma-separated: adversarial, household, bottles (the paper's), shapes
+    /// (hulls, superquadrics, capsules, extrusions), tools, hollow (mugs, bowls), meshes (the
+    /// world file's `objects.meshes`).
     #[arg(long, value_delimiter = ',', default_value = "adversarial,household,bottles")]
     pub families: Vec<String>,
     /// Fewest and most objects per scene.
@@ -85,12 +87,16 @@ impl SynthArgs {
     /// The generator settings these arguments give.
     pub fn config(&self) -> anyhow::Result<SynthConfig> {
         let families = self.families.iter().map(|f| Family::parse(f.trim())).collect::<Result<Vec<_>, _>>();
+        let world = self.world.as_deref().map(WorldRanges::from_file).transpose().context("--world")?;
+        for refused in world.iter().flat_map(|w| &w.objects.refused) {
+            eprintln!("warning: {refused}; going on without it");
+        }
         let config = SynthConfig {
             families: families.map_err(anyhow::Error::msg).context("--families")?,
             objects: [self.objects[0], self.objects[1]],
             side_share: self.side_share,
             side_elevations_deg: self.side_elevations.clone(),
-            world: self.world.as_deref().map(WorldRanges::from_file).transpose().context("--world")?,
+            world,
             ..SynthConfig::default()
         };
         config.validate().map_err(anyhow::Error::msg)?;

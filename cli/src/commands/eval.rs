@@ -80,7 +80,8 @@ pub struct EvalArgs {
     /// Closed loop: a few minutes' check (household and adversarial, 4 trials each, viewpoint).
     #[arg(long)]
     pub quick: bool,
-    /// Closed loop: the test sets (adversarial, household, bottles, bottles-22.5, bottles-45).
+    /// Closed loop: the test sets (adversarial, household, bottles, bottles-22.5, bottles-45; and
+    /// beyond the paper's: shapes, tools, hollow).
     #[arg(long, value_delimiter = ',', default_value = "adversarial,household,bottles,bottles-22.5,bottles-45")]
     pub sets: Vec<String>,
     /// Closed loop: trials per model, pose option and set.

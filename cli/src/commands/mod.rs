@@ -5,6 +5,7 @@ pub mod eval;
 pub mod fuzz;
 pub mod introspect;
 pub mod launch;
+pub mod mesh;
 pub mod model;
 pub mod node;
 pub mod record;

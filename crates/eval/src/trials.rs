@@ -26,7 +26,9 @@ pub struct TestSet {
 
 /// The sets shaped like the paper's: adversarial unions, everyday primitives, and the bottle
 /// set seen at the paper's three pitches.
-pub const TEST_SETS: [TestSet; 5] = [
+/// Then the families beyond the paper's, which no shipped model was trained on: procedural
+/// convex shapes, two-part tools and hollow shapes.
+pub const TEST_SETS: [TestSet; 8] = [
     TestSet {
         name: "adversarial",
         kinds: &["adversarial"],
@@ -42,6 +44,14 @@ pub const TEST_SETS: [TestSet; 5] = [
     TestSet { name: "bottles", kinds: &["bottle"], stands_for: "the bottle set, pitch 0°", pitch_deg: 0.0 },
     TestSet { name: "bottles-22.5", kinds: &["bottle"], stands_for: "the bottle set, pitch 22.5°", pitch_deg: 22.5 },
     TestSet { name: "bottles-45", kinds: &["bottle"], stands_for: "the bottle set, pitch 45°", pitch_deg: 45.0 },
+    TestSet {
+        name: "shapes",
+        kinds: &["hull", "superquadric", "capsule", "extrusion"],
+        stands_for: "no paper set: random hulls, superquadrics, capsules, extrusions",
+        pitch_deg: 0.0,
+    },
+    TestSet { name: "tools", kinds: &["tool"], stands_for: "no paper set: T- and L-shaped tools", pitch_deg: 0.0 },
+    TestSet { name: "hollow", kinds: &["mug", "bowl"], stands_for: "no paper set: mugs and bowls", pitch_deg: 0.0 },
 ];
 
 /// What one evaluation run tries.

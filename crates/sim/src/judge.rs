@@ -275,24 +275,49 @@ pub fn judge_image_grasp(
 }
 
 /// An object made ready for many containment tests: its bounding sphere (centre, radius) and
-/// its parts placed in the base frame, composed once per judgement.
+/// its parts placed in the base frame with their own bounding spheres, composed once per
+/// judgement.
 struct Solid {
     centre: Vector3<f64>,
     radius: f64,
-    parts: Vec<(Shape, Isometry3<f64>)>,
+    parts: Vec<SolidPart>,
+}
+
+struct SolidPart {
+    shape: Shape,
+    pose: Isometry3<f64>,
+    /// The part's bounding sphere's radius about `pose`'s origin, widened by 1e-9 m against
+    /// rounding.
+    radius: f64,
+}
+
+/// Distance from `p` to the box of half sides `half` placed at `pose` (0 inside).
+fn box_distance(pose: &Isometry3<f64>, half: &Vector3<f64>, p: &Vector3<f64>) -> f64 {
+    let local = pose.inverse_transform_vector(&(p - pose.translation.vector));
+    local.abs().zip_map(half, |l, h| (l - h).max(0.0)).norm()
 }
 
 impl Solid {
     fn of(object: &crate::scene::Object) -> Self {
         let (centre, radius) = object.bounding_sphere();
-        Self { centre, radius, parts: object.part_poses().collect() }
+        let parts = object
+            .part_poses()
+            .map(|(shape, pose)| SolidPart { shape: shape.clone(), pose, radius: shape.bounding_radius() + 1e-9 })
+            .collect();
+        Self { centre, radius, parts }
     }
 
-    /// `Object::contains`, skipping points outside the bounding sphere (where no part can
-    /// hold them; the sphere widened by 1e-9 m against rounding).
-    fn contains(&self, p: &Vector3<f64>) -> bool {
-        let r = self.radius + 1e-9;
-        (p - self.centre).norm_squared() <= r * r && self.parts.iter().any(|(shape, pose)| shape.contains_at(pose, p))
+    /// The parts that can hold a point of the box at `pose` with half sides `half`: those whose
+    /// bounding spheres reach it. No other part holds any of its grid points, so testing these
+    /// alone gives the same answers.
+    fn parts_near(&self, pose: &Isometry3<f64>, half: &Vector3<f64>) -> Vec<&SolidPart> {
+        if box_distance(pose, half, &self.centre) > self.radius + 1e-9 {
+            return Vec::new();
+        }
+        self.parts
+            .iter()
+            .filter(|part| box_distance(pose, half, &part.pose.translation.vector) <= part.radius)
+            .collect()
     }
 }
 
@@ -320,23 +345,32 @@ fn collision(
         if depth > SLACK_M {
             return Some(Collision::Table(depth));
         }
-        // Only objects whose bounding spheres reach the box.
-        let near: Vec<usize> = (0..solids.len())
-            .filter(|&o| (solids[o].centre - world.translation.vector).norm() <= solids[o].radius + half.norm())
+        // A grid over each box, 5 mm or finer, shrunk by the slack; tested against the parts
+        // whose bounding spheres reach the grid's box, object by object in the scene's order.
+        let inner = half.map(|h| (h - SLACK_M).max(0.0));
+        let near: Vec<(usize, Vec<&SolidPart>)> = solids
+            .iter()
+            .enumerate()
+            .map(|(o, solid)| (o, solid.parts_near(&world, &inner)))
+            .filter(|(_, parts)| !parts.is_empty())
             .collect();
         if near.is_empty() {
             continue;
         }
-        // A grid over each box, 5 mm or finer, shrunk by the slack.
-        let inner = half.map(|h| (h - SLACK_M).max(0.0));
         let steps = inner.map(|h| ((2.0 * h / 0.005).ceil() as usize).max(1));
         for i in 0..=steps.x {
             for j in 0..=steps.y {
                 for k in 0..=steps.z {
                     let f = |n: usize, s: usize, h: f64| -h + 2.0 * h * n as f64 / s as f64;
                     let p = world * Point3::new(f(i, steps.x, inner.x), f(j, steps.y, inner.y), f(k, steps.z, inner.z));
-                    if let Some(&o) = near.iter().find(|&&o| solids[o].contains(&p.coords)) {
-                        return Some(Collision::Object(o, part));
+                    let inside = |parts: &[&SolidPart]| {
+                        parts.iter().any(|q| {
+                            (p.coords - q.pose.translation.vector).norm_squared() <= q.radius * q.radius
+                                && q.shape.contains_at(&q.pose, &p.coords)
+                        })
+                    };
+                    if let Some((o, _)) = near.iter().find(|(_, parts)| inside(parts)) {
+                        return Some(Collision::Object(*o, part));
                     }
                 }
             }

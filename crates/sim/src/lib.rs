@@ -1,5 +1,5 @@
-//! The simulated world as a library: scenes of objects on a table, their geometry and ray
-//! casting, the camera's renderer and depth sensor models, the randomized world's ranges, the geometric grasp judge, attempt
+//! The simulated world as a library: scenes of objects on a table (primitives, procedural
+//! families, meshes from files), their geometry and ray casting, the camera's renderer and depth sensor models, the randomized world's ranges, the geometric grasp judge, attempt
 //! tracking, the physics that decides whether a grasp holds (rapier3d), and the synthetic
 //! dataset generator.
 //!
@@ -22,12 +22,15 @@
 pub mod attempt;
 mod frame;
 pub mod judge;
+pub mod mesh;
 pub mod physics;
+pub mod polytope;
 pub mod randomize;
 pub mod raycast;
 pub mod render;
 pub mod scene;
 pub mod sensor;
+pub mod shapes;
 pub mod synth;
 
 pub use attempt::{try_grasp, AttemptTracker, FingerCommand, JudgedBy, Outcome, TrialMotion};
@@ -35,7 +38,9 @@ pub use attempt::{try_grasp, AttemptTracker, FingerCommand, JudgedBy, Outcome, T
 pub use frame::observation_frame;
 pub use frame::{camera_frame, describe, observation_camera_pose, Frame};
 pub use judge::{image_grasp_pose, judge, judge_image_grasp, Failure, Gripper, Judgement};
+pub use mesh::{MeshModel, MeshSpec, Surface};
 pub use physics::{Physics, PhysicsConfig};
+pub use polytope::Polytope;
 pub use randomize::{ImageEffects, Look, WorldRanges};
 pub use render::{look_at, looking_down, render, render_lit, Light, Lighting, View};
 pub use scene::{Material, Object, ObjectKind, Part, Scene, SceneConfig, Shape, Texture};

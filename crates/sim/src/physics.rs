@@ -7,11 +7,12 @@
 //! prismatic joint whose motor closes it at a finite speed with the gripper command's force
 //! limit, so a finger stops on what it meets and squeezes with at most that force.
 //!
-//! Objects are unions of convex primitives (boxes, cylinders, spheres), so their exact convex
-//! decomposition is the compound of their parts; the renderer casts rays at the same parts, so
+//! Objects are unions of convex parts (boxes, cylinders, spheres, polytopes), so their exact
+//! convex decomposition is the compound of their parts; the renderer casts rays at the same parts, so
 //! what the camera sees is where the engine has the objects.
 //!
-//! Rapier's math is glam; the project's is `k`'s nalgebra: they meet in this module only.
+//! Rapier's math is glam; the project's is `k`'s nalgebra: they meet here and in
+//! [`crate::polytope`] only.
 
 use rapier3d_f64::prelude::{
     ColliderBuilder, ColliderHandle, FrictionModel, Group, ImpulseJointHandle, InteractionGroups, InteractionTestMode,
@@ -254,6 +255,12 @@ fn shape_of(shape: &Shape) -> (SharedShape, Pose) {
             }
         }
         Shape::Sphere { radius } => (SharedShape::ball(radius), Pose::IDENTITY),
+        Shape::Convex { ref hull } => {
+            let points: Vec<Vector> = hull.vertices().iter().map(vector).collect();
+            // A polytope is a hull of these points already: parry's can only fail where ours did.
+            let shape = SharedShape::convex_hull(&points).unwrap_or_else(|| SharedShape::ball(hull.bounding_radius()));
+            (shape, Pose::IDENTITY)
+        }
     }
 }
 

@@ -5,11 +5,13 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 use ugrasp_robot::nalgebra::{Isometry3, Vector3};
 use ugrasp_robot::{Camera, SplitMix};
 
+use crate::mesh::{MeshModel, MeshSpec};
 use crate::render::{look_at, Light, Lighting};
 use crate::scene::{Material, Scene, Texture};
 use crate::sensor::DepthSensor;
@@ -92,6 +94,36 @@ pub struct ObjectRanges {
     pub textured: f64,
     /// Share of glossy objects (a highlight, and a hole in the depth seen head-on).
     pub glossy: f64,
+    /// Mesh files the `meshes` family (the `mesh` kind) draws from, uniformly; paths relative
+    /// to the world file.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub meshes: Vec<MeshSpec>,
+    /// The meshes loaded from `meshes` (by [`WorldRanges::from_file`] or
+    /// [`ObjectRanges::load_meshes`]).
+    #[serde(skip)]
+    pub loaded: Vec<Arc<MeshModel>>,
+    /// Each mesh file refused, with its reason: the world goes on without it.
+    #[serde(skip)]
+    pub refused: Vec<String>,
+}
+
+impl ObjectRanges {
+    /// Loads every file of `meshes` (relative to `base`): the good ones into `loaded`, each bad
+    /// one's error (naming the file) into `refused`. Each path is rewritten as resolved, so the
+    /// ranges written into a dataset's index name files that load from where it was made.
+    pub fn load_meshes(&mut self, base: &Path) {
+        self.loaded.clear();
+        self.refused.clear();
+        for spec in &mut self.meshes {
+            if spec.file.is_relative() {
+                spec.file = base.join(&spec.file);
+            }
+            match MeshModel::load(spec, Path::new("")) {
+                Ok(model) => self.loaded.push(Arc::new(model)),
+                Err(e) => self.refused.push(e),
+            }
+        }
+    }
 }
 
 /// The colour image's exposure, blur and noise.
@@ -176,7 +208,7 @@ impl Default for TableRanges {
 
 impl Default for ObjectRanges {
     fn default() -> Self {
-        Self { recolor: 0.5, textured: 0.5, glossy: 0.2 }
+        Self { recolor: 0.5, textured: 0.5, glossy: 0.2, meshes: Vec::new(), loaded: Vec::new(), refused: Vec::new() }
     }
 }
 
@@ -206,8 +238,9 @@ impl WorldRanges {
     /// Reads and checks a world file; the error names the file and the key.
     pub fn from_file(path: &Path) -> anyhow::Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        let ranges: Self = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let mut ranges: Self = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         ranges.validate().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        ranges.objects.load_meshes(path.parent().unwrap_or(Path::new(".")));
         Ok(ranges)
     }
 
@@ -491,13 +524,23 @@ impl ImageEffects {
         let mut rng = SplitMix(self.noise_seed);
         for (k, value) in image.iter_mut().enumerate() {
             let gain = self.gain * self.white_balance[k % 3];
-            let noisy = f64::from(*value) * gain + self.noise_sigma * rng.normal();
+            let noisy = f64::from(*value) * gain + self.noise_sigma * pixel_noise(&mut rng);
             *value = noisy.clamp(0.0, 1.0) as f32;
         }
         for (out, value) in rgb.iter_mut().zip(image) {
             *out = (value * 255.0).round() as u8;
         }
     }
+}
+
+/// A unit-variance, nearly Gaussian draw for the colour noise: the sum of four 16-bit uniforms
+/// of one 64-bit draw (Irwin–Hall), centred and scaled; its tails end at ±3.46 σ. A million
+/// draws a frame: Box–Muller's logarithm and cosine were a fifth of a randomized sample's time.
+fn pixel_noise(rng: &mut SplitMix) -> f64 {
+    let bits = rng.next_u64();
+    let sum: u64 = (0..4).map(|k| (bits >> (16 * k)) & 0xFFFF).sum();
+    // Four uniforms on [0, 1): mean 2, variance 1/3.
+    (sum as f64 / 65536.0 - 2.0) * 3f64.sqrt()
 }
 
 /// Separable Gaussian blur of an interleaved rgb image (edges clamped). Each pass adds the

@@ -13,6 +13,15 @@ pub struct Ray {
     pub dir: Vector3<f64>,
 }
 
+impl Ray {
+    /// Whether the ray (forward of its origin) may meet the sphere at `centre` of `radius`.
+    pub fn may_meet(&self, centre: &Vector3<f64>, radius: f64) -> bool {
+        let oc = centre - self.origin;
+        let along = oc.dot(&self.dir);
+        oc.norm_squared() - along * along <= radius * radius && along + radius >= 0.0
+    }
+}
+
 /// Where a ray first enters a surface.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Hit {
@@ -41,6 +50,7 @@ pub fn enter_shape(shape: &Shape, o: &Vector3<f64>, d: &Vector3<f64>) -> Option<
             let t = -b - disc.sqrt();
             (t > EPS).then(|| (t, (o + d * t) / radius))
         }
+        Shape::Convex { ref hull } => hull.enter(o, d),
         Shape::Box { half } => {
             let (mut t_near, mut t_far, mut axis) = (f64::NEG_INFINITY, f64::INFINITY, 0);
             for i in 0..3 {
@@ -119,6 +129,10 @@ struct CastObject {
 #[derive(Debug, Clone)]
 struct CastPart {
     object: usize,
+    /// The part's bounding sphere in the base frame: a mug's wall is many parts, and a ray
+    /// through the mug's sphere meets few of them.
+    centre: Vector3<f64>,
+    radius: f64,
     shape: Shape,
     pose: Isometry3<f64>,
     inverse: Isometry3<f64>,
@@ -135,7 +149,9 @@ impl CastScene {
             for (shape, pose) in object.part_poses() {
                 parts.push(CastPart {
                     object: i,
-                    shape,
+                    centre: pose.translation.vector,
+                    radius: shape.bounding_radius(),
+                    shape: shape.clone(),
                     pose,
                     inverse: pose.inverse(),
                     object_inverse: object.pose.inverse(),
@@ -153,12 +169,14 @@ impl CastScene {
         let mut limit = max_t;
         for object in &self.objects {
             // Bounding-sphere test first: most rays miss most objects.
-            let oc = object.centre - ray.origin;
-            let along = oc.dot(&ray.dir);
-            if oc.norm_squared() - along * along > object.radius * object.radius || along + object.radius < 0.0 {
+            if !ray.may_meet(&object.centre, object.radius) {
                 continue;
             }
-            for part in &self.parts[object.parts.clone()] {
+            let parts = &self.parts[object.parts.clone()];
+            for part in parts {
+                if parts.len() > 1 && !ray.may_meet(&part.centre, part.radius) {
+                    continue;
+                }
                 let o = part.inverse * Point3::from(ray.origin);
                 let d = part.inverse.rotation * ray.dir;
                 if let Some((t, n)) = enter_shape(&part.shape, &o.coords, &d) {
@@ -176,6 +194,25 @@ impl CastScene {
             }
         }
         best
+    }
+
+    /// Whether the ray enters any object within `max_t`: a shadow ray's question, answered at
+    /// the first part it meets rather than the nearest.
+    pub fn blocked(&self, ray: &Ray, max_t: f64) -> bool {
+        self.objects.iter().any(|object| {
+            if !ray.may_meet(&object.centre, object.radius) {
+                return false;
+            }
+            let parts = &self.parts[object.parts.clone()];
+            parts.iter().any(|part| {
+                if parts.len() > 1 && !ray.may_meet(&part.centre, part.radius) {
+                    return false;
+                }
+                let o = part.inverse * Point3::from(ray.origin);
+                let d = part.inverse.rotation * ray.dir;
+                enter_shape(&part.shape, &o.coords, &d).is_some_and(|(t, _)| t < max_t)
+            })
+        })
     }
 
     /// The first surface the ray enters, objects or the table top (an infinite plane).

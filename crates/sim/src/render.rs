@@ -165,7 +165,7 @@ pub fn render_lit(
                         if lighting.shadows {
                             // From just off the surface, so the ray does not meet it.
                             let at = ray.origin + ray.dir * hit.t + hit.normal * 1e-6;
-                            if cast.cast_objects(&Ray { origin: at, dir: light.direction }, 10.0).is_some() {
+                            if cast.blocked(&Ray { origin: at, dir: light.direction }, 10.0) {
                                 continue;
                             }
                         }

@@ -3,11 +3,17 @@
 //!
 //! Everything is in the arm's base frame (z up, the table top at z = `table_height_m`).
 
+use std::sync::Arc;
+
 use ugrasp_robot::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use ugrasp_robot::SplitMix;
 
+use crate::mesh::MeshModel;
+use crate::polytope::Polytope;
+use crate::shapes;
+
 /// A primitive solid in its own frame, centred at the origin.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Shape {
     /// A box with these half extents (m).
     Box {
@@ -26,6 +32,11 @@ pub enum Shape {
         /// Radius (m).
         radius: f64,
     },
+    /// A convex polyhedron (random hulls, superquadrics, sectors, a mesh file's pieces).
+    Convex {
+        /// Its vertices and faces, shared between the scenes that hold it.
+        hull: Arc<Polytope>,
+    },
 }
 
 impl Shape {
@@ -35,6 +46,7 @@ impl Shape {
             Shape::Box { half } => half.norm(),
             Shape::Cylinder { radius, half_height } => radius.hypot(half_height),
             Shape::Sphere { radius } => radius,
+            Shape::Convex { ref hull } => hull.bounding_radius(),
         }
     }
 
@@ -44,6 +56,7 @@ impl Shape {
             Shape::Box { half } => half.x * d.x.abs() + half.y * d.y.abs() + half.z * d.z.abs(),
             Shape::Cylinder { radius, half_height } => half_height * d.z.abs() + radius * d.x.hypot(d.y),
             Shape::Sphere { radius } => radius,
+            Shape::Convex { ref hull } => hull.support(d),
         }
     }
 
@@ -58,12 +71,13 @@ impl Shape {
             Shape::Box { half } => p.x.abs() <= half.x && p.y.abs() <= half.y && p.z.abs() <= half.z,
             Shape::Cylinder { radius, half_height } => p.x.hypot(p.y) <= radius && p.z.abs() <= half_height,
             Shape::Sphere { radius } => p.norm() <= radius,
+            Shape::Convex { ref hull } => hull.contains(p),
         }
     }
 }
 
 /// A primitive placed in its object's frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Part {
     /// The solid.
     pub shape: Shape,
@@ -222,14 +236,48 @@ pub enum ObjectKind {
     Bottle,
     /// An irregular union of primitives (Dex-Net's adversarial objects).
     Adversarial,
+    /// The convex hull of random points, resting on its most stable face.
+    Hull,
+    /// A convex superellipsoid (from box-like through ellipsoids to octahedra).
+    Superquadric,
+    /// A capsule lying on its side.
+    Capsule,
+    /// A random star-shaped polygon extruded into a flat prism.
+    Extrusion,
+    /// A two-part tool: a handle and a head across its end (T- or L-shaped).
+    Tool,
+    /// A mug: a hollow wall, a bottom and a handle.
+    Mug,
+    /// A bowl: a rounded hollow shell on a foot.
+    Bowl,
+    /// A mesh from a file (OBJ or STL), named after the file.
+    Mesh,
 }
 
 impl ObjectKind {
     /// Every kind.
-    pub const ALL: [ObjectKind; 5] =
+    pub const ALL: [ObjectKind; 13] = [
+        ObjectKind::Box,
+        ObjectKind::Cylinder,
+        ObjectKind::Sphere,
+        ObjectKind::Bottle,
+        ObjectKind::Adversarial,
+        ObjectKind::Hull,
+        ObjectKind::Superquadric,
+        ObjectKind::Capsule,
+        ObjectKind::Extrusion,
+        ObjectKind::Tool,
+        ObjectKind::Mug,
+        ObjectKind::Bowl,
+        ObjectKind::Mesh,
+    ];
+
+    /// The kinds of the paper's families (household, adversarial, bottles): the simulated
+    /// world's and the dataset's default.
+    pub const PAPER: [ObjectKind; 5] =
         [ObjectKind::Box, ObjectKind::Cylinder, ObjectKind::Sphere, ObjectKind::Bottle, ObjectKind::Adversarial];
 
-    /// The kind of a name (`box`, `cylinder`, `sphere`, `bottle`, `adversarial`).
+    /// The kind of a name (`box`, `cylinder`, …, `mesh`).
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|k| k.name() == name)
     }
@@ -242,6 +290,14 @@ impl ObjectKind {
             ObjectKind::Sphere => "sphere",
             ObjectKind::Bottle => "bottle",
             ObjectKind::Adversarial => "adversarial",
+            ObjectKind::Hull => "hull",
+            ObjectKind::Superquadric => "superquadric",
+            ObjectKind::Capsule => "capsule",
+            ObjectKind::Extrusion => "extrusion",
+            ObjectKind::Tool => "tool",
+            ObjectKind::Mug => "mug",
+            ObjectKind::Bowl => "bowl",
+            ObjectKind::Mesh => "mesh",
         }
     }
 }
@@ -263,8 +319,8 @@ pub struct Object {
 
 impl Object {
     /// Each part's pose in the base frame.
-    pub fn part_poses(&self) -> impl Iterator<Item = (Shape, Isometry3<f64>)> + '_ {
-        self.parts.iter().map(|p| (p.shape, self.pose * p.pose))
+    pub fn part_poses(&self) -> impl Iterator<Item = (&Shape, Isometry3<f64>)> + '_ {
+        self.parts.iter().map(|p| (&p.shape, self.pose * p.pose))
     }
 
     /// Centre and radius of a sphere holding the object (base frame).
@@ -333,6 +389,8 @@ pub struct SceneConfig {
     pub table_height_m: f64,
     /// The kinds objects are drawn from, uniformly.
     pub kinds: Vec<ObjectKind>,
+    /// The meshes `ObjectKind::Mesh` draws from, uniformly (loaded by [`crate::mesh`]).
+    pub meshes: Vec<Arc<MeshModel>>,
 }
 
 impl Default for SceneConfig {
@@ -344,7 +402,8 @@ impl Default for SceneConfig {
             objects: [1, 4],
             spacing_m: 0.03,
             table_height_m: 0.0,
-            kinds: ObjectKind::ALL.to_vec(),
+            kinds: ObjectKind::PAPER.to_vec(),
+            meshes: Vec::new(),
         }
     }
 }
@@ -420,7 +479,22 @@ fn random_parts(kind: ObjectKind, rng: &mut SplitMix) -> Vec<Part> {
                 })
                 .collect()
         }
+        ObjectKind::Hull => or_box(shapes::random_hull(rng)),
+        ObjectKind::Superquadric => or_box(shapes::random_superquadric(rng)),
+        ObjectKind::Capsule => or_box(shapes::random_capsule(rng)),
+        ObjectKind::Extrusion => or_box(shapes::random_extrusion(rng)),
+        ObjectKind::Tool => shapes::random_tool(rng),
+        ObjectKind::Mug => or_box(shapes::random_mug(rng)),
+        ObjectKind::Bowl => or_box(shapes::random_bowl(rng)),
+        // Drawn from the loaded meshes by `Scene::random`.
+        ObjectKind::Mesh => Vec::new(),
     }
+}
+
+/// The parts built, or a 4 cm cube where the drawn numbers could not make the shape (the
+/// ranges keep every draw valid: this is a guard, not a path).
+fn or_box(parts: Result<Vec<Part>, String>) -> Vec<Part> {
+    parts.unwrap_or_else(|_| vec![Part::at(Shape::Box { half: Vector3::repeat(0.02) }, [0.0; 3])])
 }
 
 impl Scene {
@@ -440,19 +514,28 @@ impl Scene {
         let mut scene = Self::empty(config.table_height_m, seed);
         let span = config.objects[1].saturating_sub(config.objects[0]) as u64 + 1;
         let count = config.objects[0] + (rng.next_u64() % span) as usize;
-        let kinds = if config.kinds.is_empty() { &ObjectKind::ALL[..] } else { &config.kinds[..] };
+        let kinds = if config.kinds.is_empty() { &ObjectKind::PAPER[..] } else { &config.kinds[..] };
         let mut tries = 0;
         while scene.objects.len() < count && tries < 200 {
             tries += 1;
             let kind = kinds[(rng.next_u64() % kinds.len() as u64) as usize];
-            let parts = random_parts(kind, &mut rng);
+            let (parts, stem) = if kind == ObjectKind::Mesh {
+                // No mesh loaded: the draw is spent, as a crowded table spends it.
+                if config.meshes.is_empty() {
+                    continue;
+                }
+                let model = &config.meshes[(rng.next_u64() % config.meshes.len() as u64) as usize];
+                (model.parts.clone(), model.name.clone())
+            } else {
+                (random_parts(kind, &mut rng), kind.name().to_owned())
+            };
             let material = random_material(&mut rng);
             let xy = [
                 config.centre_xy[0] + rng.range(-config.half_extent_m[0], config.half_extent_m[0]),
                 config.centre_xy[1] + rng.range(-config.half_extent_m[1], config.half_extent_m[1]),
             ];
             let yaw = UnitQuaternion::from_euler_angles(0.0, 0.0, rng.range(0.0, std::f64::consts::TAU));
-            let name = format!("{}_{}", kind.name(), scene.objects.len() + 1);
+            let name = format!("{stem}_{}", scene.objects.len() + 1);
             let mut object = Object {
                 name,
                 kind,

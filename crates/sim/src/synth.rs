@@ -25,7 +25,7 @@ use crate::randomize::{Look, WorldRanges};
 use crate::render::{look_at, render_lit, Lighting};
 use crate::scene::{ObjectKind, Scene, SceneConfig};
 
-/// An object family of the paper's test sets.
+/// An object family: the paper's three test sets, and the families beyond them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Family {
@@ -35,11 +35,30 @@ pub enum Family {
     Household,
     /// Bottles (the paper's 3D test).
     Bottles,
+    /// Random convex hulls, superquadrics, capsules and extruded polygons.
+    Shapes,
+    /// Two-part T- and L-shaped tools.
+    Tools,
+    /// Hollow shapes: mugs and bowls.
+    Hollow,
+    /// Meshes from files (the world file's `objects.meshes`).
+    Meshes,
 }
 
 impl Family {
     /// Every family.
-    pub const ALL: [Family; 3] = [Family::Adversarial, Family::Household, Family::Bottles];
+    pub const ALL: [Family; 7] = [
+        Family::Adversarial,
+        Family::Household,
+        Family::Bottles,
+        Family::Shapes,
+        Family::Tools,
+        Family::Hollow,
+        Family::Meshes,
+    ];
+
+    /// The paper's test families: the dataset's default.
+    pub const PAPER: [Family; 3] = [Family::Adversarial, Family::Household, Family::Bottles];
 
     /// Its name.
     pub fn name(self) -> &'static str {
@@ -47,15 +66,19 @@ impl Family {
             Family::Adversarial => "adversarial",
             Family::Household => "household",
             Family::Bottles => "bottles",
+            Family::Shapes => "shapes",
+            Family::Tools => "tools",
+            Family::Hollow => "hollow",
+            Family::Meshes => "meshes",
         }
     }
 
     /// The family of this name.
     pub fn parse(name: &str) -> Result<Self, String> {
-        Self::ALL
-            .into_iter()
-            .find(|f| f.name() == name)
-            .ok_or_else(|| format!("unknown family `{name}` (adversarial, household, bottles)"))
+        Self::ALL.into_iter().find(|f| f.name() == name).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|f| f.name()).collect();
+            format!("unknown family `{name}` ({})", names.join(", "))
+        })
     }
 
     /// The object kinds it draws from.
@@ -64,6 +87,12 @@ impl Family {
             Family::Adversarial => vec![ObjectKind::Adversarial],
             Family::Household => vec![ObjectKind::Box, ObjectKind::Cylinder, ObjectKind::Sphere],
             Family::Bottles => vec![ObjectKind::Bottle],
+            Family::Shapes => {
+                vec![ObjectKind::Hull, ObjectKind::Superquadric, ObjectKind::Capsule, ObjectKind::Extrusion]
+            }
+            Family::Tools => vec![ObjectKind::Tool],
+            Family::Hollow => vec![ObjectKind::Mug, ObjectKind::Bowl],
+            Family::Meshes => vec![ObjectKind::Mesh],
         }
     }
 }
@@ -110,7 +139,7 @@ pub struct SynthConfig {
 impl Default for SynthConfig {
     fn default() -> Self {
         Self {
-            families: Family::ALL.to_vec(),
+            families: Family::PAPER.to_vec(),
             objects: [1, 4],
             distance_m: [0.40, 0.60],
             side_share: 0.25,
@@ -131,6 +160,9 @@ impl SynthConfig {
     pub fn validate(&self) -> Result<(), String> {
         if self.families.is_empty() {
             return Err("families: at least one".into());
+        }
+        if self.families.contains(&Family::Meshes) && self.world.as_ref().is_none_or(|w| w.objects.loaded.is_empty()) {
+            return Err("families: `meshes` needs a world file whose `objects.meshes` loads at least one mesh".into());
         }
         if !(self.objects[0] >= 1 && self.objects[0] <= self.objects[1] && self.objects[1] <= 20) {
             return Err(format!("objects: [fewest, most] with 1 ≤ fewest ≤ most ≤ 20, got {:?}", self.objects));
@@ -247,7 +279,9 @@ impl SynthView {
     fn draw(config: &SynthConfig, camera: &Camera, seed: u64, i: usize) -> (Self, SplitMix) {
         let mut rng = SplitMix(seed.rotate_left(17) ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5917_7E57);
         let family = config.families[(rng.next_u64() % config.families.len() as u64) as usize];
-        let scene_config = SceneConfig { objects: config.objects, kinds: family.kinds(), ..SceneConfig::default() };
+        let meshes = config.world.as_ref().map(|w| w.objects.loaded.clone()).unwrap_or_default();
+        let scene_config =
+            SceneConfig { objects: config.objects, kinds: family.kinds(), meshes, ..SceneConfig::default() };
         let mut scene = Scene::random(&scene_config, rng.next_u64());
 
         // The view: top-down over the table's centre, or from the side at an elevation.
@@ -375,8 +409,13 @@ impl SynthSource {
         }
         let seed = index.seed.ok_or("dataset.json: seed: missing")?;
         let field = |name: &str| generator.get(name).cloned().ok_or(format!("dataset.json: generator.{name}: missing"));
-        let config =
+        let mut config: SynthConfig =
             serde_json::from_value(field("config")?).map_err(|e| format!("dataset.json: generator.config: {e}"))?;
+        // The index keeps the mesh files' paths as the generator resolved them (from where it
+        // ran); a mesh that no longer loads leaves its scenes unmade, as a missing family would.
+        if let Some(world) = config.world.as_mut() {
+            world.objects.load_meshes(Path::new(""));
+        }
         let camera =
             serde_json::from_value(field("camera")?).map_err(|e| format!("dataset.json: generator.camera: {e}"))?;
         Ok(Self { config, camera, seed })

@@ -3,8 +3,9 @@
 //! CDR bytes passed through unchanged with the type's `ros2msg` schema, so images, joint states,
 //! transforms and every ugrasp message show as they are. Two channels are the viewer's own:
 //! each frame's grasp candidates drawn as rectangles over the camera image
-//! (`foxglove.ImageAnnotations`), and the scene's objects as boxes in 3D (`foxglove.SceneUpdate`);
-//! the arm's URDF is offered as `robot_description`.
+//! (`foxglove.ImageAnnotations`) and as parallel-jaw grasps in 3D in the camera's optical frame,
+//! and the scene's objects as boxes in 3D (`foxglove.SceneUpdate`); the arm's URDF is offered as
+//! `robot_description`.
 //!
 //! The graph never waits for a viewer: samples reach the server through a bounded queue that
 //! drops (and counts) what a slow viewer cannot take, and the server keeps a bounded backlog per
@@ -23,7 +24,7 @@ use foxglove::{Channel, ChannelBuilder, Context, Encode, RawChannel, Schema, Web
 use tracing::{info, warn};
 use ugrasp_bus::{type_of_sample, Namespace, NodeContext, NodeParams, NodeStats, Shutdown};
 use ugrasp_data::GraspRect;
-use ugrasp_msgs::{decode, GraspCandidates, Message, SceneDescription, Time};
+use ugrasp_msgs::{decode, CameraInfo, GraspCandidates, Message, SceneDescription, Time};
 
 /// Where the viewer's server listens and how much it queues; also the `view` node's parameters
 /// in a launch file (`kind = "view"`, `params = { port = 8765 }`).
@@ -118,6 +119,63 @@ pub fn candidate_annotations(candidates: &GraspCandidates) -> ImageAnnotations {
     annotations
 }
 
+/// Grasp candidates as parallel-jaw grasps in 3D, in the camera's optical frame (so the 3D panel
+/// places them in the base frame through tf): each centre back-projected through the camera's
+/// intrinsics `k` (`CameraInfo.k`, row-major) at its depth, two finger blocks `width_m` apart
+/// along its closing line in the image plane and a bar between them, the best green; replacing
+/// the last frame's. Candidates without a finite position or a positive depth are left out.
+pub fn candidate_entities(candidates: &GraspCandidates, k: &[f64; 9]) -> SceneUpdate {
+    let stamp = timestamp(candidates.header.stamp);
+    let (fx, fy, cx, cy) = (k[0], k[4], k[2], k[5]);
+    let mut entities = Vec::new();
+    for (rank, c) in candidates.candidates.iter().enumerate() {
+        let (u, v, z, a, w) =
+            (f64::from(c.u), f64::from(c.v), f64::from(c.depth_m), f64::from(c.angle), f64::from(c.width_m));
+        let centre = [(u - cx) / fx * z, (v - cy) / fy * z, z];
+        if !(z > 0.0 && w.is_finite() && a.is_finite() && centre.iter().all(|x| x.is_finite())) {
+            continue;
+        }
+        // The image's closing line (x right, y down) turned about the optical axis.
+        let (dx, dy) = (a.cos(), -a.sin());
+        let yaw = dy.atan2(dx);
+        let orientation = Quaternion { x: 0.0, y: 0.0, z: (yaw / 2.0).sin(), w: (yaw / 2.0).cos() };
+        let color = if rank == 0 { BEST } else { Color { a: 0.5, ..OTHERS } };
+        // A block `along` the closing line from the centre and `back` towards the camera.
+        let block = |along: f64, back: f64, size: [f64; 3]| CubePrimitive {
+            pose: Some(Pose {
+                position: Some(Vector3 { x: centre[0] + dx * along, y: centre[1] + dy * along, z: centre[2] - back }),
+                orientation: Some(orientation),
+            }),
+            size: Some(Vector3 { x: size[0], y: size[1], z: size[2] }),
+            color: Some(color),
+        };
+        // Fingers 1 cm thick and 2 cm wide reaching 3 cm back from the grasp's depth; the bar
+        // joins them at the palm's end.
+        let (finger, reach) = (0.01, 0.03);
+        entities.push(SceneEntity {
+            timestamp: Some(stamp),
+            frame_id: candidates.header.frame_id.clone(),
+            id: format!("grasp_{}", rank + 1),
+            cubes: vec![
+                block(-(w + finger) / 2.0, reach / 2.0, [finger, 0.02, reach]),
+                block((w + finger) / 2.0, reach / 2.0, [finger, 0.02, reach]),
+                block(0.0, reach, [w + 2.0 * finger, 0.02, finger]),
+            ],
+            ..Default::default()
+        });
+    }
+    SceneUpdate { deletions: vec![delete_all(stamp)], entities }
+}
+
+/// A deletion of every entity of the channel: the new frame or scene may hold fewer.
+fn delete_all(stamp: Timestamp) -> foxglove::messages::SceneEntityDeletion {
+    foxglove::messages::SceneEntityDeletion {
+        timestamp: Some(stamp),
+        r#type: foxglove::messages::scene_entity_deletion::Type::All as i32,
+        id: String::new(),
+    }
+}
+
 /// The scene's objects as boxes (their axis-aligned extent around their position, in the frame
 /// the scene names), replacing the last scene's.
 pub fn scene_entities(scene: &SceneDescription) -> SceneUpdate {
@@ -140,13 +198,7 @@ pub fn scene_entities(scene: &SceneDescription) -> SceneUpdate {
             ..Default::default()
         })
         .collect();
-    // Every entity of the last scene goes: the new one may hold fewer objects.
-    let deletions = vec![foxglove::messages::SceneEntityDeletion {
-        timestamp: Some(stamp),
-        r#type: foxglove::messages::scene_entity_deletion::Type::All as i32,
-        id: String::new(),
-    }];
-    SceneUpdate { deletions, entities }
+    SceneUpdate { deletions: vec![delete_all(stamp)], entities }
 }
 
 /// A `std_msgs/msg/String` in CDR (little-endian, with its encapsulation header).
@@ -182,6 +234,8 @@ struct Channels {
     raw: HashMap<String, Option<Arc<RawChannel>>>,
     annotations: HashMap<String, Channel<ImageAnnotations>>,
     scene: HashMap<String, Channel<SceneUpdate>>,
+    /// The latest intrinsics of each optical frame (`CameraInfo.k`), for the candidates in 3D.
+    intrinsics: HashMap<String, [f64; 9]>,
 }
 
 impl Channels {
@@ -221,6 +275,16 @@ impl Channels {
             if let Ok(candidates) = decode::<GraspCandidates>(&f.bytes) {
                 derived(&mut self.annotations, &self.ctx, &f.name, ANNOTATIONS)
                     .log(&candidate_annotations(&candidates));
+                // In 3D once the camera's intrinsics are known.
+                if let Some(k) = self.intrinsics.get(&candidates.header.frame_id) {
+                    derived(&mut self.scene, &self.ctx, &f.name, ENTITIES).log(&candidate_entities(&candidates, k));
+                }
+            }
+        } else if type_name == Some(CameraInfo::DEFINITION.name) {
+            if let Ok(info) = decode::<CameraInfo>(&f.bytes) {
+                if info.k.iter().all(|v| v.is_finite()) && info.k[0] > 0.0 && info.k[4] > 0.0 {
+                    self.intrinsics.insert(info.header.frame_id, info.k);
+                }
             }
         } else if type_name == Some(SceneDescription::DEFINITION.name) {
             if let Ok(scene) = decode::<SceneDescription>(&f.bytes) {
@@ -279,8 +343,13 @@ pub async fn serve(
         subscribers.push(subscriber);
     }
     drop(tx);
-    let mut channels =
-        Channels { ctx: ctx.clone(), raw: HashMap::new(), annotations: HashMap::new(), scene: HashMap::new() };
+    let mut channels = Channels {
+        ctx: ctx.clone(),
+        raw: HashMap::new(),
+        annotations: HashMap::new(),
+        scene: HashMap::new(),
+        intrinsics: HashMap::new(),
+    };
     // The arm's URDF, offered again every few seconds for viewers that join later.
     let description_schema = Schema::new("std_msgs/msg/String", "ros2msg", b"string data\n".to_vec());
     let description = ChannelBuilder::new(format!("{}/{ROBOT_DESCRIPTION}", ns.ros_namespace()))
@@ -325,6 +394,52 @@ pub async fn serve(
 mod tests {
     use super::*;
     use ugrasp_msgs::{GraspCandidate, Header, SceneObject};
+
+    #[test]
+    fn candidates_become_3d_grasps_back_projected_through_the_intrinsics() {
+        // fx 500, fy 400, principal point (320, 240).
+        let k = [500.0, 0.0, 320.0, 0.0, 400.0, 240.0, 0.0, 0.0, 1.0];
+        let c = |u: f32, v: f32, angle: f32, depth_m: f32| GraspCandidate {
+            u,
+            v,
+            angle,
+            width_m: 0.04,
+            depth_m,
+            quality: 0.8,
+            ..Default::default()
+        };
+        let msg = GraspCandidates {
+            header: Header::new(Time { sec: 3, nanosec: 0 }, "camera_color_optical_frame"),
+            candidates: vec![
+                c(420.0, 280.0, std::f32::consts::FRAC_PI_2, 0.5),
+                c(320.0, 240.0, 0.0, 0.0),
+                c(f32::NAN, 240.0, 0.0, 0.5),
+                c(320.0, 240.0, 0.0, 0.4),
+            ],
+            ..Default::default()
+        };
+        let update = candidate_entities(&msg, &k);
+        assert_eq!(update.deletions.len(), 1, "the last frame's grasps go");
+        let ids: Vec<&str> = update.entities.iter().map(|e| e.id.as_str()).collect();
+        assert_eq!(ids, ["grasp_1", "grasp_4"], "no depth and NaN are left out; ranks kept");
+        let best = &update.entities[0];
+        assert_eq!(best.frame_id, "camera_color_optical_frame");
+        let at = |cube: &CubePrimitive| {
+            let p = cube.pose.as_ref().unwrap().position.as_ref().unwrap();
+            [p.x, p.y, p.z]
+        };
+        // The centre: ((420 − 320) / 500 · 0.5, (280 − 240) / 400 · 0.5, 0.5) = (0.1, 0.05, 0.5);
+        // at angle π/2 the closing line runs up the image (−y), so the fingers sit 2.5 cm above
+        // and below it, their centres 1.5 cm back towards the camera.
+        let [a, b, bar] = [at(&best.cubes[0]), at(&best.cubes[1]), at(&best.cubes[2])];
+        for (p, want) in [(a, [0.1, 0.075, 0.485]), (b, [0.1, 0.025, 0.485]), (bar, [0.1, 0.05, 0.47])] {
+            for (x, w) in p.iter().zip(want) {
+                assert!((x - w).abs() < 1e-6, "{p:?} against {want:?}");
+            }
+        }
+        assert_eq!(best.cubes[0].color, Some(BEST));
+        assert!(update.entities[1].cubes[0].color != Some(BEST));
+    }
 
     #[test]
     fn candidates_become_rectangles_at_their_frame_and_bad_ones_are_left_out() {
@@ -395,7 +510,9 @@ mod tests {
             let path = path.split('.').next().unwrap();
             let derived = path == ROBOT_DESCRIPTION
                 || path.strip_suffix(&format!("/{ANNOTATIONS}")) == Some(ugrasp_interfaces::GRASP_CANDIDATES.path)
-                || path.strip_suffix(&format!("/{ENTITIES}")) == Some(ugrasp_interfaces::SCENE.path);
+                || [ugrasp_interfaces::SCENE.path, ugrasp_interfaces::GRASP_CANDIDATES.path]
+                    .iter()
+                    .any(|topic| path.strip_suffix(&format!("/{ENTITIES}")) == Some(*topic));
             assert!(
                 derived || topics.iter().any(|t| t.path == path),
                 "the layout names '{path}', which the graph does not publish"

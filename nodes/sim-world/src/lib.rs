@@ -47,8 +47,9 @@ pub struct Params {
     pub seed: u64,
     /// Fewest and most objects in a scene.
     pub objects: [usize; 2],
-    /// The kinds objects are drawn from (`box`, `cylinder`, `sphere`, `bottle`,
-    /// `adversarial`); empty: all.
+    /// The kinds objects are drawn from (`box`, `cylinder`, `sphere`, `bottle`, `adversarial`;
+    /// `hull`, `superquadric`, `capsule`, `extrusion`, `tool`, `mug`, `bowl`; `mesh`, from the
+    /// world file's `objects.meshes`); empty: the paper's five.
     pub kinds: Vec<String>,
     /// Reset the scene after each attempt's outcome.
     pub reset_after_attempt: bool,
@@ -155,8 +156,12 @@ impl NodeParams for Params {
         );
         self.physics.validate()?;
         ugrasp_sim::Look::fixed(&self.depth_sensor).map_err(|e| anyhow::anyhow!("depth_sensor: {e}"))?;
-        self.ranges()?;
-        self.object_kinds()?;
+        let ranges = self.ranges()?;
+        if self.object_kinds()?.contains(&ObjectKind::Mesh)
+            && ranges.as_ref().is_none_or(|r| r.objects.loaded.is_empty())
+        {
+            anyhow::bail!("kinds: `mesh` needs `world = FILE` whose `objects.meshes` loads at least one mesh");
+        }
         Ok(())
     }
 }
@@ -186,7 +191,7 @@ impl Params {
     /// Scene `seed` and how it looks: drawn from `ranges` when the world is randomized (from
     /// the scene's seed, so a seed is the same scene every time), else the fixed world's.
     pub fn scene_and_look(&self, ranges: Option<&WorldRanges>, seed: u64) -> anyhow::Result<(Scene, Look)> {
-        let mut scene = Scene::random(&self.scene_config(), seed);
+        let mut scene = Scene::random(&self.scene_config(ranges), seed);
         let Some(ranges) = ranges else {
             return Ok((scene, Look::fixed(&self.depth_sensor).map_err(|e| anyhow::anyhow!("depth_sensor: {e}"))?));
         };
@@ -197,10 +202,10 @@ impl Params {
         Ok((scene, look))
     }
 
-    /// The object kinds these parameters name (all when none).
+    /// The object kinds these parameters name (the paper's when none).
     pub fn object_kinds(&self) -> anyhow::Result<Vec<ObjectKind>> {
         if self.kinds.is_empty() {
-            return Ok(ObjectKind::ALL.to_vec());
+            return Ok(ObjectKind::PAPER.to_vec());
         }
         self.kinds
             .iter()
@@ -223,10 +228,11 @@ impl Params {
         }
     }
 
-    /// The scene settings these parameters give.
-    pub fn scene_config(&self) -> SceneConfig {
-        let kinds = self.object_kinds().unwrap_or_else(|_| ObjectKind::ALL.to_vec());
-        SceneConfig { objects: self.objects, kinds, ..SceneConfig::default() }
+    /// The scene settings these parameters give, with the meshes `ranges` loaded.
+    pub fn scene_config(&self, ranges: Option<&WorldRanges>) -> SceneConfig {
+        let kinds = self.object_kinds().unwrap_or_else(|_| ObjectKind::PAPER.to_vec());
+        let meshes = ranges.map(|r| r.objects.loaded.clone()).unwrap_or_default();
+        SceneConfig { objects: self.objects, kinds, meshes, ..SceneConfig::default() }
     }
 }
 
@@ -322,6 +328,9 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
     let threads =
         if params.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { params.threads };
     let ranges = params.ranges()?;
+    for refused in ranges.iter().flat_map(|r| &r.objects.refused) {
+        warn!("{refused}; the world goes on without it");
+    }
     let (mut scene, look) = params.scene_and_look(ranges.as_ref(), params.seed)?;
     let tracker = params.tracker(&mut scene)?;
     let mut world = World {
@@ -599,6 +608,24 @@ mod tests {
     }
 
     #[test]
+    fn the_mesh_kind_needs_a_world_with_meshes_and_draws_the_shipped_ones() {
+        let params = |pairs: &[&str]| {
+            let pairs: Vec<String> = pairs.iter().map(|p| p.to_string()).collect();
+            ugrasp_bus::parse_params::<Params>(&pairs).and_then(|p| p.validate().map(|()| p))
+        };
+        let e = params(&["kinds=[\"mesh\"]"]).unwrap_err().to_string();
+        assert!(e.contains("kinds") && e.contains("objects.meshes"), "{e}");
+        let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/world/meshes.toml");
+        let p = params(&["kinds=[\"mesh\", \"box\"]", &format!("world=\"{world}\"")]).unwrap();
+        let ranges = p.ranges().unwrap();
+        let names: std::collections::BTreeSet<String> = (0..40)
+            .flat_map(|seed| p.scene_and_look(ranges.as_ref(), seed).unwrap().0.objects)
+            .map(|o| o.name.rsplit_once('_').map_or(o.name.clone(), |(stem, _)| stem.to_owned()))
+            .collect();
+        assert_eq!(names, ["box", "bracket", "flask", "mallet"].map(String::from).into(), "{names:?}");
+    }
+
+    #[test]
     fn physics_settings_that_make_no_sense_are_refused_with_their_key() {
         let params = |pairs: &[&str]| {
             let pairs: Vec<String> = pairs.iter().map(|p| p.to_string()).collect();
@@ -620,7 +647,7 @@ mod tests {
         // A dotted key sets one field and keeps the others' defaults.
         let p = params(&["physics.friction=[0.4, 0.6]", "outcome=judge"]).unwrap();
         assert_eq!(p.physics, PhysicsConfig { friction: [0.4, 0.6], ..PhysicsConfig::default() });
-        let mut scene = Scene::random(&p.scene_config(), 1);
+        let mut scene = Scene::random(&p.scene_config(None), 1);
         assert!(p.tracker(&mut scene).unwrap().physics().is_none());
         assert!(Params::default().tracker(&mut scene).unwrap().physics().is_some());
     }
