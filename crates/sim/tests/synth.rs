@@ -38,6 +38,25 @@ fn the_same_seed_gives_byte_identical_files_whatever_the_threads() {
 }
 
 #[test]
+fn the_families_beyond_the_papers_repeat_byte_for_byte_whatever_the_threads_and_get_truth() {
+    use ugrasp_sim::synth::Family;
+    let camera = ugrasp_robot::Camera::shipped().unwrap();
+    let config =
+        SynthConfig { families: vec![Family::Shapes, Family::Tools, Family::Hollow], ..SynthConfig::default() };
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (report, _) = generate(&config, &camera, 6, 5, a.path(), 2, &|_| {}).unwrap();
+    generate(&config, &camera, 6, 5, b.path(), 1, &|_| {}).unwrap();
+    assert!(files(a.path()) == files(b.path()), "two runs of seed 5 differ");
+    let names: Vec<&str> = report.families.keys().map(String::as_str).collect();
+    assert!(names.iter().all(|n| ["shapes", "tools", "hollow"].contains(n)), "{names:?}");
+    // Each sample has ground truth the judge accepted on these shapes too.
+    let dataset = ugrasp_data::open(a.path()).unwrap();
+    for i in 0..dataset.len() {
+        assert!(!dataset.load(i).unwrap().rects.is_empty(), "sample {i} has no truth");
+    }
+}
+
+#[test]
 fn families_and_views_are_what_was_asked_and_labels_sit_on_the_objects() {
     let camera = ugrasp_robot::Camera::shipped().unwrap();
     let config = SynthConfig {
