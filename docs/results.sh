@@ -20,7 +20,8 @@ sections run with `--outcome judge`). The figures compare models with each other
 not with the paper's real arm. The randomized world's sections (its training ranges, every
 range, and three worlds that each leave one factor out of the full model's training) are other
 looks of the same renderer; the baseline and depth-only rows there are networks trained on the
-fixed world alone. On an independent renderer's scenes the full network, before its randomized
+fixed world alone. The families sections are object families no shipped model trained on (convex
+shapes, two-part tools, mugs and bowls, the shipped mesh files). On an independent renderer's scenes the full network, before its randomized
 stage, scored 47.5 % by rectangles (`models/README.md`, "Limitations"). Under
 simulated time the trials repeat for a seed whatever the machine's load; PT (perception's
 wall-clock time per frame) does not, and grows on a machine doing other work.
