@@ -183,7 +183,7 @@ pub fn tool(
     [handle, head].into_iter().map(|p| Part { pose: shift * p.pose, ..p }).collect()
 }
 
-/// The parts of a random object of one of these families, or an error naming the reason (never
+/// A random convex hull resting on its most stable face, or why it could not be made (never
 /// expected for the drawn ranges).
 pub(crate) fn random_hull(rng: &mut SplitMix) -> Result<Vec<Part>, String> {
     let half = [rng.range(0.015, 0.05), rng.range(0.015, 0.05), rng.range(0.015, 0.045)];
