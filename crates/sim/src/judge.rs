@@ -291,6 +291,14 @@ struct SolidPart {
     radius: f64,
 }
 
+impl SolidPart {
+    /// Whether the part holds a base-frame point: outside its bounding sphere it cannot.
+    fn holds(&self, p: &Vector3<f64>) -> bool {
+        (p - self.pose.translation.vector).norm_squared() <= self.radius * self.radius
+            && self.shape.contains_at(&self.pose, p)
+    }
+}
+
 /// Distance from `p` to the box of half sides `half` placed at `pose` (0 inside).
 fn box_distance(pose: &Isometry3<f64>, half: &Vector3<f64>, p: &Vector3<f64>) -> f64 {
     let local = pose.inverse_transform_vector(&(p - pose.translation.vector));
@@ -363,13 +371,7 @@ fn collision(
                 for k in 0..=steps.z {
                     let f = |n: usize, s: usize, h: f64| -h + 2.0 * h * n as f64 / s as f64;
                     let p = world * Point3::new(f(i, steps.x, inner.x), f(j, steps.y, inner.y), f(k, steps.z, inner.z));
-                    let inside = |parts: &[&SolidPart]| {
-                        parts.iter().any(|q| {
-                            (p.coords - q.pose.translation.vector).norm_squared() <= q.radius * q.radius
-                                && q.shape.contains_at(&q.pose, &p.coords)
-                        })
-                    };
-                    if let Some((o, _)) = near.iter().find(|(_, parts)| inside(parts)) {
+                    if let Some((o, _)) = near.iter().find(|(_, parts)| parts.iter().any(|q| q.holds(&p.coords))) {
                         return Some(Collision::Object(*o, part));
                     }
                 }

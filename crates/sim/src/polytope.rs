@@ -134,12 +134,6 @@ impl Polytope {
         (t_near > 1e-9).then_some(()).and(normal.map(|n| (t_near, n)))
     }
 
-    /// The same polytope with every vertex mapped by `f` (a rotation, a scale, a shift):
-    /// rebuilt, so that its planes follow.
-    pub fn mapped(&self, f: impl Fn(&Vector3<f64>) -> Vector3<f64>) -> Result<Self, String> {
-        Self::hull(&self.vertices.iter().map(f).collect::<Vec<_>>())
-    }
-
     /// The rotation that sets it down on its most stable face: the face nearest the centroid
     /// of its volume, turned to face straight down.
     pub fn resting_rotation(&self) -> UnitQuaternion<f64> {

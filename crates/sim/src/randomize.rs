@@ -235,12 +235,20 @@ impl Default for WorldRanges {
 pub const TABLE_LOOKS: [&str; 5] = ["plain", "noise", "wood", "checker", "speckle"];
 
 impl WorldRanges {
-    /// Reads and checks a world file; the error names the file and the key.
+    /// Reads and checks a world file and loads the meshes it lists; the error names the file
+    /// and the key.
     pub fn from_file(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        let mut ranges: Self = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        ranges.validate().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let mut ranges = Self::read(path)?;
         ranges.objects.load_meshes(path.parent().unwrap_or(Path::new(".")));
+        Ok(ranges)
+    }
+
+    /// Reads and checks a world file without loading its meshes (`objects.loaded` stays
+    /// empty): a check of the file that costs no mesh decomposition.
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let ranges: Self = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        ranges.validate().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         Ok(ranges)
     }
 

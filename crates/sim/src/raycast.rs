@@ -129,8 +129,7 @@ struct CastObject {
 #[derive(Debug, Clone)]
 struct CastPart {
     object: usize,
-    /// The part's bounding sphere in the base frame: a mug's wall is many parts, and a ray
-    /// through the mug's sphere meets few of them.
+    /// The part's bounding sphere in the base frame.
     centre: Vector3<f64>,
     radius: f64,
     shape: Shape,
@@ -163,56 +162,45 @@ impl CastScene {
         Self { parts, objects, table_height_m: scene.table_height_m }
     }
 
+    /// Where the ray enters each part it meets, in the scene's order, skipping the objects and
+    /// (of objects with several) the parts whose bounding spheres it misses: most rays miss most
+    /// objects, and a ray through a mug's sphere meets few of its wall's parts.
+    fn entries<'a>(&'a self, ray: &'a Ray) -> impl Iterator<Item = (&'a CastPart, f64, Vector3<f64>)> + 'a {
+        self.objects.iter().filter(move |object| ray.may_meet(&object.centre, object.radius)).flat_map(move |object| {
+            let parts = &self.parts[object.parts.clone()];
+            parts.iter().filter(move |part| parts.len() == 1 || ray.may_meet(&part.centre, part.radius)).filter_map(
+                move |part| {
+                    let o = part.inverse * Point3::from(ray.origin);
+                    let d = part.inverse.rotation * ray.dir;
+                    enter_shape(&part.shape, &o.coords, &d).map(|(t, n)| (part, t, n))
+                },
+            )
+        })
+    }
+
     /// The first object surface the ray enters, within `max_t`.
     pub fn cast_objects(&self, ray: &Ray, max_t: f64) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
-        let mut limit = max_t;
-        for object in &self.objects {
-            // Bounding-sphere test first: most rays miss most objects.
-            if !ray.may_meet(&object.centre, object.radius) {
-                continue;
-            }
-            let parts = &self.parts[object.parts.clone()];
-            for part in parts {
-                if parts.len() > 1 && !ray.may_meet(&part.centre, part.radius) {
-                    continue;
-                }
-                let o = part.inverse * Point3::from(ray.origin);
-                let d = part.inverse.rotation * ray.dir;
-                if let Some((t, n)) = enter_shape(&part.shape, &o.coords, &d) {
-                    if t < limit {
-                        limit = t;
-                        let world = ray.origin + ray.dir * t;
-                        best = Some(Hit {
-                            t,
-                            normal: part.pose.rotation * n,
-                            object: Some(part.object),
-                            local: (part.object_inverse * Point3::from(world)).coords,
-                        });
-                    }
-                }
+        let mut best: Option<(&CastPart, f64, Vector3<f64>)> = None;
+        for (part, t, n) in self.entries(ray) {
+            if t < best.map_or(max_t, |(_, b, _)| b) {
+                best = Some((part, t, n));
             }
         }
-        best
+        best.map(|(part, t, n)| {
+            let world = ray.origin + ray.dir * t;
+            Hit {
+                t,
+                normal: part.pose.rotation * n,
+                object: Some(part.object),
+                local: (part.object_inverse * Point3::from(world)).coords,
+            }
+        })
     }
 
     /// Whether the ray enters any object within `max_t`: a shadow ray's question, answered at
     /// the first part it meets rather than the nearest.
     pub fn blocked(&self, ray: &Ray, max_t: f64) -> bool {
-        self.objects.iter().any(|object| {
-            if !ray.may_meet(&object.centre, object.radius) {
-                return false;
-            }
-            let parts = &self.parts[object.parts.clone()];
-            parts.iter().any(|part| {
-                if parts.len() > 1 && !ray.may_meet(&part.centre, part.radius) {
-                    return false;
-                }
-                let o = part.inverse * Point3::from(ray.origin);
-                let d = part.inverse.rotation * ray.dir;
-                enter_shape(&part.shape, &o.coords, &d).is_some_and(|(t, _)| t < max_t)
-            })
-        })
+        self.entries(ray).any(|(_, t, _)| t < max_t)
     }
 
     /// The first surface the ray enters, objects or the table top (an infinite plane).

@@ -156,10 +156,24 @@ impl NodeParams for Params {
         );
         self.physics.validate()?;
         ugrasp_sim::Look::fixed(&self.depth_sensor).map_err(|e| anyhow::anyhow!("depth_sensor: {e}"))?;
-        let ranges = self.ranges()?;
-        if self.object_kinds()?.contains(&ObjectKind::Mesh)
-            && ranges.as_ref().is_none_or(|r| r.objects.loaded.is_empty())
-        {
+        // The file is checked here; its meshes are loaded once, when the world starts.
+        let listed = match self.world.as_str() {
+            "" => 0,
+            file => WorldRanges::read(std::path::Path::new(file))
+                .map_err(|e| anyhow::anyhow!("world: {e:#}"))?
+                .objects
+                .meshes
+                .len(),
+        };
+        self.refuse_mesh_kind_without(listed)
+    }
+}
+
+impl Params {
+    /// Refuses the `mesh` kind when the world has no mesh to draw (`meshes`: those the world
+    /// file lists, or those that loaded).
+    fn refuse_mesh_kind_without(&self, meshes: usize) -> anyhow::Result<()> {
+        if meshes == 0 && self.object_kinds()?.contains(&ObjectKind::Mesh) {
             anyhow::bail!("kinds: `mesh` needs `world = FILE` whose `objects.meshes` loads at least one mesh");
         }
         Ok(())
@@ -331,6 +345,7 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
     for refused in ranges.iter().flat_map(|r| &r.objects.refused) {
         warn!("{refused}; the world goes on without it");
     }
+    params.refuse_mesh_kind_without(ranges.as_ref().map_or(0, |r| r.objects.loaded.len()))?;
     let (mut scene, look) = params.scene_and_look(ranges.as_ref(), params.seed)?;
     let tracker = params.tracker(&mut scene)?;
     let mut world = World {
