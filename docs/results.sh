@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Makes docs/results.md: every table in it, each section headed by the command, the machine and
-# the time that made it (`ugrasp eval … --report docs/results.md`). About 90 minutes on 2 cores.
+# the time that made it (`ugrasp eval … --report docs/results.md`). About 60 minutes on 2 cores.
 # Usage: docs/results.sh [UGRASP]   (default: target/release/ugrasp, built if missing)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,9 +14,9 @@ cat > "$out" <<'HEAD'
 The current figures of the shipped models (`models/README.md`), made by `docs/results.sh`: each
 section is one `ugrasp eval` run, headed by its command, the machine and the minutes it took.
 Every scene here comes from the project's own renderer and depth model, and "held" is the
-world's own: rapier3d's contact mechanics after the lift and a shake (the closed-loop sections
-"with physics"), or its geometric judge (contacts in a friction cone; the dataset trials and the
-sections run with `--outcome judge`). The figures compare models with each other on this world,
+world's own: rapier3d's contact mechanics after the lift and a shake (every closed-loop
+section), or its geometric judge (contacts in a friction cone: the dataset trials; each closed-loop
+trial's CSV row gives the judge's verdict beside the engine's). The figures compare models with each other on this world,
 not with the paper's real arm. The randomized world's sections (its training ranges, every
 range, and three worlds that each leave one factor out of the full model's training) are other
 looks of the same renderer; the baseline and depth-only rows there are networks trained on the
@@ -33,17 +33,14 @@ HEAD
 "$UGRASP" eval --data data/heldout --samples all --model "$models" --report "$out" \
     --title "The dataset metric on 40 scenes of another seed"
 "$UGRASP" eval --model models/full.safetensors,oracle,oracle-reach --sets adversarial,household,bottles \
-    --trials 10 --orientation viewpoint,surface-normal --outcome judge --generations 50 --out runs/eval-table2 --report "$out" \
-    --title "Closed loop: the full model against the oracles, both pose options (Table II), the geometric judge deciding"
+    --trials 20 --orientation viewpoint,surface-normal --generations 50 --out runs/eval-table2 --report "$out" \
+    --title "Closed loop with physics: the full model against the oracles, both pose options (Table II), 20 trials per set"
 "$UGRASP" eval --model models/full.safetensors,oracle,oracle-reach --sets bottles-22.5,bottles-45 \
-    --trials 10 --orientation viewpoint,surface-normal --outcome judge --generations 50 --out runs/eval-pitched --report "$out" \
-    --title "Closed loop: the bottles seen pitched 22.5° and 45°, both pose options, the geometric judge deciding"
-"$UGRASP" eval --model "$models" --sets adversarial,household,bottles --trials 10 --orientation viewpoint \
-    --outcome judge --generations 50 --out runs/eval-table1 --report "$out" \
-    --title "Closed loop: the ablation (Table I), the geometric judge deciding"
-"$UGRASP" eval --model models/full.safetensors,oracle --trials 20 --orientation viewpoint --generations 20 \
-    --out runs/eval-phys --report "$out" \
-    --title "Closed loop with physics: full and oracle, viewpoint, 20 trials per set"
+    --trials 20 --orientation viewpoint,surface-normal --generations 50 --out runs/eval-pitched --report "$out" \
+    --title "Closed loop with physics: the bottles seen pitched 22.5° and 45°, both pose options, 20 trials per set"
+"$UGRASP" eval --model "$models" --sets adversarial,household,bottles --trials 20 --orientation viewpoint \
+    --generations 50 --out runs/eval-table1 --report "$out" \
+    --title "Closed loop with physics: the ablation (Table I), 20 trials per set"
 "$UGRASP" agreement --samples 150 --report "$out"
 # The randomized world (`models/train-randomized.sh` makes data/rand-train; the full model is
 # trained on its world, the other models on the fixed world only).

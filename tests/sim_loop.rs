@@ -85,8 +85,14 @@ fn a_short_closed_loop_of_grasp_attempts_completes() {
 /// One run of the evaluation's mode: simulated time as fast as the nodes allow, the world
 /// holding time while the frame it showed is planned on, perception slowed by `latency_ms`.
 /// Returns each attempt's line without its stage times (wall-clock parts), and the output.
-/// `layout` is the graph's key layout.
-fn simulated_attempts(seed: u64, latency_ms: u64, attempts: u32, layout: KeyLayout) -> (Vec<String>, String) {
+/// `layout` is the graph's key layout; `world` adds to the world's parameters.
+fn simulated_attempts(
+    seed: u64,
+    latency_ms: u64,
+    attempts: u32,
+    layout: KeyLayout,
+    world: &str,
+) -> (Vec<String>, String) {
     let (port, ns) = (free_port(), unique_namespace("simtime").with_layout(layout));
     let dir = tempfile::tempdir().unwrap();
     let file = TestGraph::new(&ns, port)
@@ -95,7 +101,7 @@ fn simulated_attempts(seed: u64, latency_ms: u64, attempts: u32, layout: KeyLayo
             "world",
             &format!(
                 "rate_hz = 5.0, seed = {seed}, hold_for_plan = true, real_time_factor = 0.0, threads = 1, \
-                 wait_for = [\"camera/color/image_raw\", \"clock\", \"world/grasp_outcome\", \"perception/grasp_candidates\"]"
+                 wait_for = [\"camera/color/image_raw\", \"clock\", \"world/grasp_outcome\", \"perception/grasp_candidates\"]{world}"
             ),
         )
         .params("arm", "start = \"observation\"")
@@ -147,7 +153,8 @@ impl Drop for BusyCores {
 #[test]
 fn under_simulated_time_a_slow_perception_and_busy_cores_abort_nothing_and_a_seed_repeats_in_either_layout() {
     let busy = BusyCores::start();
-    let (first, out) = simulated_attempts(3, 400, 2, KeyLayout::Ugrasp);
+    let (first, out) = simulated_attempts(3, 400, 2, KeyLayout::Ugrasp, "");
+    let frames_shown = world_frames(&out);
     drop(busy);
     // No attempt ran into the watchdog, however slow perception and busy the machine.
     assert!(!out.contains("fell behind"), "the watchdog fired under simulated time:\n{out}");
@@ -157,9 +164,28 @@ fn under_simulated_time_a_slow_perception_and_busy_cores_abort_nothing_and_a_see
     }
     // The same seed again, unloaded, without the delay and in ROS 2's key layout (rmw_zenoh's
     // keys, tokens and attachments): the same outcomes, object by object.
-    let (second, out) = simulated_attempts(3, 0, 2, KeyLayout::Ros2 { domain_id: 4 });
+    let (second, out) = simulated_attempts(3, 0, 2, KeyLayout::Ros2 { domain_id: 4 }, "");
     assert_eq!(first, second, "two runs of seed 3 differ");
     assert!(!out.contains("attachment"), "a sample went without rmw_zenoh's attachment:\n{out}");
+    // The evaluation's mode: frames only of the scenes to plan on. The same outcomes, with far
+    // fewer frames rendered and perceived.
+    let (third, out) = simulated_attempts(3, 0, 2, KeyLayout::Ugrasp, ", frames_while_moving = false");
+    assert_eq!(first, third, "frames mid-motion changed an outcome");
+    let frames = world_frames(&out);
+    assert!(
+        frames > 0 && 3 * frames < frames_shown,
+        "{frames} frames without the motion's against {frames_shown} with it"
+    );
+}
+
+/// The frames the world rendered, from its last log line.
+fn world_frames(out: &str) -> u64 {
+    let line = out
+        .lines()
+        .find(|l| l.contains("node down") && l.contains("node=world"))
+        .unwrap_or_else(|| panic!("no `node down` line of the world in\n{out}"));
+    let count = line.split("frames ").nth(1).and_then(|t| t.split(|c: char| !c.is_ascii_digit()).next());
+    count.and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no frame count in `{line}`"))
 }
 
 #[test]

@@ -89,3 +89,29 @@ async fn foxglove_s_client_sees_every_topic_with_its_schema_and_the_drawn_candid
     assert!(done.contains("messages passed on") && done.contains("dropped"), "{done}");
     bus.session().close().await.unwrap();
 }
+
+#[test]
+fn the_view_benchmark_measures_the_graph_alone_with_a_reading_viewer_and_with_a_stalled_one() {
+    let args = ["bench", "view", "--minutes", "0.6", "--rounds", "1", "--sample-s", "4", "--json"];
+    let out = ugrasp().args(args).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is one JSON report");
+    let phases = report["phases"].as_array().unwrap();
+    let names: Vec<&str> = phases.iter().map(|p| p["phase"].as_str().unwrap()).collect();
+    assert_eq!(names, ["alone", "viewer", "stalled viewer"]);
+    let figure = |i: usize, key: &str| phases[i][key].as_f64().unwrap_or_else(|| panic!("{key}: {}", phases[i]));
+    // The benchmark's own Foxglove client subscribed to every channel and read images' worth of
+    // bytes, then stopped reading; the viewer's process used CPU only while it existed.
+    assert!(report["channels"].as_u64().unwrap() >= 10, "{report}");
+    assert!(figure(1, "client_msgs_per_s") > 5.0 && figure(1, "client_mb_per_s") > 1.0, "{}", phases[1]);
+    assert!(figure(2, "client_msgs_per_s") < 0.2 * figure(1, "client_msgs_per_s"), "{}", phases[2]);
+    assert_eq!(figure(0, "view_cores"), 0.0);
+    assert!(figure(1, "view_cores") > 0.0, "{}", phases[1]);
+    for phase in phases {
+        let (hz, cores) = (phase["camera_hz"].as_f64().unwrap(), phase["graph_cores"].as_f64().unwrap());
+        assert!(hz > 0.5 && cores > 0.1, "{phase}");
+    }
+    let share = report["view_share"].as_f64().unwrap();
+    assert!(share > 0.0 && share < 1.0, "{report}");
+    assert!(report["forwarded"].as_u64().unwrap() > 0, "the viewer's own count at its stop: {report}");
+}

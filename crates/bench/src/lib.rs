@@ -1,5 +1,5 @@
 //! Benchmarks: the speed of each part of the system (perception, training, the simulated world,
-//! the generator, inverse kinematics, normals, the whole graph under load), each printed for
+//! the generator, inverse kinematics, normals, the whole graph under load, a live viewer's cost), each printed for
 //! people or as JSON (`--json`) with the machine it ran on, for `docs/benchmarks.md`. Each is a
 //! clap `Args` struct that `ugrasp bench` parses and runs:
 //!
@@ -19,6 +19,7 @@ mod normals;
 mod perception;
 mod synth;
 mod train;
+mod view;
 mod world;
 
 use std::time::Duration;
@@ -32,6 +33,7 @@ pub use normals::NormalsBench;
 pub use perception::{sgemm_peak_gflops, PerceptionBench};
 pub use synth::SynthBench;
 pub use train::TrainBench;
+pub use view::ViewBench;
 pub use world::WorldBench;
 
 /// Measure the speed of a part of the system.
@@ -61,13 +63,16 @@ pub enum BenchCommand {
     /// The whole graph for minutes at a high camera rate, alone then with a slow subscriber:
     /// camera rate, perception's frame age and latency, every node's memory over time.
     Load(LoadBench),
+    /// The graph alone, with `ugrasp view` and a Foxglove client reading every channel, and with
+    /// that client stalled, in rounds: the viewer's CPU beside the graph's, camera rate, frame age.
+    View(ViewBench),
     /// Training at batch 4: seconds per sample of a full step (forward, backward, Adam) and of
     /// the forward alone, their ratio, and the peak memory.
     Train(TrainBench),
 }
 
 impl BenchArgs {
-    /// Runs the benchmark; a long one (`load`) tells `progress` its samples done and in all.
+    /// Runs the benchmark; a long one (`load`, `view`) tells `progress` its samples done and in all.
     pub async fn execute(self, progress: &mut dyn FnMut(usize, usize)) -> anyhow::Result<()> {
         match self.what {
             BenchCommand::Normals(b) => b.execute().await,
@@ -77,8 +82,19 @@ impl BenchArgs {
             BenchCommand::Synth(b) => b.execute(),
             BenchCommand::Train(b) => b.execute(),
             BenchCommand::Load(b) => b.execute(progress).await,
+            BenchCommand::View(b) => b.execute(progress).await,
         }
     }
+}
+
+/// Prints a benchmark's report as JSON (`--json`) or, for people, with `text`.
+pub(crate) fn print_report<R: Serialize>(report: &R, json: bool, text: fn(&R)) -> anyhow::Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(report)?);
+    } else {
+        text(report);
+    }
+    Ok(())
 }
 
 /// Latency statistics of a set of timings.

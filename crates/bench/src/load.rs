@@ -103,7 +103,7 @@ const NODES: [(&str, NodeKind); 6] = [
     ("planner", NodeKind::Planner),
 ];
 
-fn percentile(values: &mut [f64], q: f64) -> f64 {
+pub(crate) fn percentile(values: &mut [f64], q: f64) -> f64 {
     values.sort_by(f64::total_cmp);
     if values.is_empty() {
         return f64::NAN;
@@ -123,7 +123,7 @@ fn rss_mb(pid: u32) -> Option<f64> {
 }
 
 /// User + system CPU time of a process (s), from /proc (clock ticks of 1/100 s).
-fn cpu_seconds(pid: u32) -> Option<f64> {
+pub(crate) fn cpu_seconds(pid: u32) -> Option<f64> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // Fields after the command name, which is in parentheses and may hold spaces.
     let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
@@ -131,16 +131,30 @@ fn cpu_seconds(pid: u32) -> Option<f64> {
     Some((ticks(11)? + ticks(12)?) / 100.0)
 }
 
-impl LoadBench {
-    /// Runs the graph, samples it, prints the report.
-    pub async fn execute(self, progress: &mut dyn FnMut(usize, usize)) -> anyhow::Result<()> {
-        anyhow::ensure!(self.minutes > 0.0 && self.rate_hz > 0.0 && self.sample_s > 0.0, "flags must be positive");
+/// The simulated graph on the wall clock, each node in its own process on a loopback router,
+/// with this benchmark's own session beside it: what the graph benchmarks measure.
+pub(crate) struct BenchGraph {
+    /// The benchmark's session.
+    pub bus: Bus,
+    /// The graph's namespace and key layout.
+    pub ns: Namespace,
+    /// The router's port.
+    pub port: u16,
+    /// Each node's process id, in the graph's order (the router first).
+    pub pids: Vec<(String, u32)>,
+    trigger: ugrasp_bus::ShutdownTrigger,
+    graph: tokio::task::JoinHandle<Vec<ugrasp_launch::NodeOutcome>>,
+}
+
+impl BenchGraph {
+    /// Starts the graph (the camera at `rate_hz`) in namespace `bench/NAME<port>` and waits until
+    /// every node answers.
+    pub async fn start(name: &str, layout: KeyLayout, rate_hz: f64) -> anyhow::Result<Self> {
         let port = free_port()?;
-        let layout = KeyLayout::parse(&self.key_layout, 0).map_err(|e| anyhow::anyhow!("--key-layout: {e}"))?;
-        let namespace = Namespace::new(&format!("bench/load{port}")).map_err(anyhow::Error::msg)?.with_layout(layout);
+        let ns = Namespace::new(&format!("bench/{name}{port}")).map_err(anyhow::Error::msg)?.with_layout(layout);
         let table = |text: &str| -> toml::Table { text.parse().expect("the benchmark's own parameters parse") };
         let params = |kind: NodeKind| match kind {
-            NodeKind::SimWorld => table(&format!("rate_hz = {}\nseed = 1", self.rate_hz)),
+            NodeKind::SimWorld => table(&format!("rate_hz = {rate_hz}\nseed = 1")),
             NodeKind::ArmDriver => table("start = \"observation\""),
             _ => toml::Table::new(),
         };
@@ -148,46 +162,115 @@ impl LoadBench {
             NODES.iter().map(|&(name, kind)| NodeSpec::on_loopback(name, kind, params(kind), port, false)).collect();
         let (trigger, stop) = Shutdown::manual();
         // Standard output is the report's: the graph's lines go to standard error.
-        let graph = tokio::spawn(run_graph_logging_to(nodes, namespace.clone(), stop, Log::Stderr));
-        let args = BusArgs { connect: vec![format!("tcp/127.0.0.1:{port}")], ..BusArgs::in_namespace(&namespace) };
-        let bus = Bus::new(ugrasp_bus::open_session(&args, Role::Node).await?, namespace.clone());
+        let graph = tokio::spawn(run_graph_logging_to(nodes, ns.clone(), stop, Log::Stderr));
+        let args = BusArgs { connect: vec![format!("tcp/127.0.0.1:{port}")], ..BusArgs::in_namespace(&ns) };
+        let bus = Bus::new(ugrasp_bus::open_session(&args, Role::Node).await?, ns.clone());
+        let mut this = Self { bus, ns, port, pids: Vec::new(), trigger, graph };
+        if let Err(e) = this.find_pids().await {
+            this.stop().await;
+            return Err(e);
+        }
+        Ok(this)
+    }
+
+    async fn find_pids(&mut self) -> anyhow::Result<()> {
         let names: Vec<String> = NODES.iter().filter(|n| n.0 != "router").map(|n| n.0.to_owned()).collect();
-        let measured = self.measure(&bus, &namespace, port, &names, progress).await;
-        trigger.fire();
-        let _ = graph.await;
-        let _ = bus.session().close().await;
-        let report = measured?;
-        if self.json {
-            println!("{}", serde_json::to_string_pretty(&report)?);
-        } else {
-            print_report(&report);
+        wait_for_nodes(&self.bus, &names, Duration::from_secs(120)).await?;
+        // The router is not among the nodes waited for, and a node just up may miss one query:
+        // each is asked again until a minute has passed.
+        let deadline = Instant::now() + Duration::from_secs(60);
+        for (name, _) in NODES {
+            let status = loop {
+                let asked =
+                    self.bus.query_at(self.ns.status_key(name), &Empty::default(), Duration::from_secs(5)).await;
+                match asked {
+                    Ok(s) => break s,
+                    Err(e) if Instant::now() >= deadline => return Err(e.into()),
+                    Err(_) => tokio::time::sleep(Duration::from_millis(200)).await,
+                }
+            };
+            let status: NodeStatus = status;
+            self.pids.push((name.to_owned(), status.pid));
         }
         Ok(())
     }
 
-    async fn measure(
-        &self,
-        bus: &Bus,
-        ns: &Namespace,
-        port: u16,
-        names: &[String],
-        progress: &mut dyn FnMut(usize, usize),
-    ) -> anyhow::Result<LoadReport> {
-        wait_for_nodes(bus, names, Duration::from_secs(120)).await?;
-        let frames = bus.subscriber(COLOR_IMAGE, Buffering::Latest).await?;
-        let candidates = bus.subscriber(GRASP_CANDIDATES, Buffering::Queue(256)).await?;
-        let frame_count = Arc::new(AtomicU64::new(0));
-        let counter = frame_count.clone();
-        let frame_task = tokio::spawn(async move {
-            while frames.recv().await.is_some() {
-                counter.fetch_add(1, Ordering::Relaxed);
+    /// CPU time (s) the graph's processes have used so far, all together.
+    pub fn cpu_s(&self) -> f64 {
+        self.pids.iter().filter_map(|(_, pid)| cpu_seconds(*pid)).sum()
+    }
+
+    /// The router's address for a process of the benchmark's own.
+    pub fn connect(&self) -> String {
+        format!("tcp/127.0.0.1:{}", self.port)
+    }
+
+    /// Stops the graph and closes the session.
+    pub async fn stop(self) {
+        self.trigger.fire();
+        let _ = self.graph.await;
+        let _ = self.bus.session().close().await;
+    }
+}
+
+/// What perception answered over one window: candidate sets, each one's frame age at its
+/// arrival and perception's own time (ms).
+#[derive(Default)]
+pub(crate) struct Window {
+    pub sets: u64,
+    pub ages_ms: Vec<f64>,
+    pub perceive_ms: Vec<f64>,
+}
+
+impl Window {
+    /// Candidates as they come until `tick` fires.
+    pub async fn until(
+        candidates: &ugrasp_bus::Subscriber<ugrasp_msgs::GraspCandidates>,
+        tick: &mut tokio::time::Interval,
+    ) -> Self {
+        let mut w = Self::default();
+        loop {
+            tokio::select! {
+                _ = tick.tick() => return w,
+                Some(c) = candidates.recv() => {
+                    w.sets += 1;
+                    w.ages_ms.push((seconds(Time::now()) - seconds(c.msg.header.stamp)) * 1e3);
+                    w.perceive_ms.push(c.msg.planning_time.as_secs_f64() * 1e3);
+                }
             }
-        });
-        let mut pids: Vec<(String, u32)> = Vec::new();
-        for (name, _) in NODES {
-            let s: NodeStatus = bus.query_at(ns.status_key(name), &Empty::default(), Duration::from_secs(5)).await?;
-            pids.push((name.to_owned(), s.pid));
         }
+    }
+}
+
+/// Counts the colour frames that reach a subscriber of the benchmark's own (the newest only, as
+/// a viewer takes them).
+pub(crate) async fn count_frames(bus: &Bus) -> anyhow::Result<(Arc<AtomicU64>, tokio::task::JoinHandle<()>)> {
+    let frames = bus.subscriber(COLOR_IMAGE, Buffering::Latest).await?;
+    let count = Arc::new(AtomicU64::new(0));
+    let counter = count.clone();
+    let task = tokio::spawn(async move {
+        while frames.recv().await.is_some() {
+            counter.fetch_add(1, Ordering::Relaxed);
+        }
+    });
+    Ok((count, task))
+}
+
+impl LoadBench {
+    /// Runs the graph, samples it, prints the report.
+    pub async fn execute(self, progress: &mut dyn FnMut(usize, usize)) -> anyhow::Result<()> {
+        anyhow::ensure!(self.minutes > 0.0 && self.rate_hz > 0.0 && self.sample_s > 0.0, "flags must be positive");
+        let layout = KeyLayout::parse(&self.key_layout, 0).map_err(|e| anyhow::anyhow!("--key-layout: {e}"))?;
+        let graph = BenchGraph::start("load", layout, self.rate_hz).await?;
+        let measured = self.measure(&graph, progress).await;
+        graph.stop().await;
+        crate::print_report(&measured?, self.json, print_report)
+    }
+
+    async fn measure(&self, graph: &BenchGraph, progress: &mut dyn FnMut(usize, usize)) -> anyhow::Result<LoadReport> {
+        let (bus, ns, port, pids) = (&graph.bus, &graph.ns, graph.port, &graph.pids);
+        let (frame_count, frame_task) = count_frames(bus).await?;
+        let candidates = bus.subscriber(GRASP_CANDIDATES, Buffering::Queue(256)).await?;
         let total = Duration::from_secs_f64(self.minutes * 60.0);
         let period = Duration::from_secs_f64(self.sample_s);
         let steps = (total.as_secs_f64() / self.sample_s).ceil() as usize;
@@ -201,27 +284,16 @@ impl LoadBench {
             if slow.is_none() && start.elapsed() >= total / 2 {
                 slow = Some(self.slow_reader(ns, port, slow_bytes.clone())?);
             }
-            // Candidates as they come until the sample is due.
-            let (mut ages, mut perceive, mut sets) = (Vec::new(), Vec::new(), 0u64);
-            loop {
-                tokio::select! {
-                    _ = tick.tick() => break,
-                    Some(c) = candidates.recv() => {
-                        sets += 1;
-                        ages.push((seconds(Time::now()) - seconds(c.msg.header.stamp)) * 1e3);
-                        perceive.push(c.msg.planning_time.as_secs_f64() * 1e3);
-                    }
-                }
-            }
+            let Window { sets, mut ages_ms, mut perceive_ms } = Window::until(&candidates, &mut tick).await;
             let frames_now = frame_count.load(Ordering::Relaxed);
             samples.push(Sample {
                 t_s: start.elapsed().as_secs_f64(),
                 slow_reader: slow.is_some(),
                 camera_hz: (frames_now - last_frames) as f64 / self.sample_s,
                 candidates_hz: sets as f64 / self.sample_s,
-                age_p50_ms: percentile(&mut ages.clone(), 0.5),
-                age_p90_ms: percentile(&mut ages, 0.9),
-                perceive_p50_ms: percentile(&mut perceive, 0.5),
+                age_p50_ms: percentile(&mut ages_ms.clone(), 0.5),
+                age_p90_ms: percentile(&mut ages_ms, 0.9),
+                perceive_p50_ms: percentile(&mut perceive_ms, 0.5),
                 rss_mb: pids.iter().map(|(n, pid)| (n.clone(), rss_mb(*pid).unwrap_or(f64::NAN))).collect(),
             });
             last_frames = frames_now;

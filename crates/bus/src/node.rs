@@ -156,7 +156,19 @@ impl NodeContext {
         if let Err(e) = self.bus.session().close().await {
             warn!("closing the Zenoh session: {e}");
         }
-        info!(node = %self.name, "node down");
+        // What the node did, once, where a user reading the log of a finished run looks.
+        let s = self.bus.stats().snapshot();
+        let counters: Vec<String> = s.counters.iter().map(|c| format!("{} {}", c.name, c.value)).collect();
+        info!(
+            node = %self.name,
+            "node down: received {}, published {}, decode errors {}, rejected {}{}{}",
+            s.received,
+            s.published,
+            s.decode_errors,
+            s.rejected,
+            if counters.is_empty() { "" } else { "; " },
+            counters.join(", ")
+        );
     }
 }
 

@@ -80,7 +80,8 @@ pub fn repeatability(picks: &[Option<(f64, f64, f64)>]) -> Repeatability {
         found.iter().map(|p| (2.0 * p.2).sin()).sum::<f64>() / n,
     );
     let r = c.hypot(s).clamp(1e-12, 1.0);
-    let angle_std_deg = ((-2.0 * r.ln()).sqrt() / 2.0).to_degrees();
+    // `abs`: at r = 1 the product is -0.0, which would print as "-0.0°".
+    let angle_std_deg = ((-2.0 * r.ln()).abs().sqrt() / 2.0).to_degrees();
     Repeatability { generations: picks.len(), found: found.len(), position_var_px2, angle_std_deg }
 }
 

@@ -230,6 +230,7 @@ fn graph(plan: &TrialPlan, observation: &[f64; ugrasp_robot::DOF], port: u16) ->
     let node = |name: &str, kind: NodeKind, params: toml::Table| NodeSpec::on_loopback(name, kind, params, port, true);
     let world = ugrasp_sim_world::Params {
         rate_hz: 10.0,
+        frames_while_moving: false,
         seed: plan.seed,
         objects: [1, 1],
         kinds: plan.set.kinds.iter().map(|k| (*k).to_owned()).collect(),
@@ -313,7 +314,7 @@ mod tests {
         assert_eq!(perception.post, post, "the plan's post-processing reaches the node whole");
         let world: ugrasp_sim_world::Params = read(&nodes, NodeKind::SimWorld);
         assert_eq!((world.seed, world.objects, world.kinds.clone()), (1000, [1, 1], vec!["adversarial".to_owned()]));
-        assert!(world.hold_for_plan && world.real_time_factor == 0.0);
+        assert!(world.hold_for_plan && world.real_time_factor == 0.0 && !world.frames_while_moving);
         assert_eq!(world.outcome, "judge", "the plan's verdict reaches the world");
         let arm: ugrasp_arm_driver::Params = read(&nodes, NodeKind::ArmDriver);
         assert_eq!(arm.start, ugrasp_arm_driver::StartPose::Joints(vec![0.5; ugrasp_robot::DOF]));

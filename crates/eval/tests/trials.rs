@@ -56,6 +56,9 @@ fn rgg_is_the_spread_of_the_centre_and_the_angle_wraps_at_90_degrees() {
     // +89° and −89° are 2° apart, not 178°.
     let wrap = repeatability(&[Some((0.0, 0.0, 89f64.to_radians())), Some((0.0, 0.0, (-89f64).to_radians()))]);
     assert!(wrap.angle_std_deg < 1.5, "{wrap:?}");
+    // One draw: no spread, and a report prints it as 0.0°, not -0.0°.
+    let one = repeatability(&[Some((10.0, 10.0, 0.0))]);
+    assert_eq!(format!("{:.1}", one.angle_std_deg), "0.0", "{one:?}");
 }
 
 #[test]

@@ -43,6 +43,10 @@ use ugrasp_sim::{
 pub struct Params {
     /// Frame rate (Hz).
     pub rate_hz: f64,
+    /// Show frames while an attempt is under way or the arm moves; false shows only the scenes
+    /// to plan on (the evaluation's mode: the approach is open-loop, so nothing seen mid-motion
+    /// is acted on, and each frame costs a render and a network pass).
+    pub frames_while_moving: bool,
     /// Seed of the first scene; each reset takes the next.
     pub seed: u64,
     /// Fewest and most objects in a scene.
@@ -100,6 +104,7 @@ impl Default for Params {
     fn default() -> Self {
         Self {
             rate_hz: 30.0,
+            frames_while_moving: true,
             seed: 1,
             objects: SceneConfig::default().objects,
             kinds: Vec::new(),
@@ -496,7 +501,7 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
                 // downstream could tell the two apart (perception pairs color and depth by stamp).
                 if world.latest.as_ref().is_some_and(|(_, t, _)| Some(*t) <= last_stamp) {
                     stats.add("frames_waiting_for_arm", 1);
-                } else {
+                } else if params.frames_while_moving || world.observing() {
                     let (stamp, ms) = render_frame(&mut world, now).await;
                     render_ms = ms;
                     last_stamp = stamp.or(last_stamp);
@@ -531,6 +536,9 @@ pub async fn run(mut ctx: NodeContext, params: Params) -> anyhow::Result<NodeCon
         reset_if_due(&mut world, now, &scenes, &stats).await;
         if lockstep.step_done(now, Instant::now()) {
             let observing = world.observing();
+            if !(params.frames_while_moving || observing) {
+                continue;
+            }
             let (stamp, ms) = render_frame(&mut world, now).await;
             render_ms = ms;
             if let Some(stamp) = stamp {
