@@ -23,7 +23,7 @@ pub struct PostParams {
     pub border: usize,
     /// Peaks must exceed this quality. 0.05 by default: the trained network's Q on a small
     /// object seen from the observation pose can stay near 0.1, and at 0.2 the loop then saw
-    /// nothing to grasp for 20 frames (`docs/results.md`, "The loop's first scene").
+    /// nothing to grasp for 20 frames on its first scene.
     pub threshold: f32,
     /// Most grasps returned.
     pub top_k: usize,
