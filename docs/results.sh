@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Makes docs/results.md: every table in it, each section headed by the command, the machine and
-# the time that made it (`ugrasp eval … --report docs/results.md`). About 60 minutes on 2 cores.
+# the time that made it (`ugrasp eval … --report docs/results.md`). About 70 minutes on 2 cores.
 # Usage: docs/results.sh [UGRASP]   (default: target/release/ugrasp, built if missing)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -41,6 +41,9 @@ HEAD
 "$UGRASP" eval --model "$models" --sets adversarial,household,bottles --trials 20 --orientation viewpoint \
     --generations 50 --out runs/eval-table1 --report "$out" \
     --title "Closed loop with physics: the ablation (Table I), 20 trials per set"
+"$UGRASP" eval --model "$models" --sets adversarial,household,bottles --trials 20 --orientation surface-normal \
+    --generations 50 --out runs/eval-table1-normals --report "$out" \
+    --title "Closed loop with physics: the ablation (Table I) with the surface-normal pose option, 20 trials per set"
 "$UGRASP" agreement --samples 150 --report "$out"
 # The randomized world (`models/train-randomized.sh` makes data/rand-train; the full model is
 # trained on its world, the other models on the fixed world only).
