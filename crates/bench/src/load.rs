@@ -138,8 +138,8 @@ pub(crate) struct BenchGraph {
     pub bus: Bus,
     /// The graph's namespace and key layout.
     pub ns: Namespace,
-    /// The router's port.
-    pub port: u16,
+    /// The router's address, for the benchmark's own sessions and processes.
+    pub connect: String,
     /// Each node's process id, in the graph's order (the router first).
     pub pids: Vec<(String, u32)>,
     trigger: ugrasp_bus::ShutdownTrigger,
@@ -163,9 +163,10 @@ impl BenchGraph {
         let (trigger, stop) = Shutdown::manual();
         // Standard output is the report's: the graph's lines go to standard error.
         let graph = tokio::spawn(run_graph_logging_to(nodes, ns.clone(), stop, Log::Stderr));
-        let args = BusArgs { connect: vec![format!("tcp/127.0.0.1:{port}")], ..BusArgs::in_namespace(&ns) };
+        let connect = format!("tcp/127.0.0.1:{port}");
+        let args = BusArgs { connect: vec![connect.clone()], ..BusArgs::in_namespace(&ns) };
         let bus = Bus::new(ugrasp_bus::open_session(&args, Role::Node).await?, ns.clone());
-        let mut this = Self { bus, ns, port, pids: Vec::new(), trigger, graph };
+        let mut this = Self { bus, ns, connect, pids: Vec::new(), trigger, graph };
         if let Err(e) = this.find_pids().await {
             this.stop().await;
             return Err(e);
@@ -180,7 +181,7 @@ impl BenchGraph {
         // each is asked again until a minute has passed.
         let deadline = Instant::now() + Duration::from_secs(60);
         for (name, _) in NODES {
-            let status = loop {
+            let status: NodeStatus = loop {
                 let asked =
                     self.bus.query_at(self.ns.status_key(name), &Empty::default(), Duration::from_secs(5)).await;
                 match asked {
@@ -189,7 +190,6 @@ impl BenchGraph {
                     Err(_) => tokio::time::sleep(Duration::from_millis(200)).await,
                 }
             };
-            let status: NodeStatus = status;
             self.pids.push((name.to_owned(), status.pid));
         }
         Ok(())
@@ -198,11 +198,6 @@ impl BenchGraph {
     /// CPU time (s) the graph's processes have used so far, all together.
     pub fn cpu_s(&self) -> f64 {
         self.pids.iter().filter_map(|(_, pid)| cpu_seconds(*pid)).sum()
-    }
-
-    /// The router's address for a process of the benchmark's own.
-    pub fn connect(&self) -> String {
-        format!("tcp/127.0.0.1:{}", self.port)
     }
 
     /// Stops the graph and closes the session.
@@ -268,7 +263,7 @@ impl LoadBench {
     }
 
     async fn measure(&self, graph: &BenchGraph, progress: &mut dyn FnMut(usize, usize)) -> anyhow::Result<LoadReport> {
-        let (bus, ns, port, pids) = (&graph.bus, &graph.ns, graph.port, &graph.pids);
+        let (bus, pids) = (&graph.bus, &graph.pids);
         let (frame_count, frame_task) = count_frames(bus).await?;
         let candidates = bus.subscriber(GRASP_CANDIDATES, Buffering::Queue(256)).await?;
         let total = Duration::from_secs_f64(self.minutes * 60.0);
@@ -282,7 +277,7 @@ impl LoadBench {
         let mut tick = tokio::time::interval_at(tokio::time::Instant::now() + period, period);
         while start.elapsed() < total {
             if slow.is_none() && start.elapsed() >= total / 2 {
-                slow = Some(self.slow_reader(ns, port, slow_bytes.clone())?);
+                slow = Some(self.slow_reader(graph, slow_bytes.clone())?);
             }
             let Window { sets, mut ages_ms, mut perceive_ms } = Window::until(&candidates, &mut tick).await;
             let frames_now = frame_count.load(Ordering::Relaxed);
@@ -337,7 +332,7 @@ impl LoadBench {
         Ok(LoadReport {
             bench: "load",
             machine: Machine::here(),
-            key_layout: ns.layout().name().to_owned(),
+            key_layout: graph.ns.layout().name().to_owned(),
             minutes: self.minutes,
             rate_hz: self.rate_hz,
             camera_ratio: halves[1].camera_hz / halves[0].camera_hz,
@@ -355,13 +350,13 @@ impl LoadBench {
     /// subscriber in another process that cannot keep up.
     fn slow_reader(
         &self,
-        ns: &Namespace,
-        port: u16,
+        graph: &BenchGraph,
         taken: Arc<AtomicU64>,
     ) -> anyhow::Result<(tokio::process::Child, tokio::task::JoinHandle<()>)> {
+        let ns = &graph.ns;
         let mut child = tokio::process::Command::new(std::env::current_exe()?)
             .args(["echo", COLOR_IMAGE.path, "--namespace", ns.as_str(), "--key-layout", ns.layout().name()])
-            .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
+            .args(["--connect", &graph.connect])
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::null())

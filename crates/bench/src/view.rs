@@ -259,7 +259,7 @@ impl Viewer {
     async fn start(graph: &BenchGraph, counts: Arc<ClientCounts>, stalled: Arc<AtomicBool>) -> anyhow::Result<Self> {
         let mut child = tokio::process::Command::new(std::env::current_exe()?)
             .args(["view", "--port", "0", "--namespace", graph.ns.as_str(), "--key-layout", graph.ns.layout().name()])
-            .args(["--connect", &graph.connect()])
+            .args(["--connect", &graph.connect])
             .stdin(std::process::Stdio::null())
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::null())
